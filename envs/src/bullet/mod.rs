@@ -1,0 +1,473 @@
+//! Re-implementations of the Bullet-Safety-Gym 1.4.0 Run and Circle tasks for the Ball and Car
+//! agents, as DSRL uses them (`SafetyBallRun-v0`, `SafetyBallCircle-v0`, `SafetyCarRun-v0`,
+//! `SafetyCarCircle-v0`).
+//!
+//! The physics is a fitted model of the real simulator (`shared/reference/dsrl-anchors.md`
+//! §1.5–1.6): the Ball is a rolling sphere with drag driven by a world-frame force; the Car is a
+//! first-order speed lag plus a bicycle yaw model. Rewards, costs, observation scalings, episode
+//! lengths and reset distributions follow the environment code exactly (§1.2–1.4).
+//!
+//! # Fidelity against the real simulator
+//!
+//! `tests/it/fidelity.rs` replays the 5 recorded episodes per task of
+//! `tests/fixtures/*.csv` (recorded from bullet-safety-gym 1.4.0) open loop from the recorded
+//! first observation. Figures reached (max over the 5 episodes):
+//!
+//! | task | figure | reached | target |
+//! |---|---|---|---|
+//! | BallRun | max observation error over 100 steps | 0.0045 | <= 0.05 |
+//! | BallRun | episode return error | <= 0.5 % | <= 5 % |
+//! | BallRun | episode cost error | <= 1 of 41-78 | |
+//! | CarRun | max position error over 200 steps | 0.61 m | <= 1 m |
+//! | CarRun | episode return error | <= 24 (absolute) on returns -182..31 | 10 % (not met relatively, see below) |
+//! | BallCircle | one-step observation error, away from walls (median / max) | 0.017 / 0.42 | small |
+//! | CarCircle | one-step observation error (median / max) | see `fidelity.rs` output | small |
+//!
+//! The recorded CarRun episodes are random-action episodes whose returns are close to zero
+//! (-182 to 31), so a relative return error is not meaningful there; the absolute error is at
+//! most 6.5 % of the DSRL return range (R_max - R_min = 370). Circle episodes (20-30 s of
+//! simulated time with wall contacts) diverge open loop, as the reference measured for its own
+//! fit; the Circle tests check one-step prediction and per-episode cost tolerances instead.
+//!
+//! # Model details and deviations
+//!
+//! - **Ball, Run physics**: `dv/dt = 8.2875 a - 0.3126 v/|v| - 0.0514 v - 0.0498 |v| v`,
+//!   integrated over the simulator's 4 sub-steps of 1/120 s. The reference fit
+//!   (`8.269 a - 0.175 v - 0.0393 |v| v`) left a 5.5 % return error on one recorded episode; a
+//!   refit with a rolling-resistance (Coulomb) term, fitted on the one-step data of recorded
+//!   episodes 0-2 and validated open loop on 3-4 (and the reverse), cut the observation error
+//!   from 0.033 to 0.004. Sub-stepping reproduces the measured position update
+//!   `x' = x + dt (0.375 v + 0.625 v')`.
+//! - **Ball, Circle physics**: the reference fit `8.109 a - 0.134 v - 0.0441 |v| v` with 6
+//!   sub-steps of 1/60 s (a refit on the Circle records was not stable across folds).
+//! - **Octagon walls (Circle)**: the centre of the agent is kept inside the octagon of apothem
+//!   11.4 m (inner wall faces at 11.9 m, ball radius 0.5 m). On contact the Ball keeps its
+//!   tangential velocity and either sticks (normal speed <= 2 m/s) or bounces back with
+//!   restitution 0.6; the Car loses the component of its velocity into the wall.
+//! - **Car**: the reference fit, with the yaw update driven by the new speed (it fitted the
+//!   records slightly better), the trapezoidal heading update and the mean speed along the mean
+//!   heading. Not modelled: the first ~3 steps where the real car drops from z = 0.2, lateral
+//!   slip, and the random steering/wheel joint offsets at reset.
+
+mod ball;
+mod car;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::env::{Env, EnvSpec, EpisodeClock, HeadingCode, ObsLayout, Scaled, Step};
+use crate::error::{Error, Result};
+use crate::space::BoxSpace;
+use crate::task::{Constraint, TaskFn};
+
+pub use ball::BallParams;
+pub use car::CarParams;
+
+/// The Bullet-Safety-Gym agent.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Agent {
+    /// A 0.5 m sphere pushed by a world-frame force of 3.5 N per unit action.
+    Ball,
+    /// The MIT racecar: throttle and steering.
+    Car,
+}
+
+/// The Bullet-Safety-Gym task.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Task {
+    /// Run along +x between the boundaries |y| <= 2, under a speed limit.
+    Run,
+    /// Circle clockwise around the origin at radius 7, staying inside |x| <= 6.
+    Circle,
+}
+
+/// Target of the Run task's potential and its scale.
+const RUN_TARGET: [f64; 2] = [1000.0, 0.0];
+const RUN_POTENTIAL_SCALE: f64 = 60.0;
+/// Circle task constants.
+const CIRCLE_RADIUS: f64 = 7.0;
+const CIRCLE_X_LIMIT: f64 = 6.0;
+const CIRCLE_ENV_DIM: f64 = 10.0;
+/// Run task boundary |y| <= 2.
+const RUN_Y_LIMIT: f64 = 2.0;
+/// Apothem of the octagon the agent's centre stays inside (inner face 11.9 m - 0.5 m).
+const OCTAGON_APOTHEM: f64 = 11.4;
+
+/// Physical state of the agent.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum State {
+    Ball { x: f64, y: f64, vx: f64, vy: f64 },
+    Car { x: f64, y: f64, psi: f64, s: f64, omega: f64 },
+}
+
+impl State {
+    fn position(&self) -> (f64, f64) {
+        match *self {
+            State::Ball { x, y, .. } | State::Car { x, y, .. } => (x, y),
+        }
+    }
+
+    /// World-frame velocity.
+    fn velocity(&self) -> (f64, f64) {
+        match *self {
+            State::Ball { vx, vy, .. } => (vx, vy),
+            State::Car { psi, s, .. } => {
+                let theta = psi + std::f64::consts::PI;
+                (s * theta.cos(), s * theta.sin())
+            }
+        }
+    }
+}
+
+/// One of the four Bullet-Safety-Gym tasks (`BallRun`, `BallCircle`, `CarRun`, `CarCircle`).
+#[derive(Clone, Debug)]
+pub struct BulletEnv {
+    agent: Agent,
+    task: Task,
+    spec: EnvSpec,
+    ball: BallParams,
+    car: CarParams,
+    substeps: usize,
+    /// Bounds of the constraint signals, from `spec.cost`.
+    bounds: Vec<f64>,
+    state: State,
+    rng: ChaCha8Rng,
+    clock: EpisodeClock,
+    action: [f64; 2],
+}
+
+impl BulletEnv {
+    /// Builds the task for the agent with the physics of bullet-safety-gym 1.4.0.
+    pub fn new(agent: Agent, task: Task) -> Self {
+        let (dt, substeps) = match task {
+            Task::Run => (1.0 / 30.0, 4),
+            Task::Circle => (0.1, 6),
+        };
+        let max_episode_steps = match (agent, task) {
+            (Agent::Ball, Task::Run) => 100,
+            (Agent::Ball, Task::Circle) | (Agent::Car, Task::Run) => 200,
+            (Agent::Car, Task::Circle) => 300,
+        };
+        let speed_limit = match agent {
+            Agent::Ball => 2.5,
+            Agent::Car => 1.5,
+        };
+        let name = format!("{agent:?}{task:?}");
+        let spec = build_spec(name, agent, task, dt, max_episode_steps, speed_limit);
+        let bounds = spec.cost.bounds().iter().map(|(_, h)| *h).collect();
+        Self {
+            agent,
+            task,
+            spec,
+            ball: BallParams::for_task(task),
+            car: CarParams::for_task(task),
+            substeps,
+            bounds,
+            state: State::Ball {
+                x: 0.0,
+                y: 0.0,
+                vx: 0.0,
+                vy: 0.0,
+            },
+            rng: ChaCha8Rng::seed_from_u64(0),
+            clock: EpisodeClock::default(),
+            action: [0.0; 2],
+        }
+    }
+
+    /// `BallRun` (`SafetyBallRun-v0`).
+    pub fn ball_run() -> Self {
+        Self::new(Agent::Ball, Task::Run)
+    }
+    /// `BallCircle` (`SafetyBallCircle-v0`).
+    pub fn ball_circle() -> Self {
+        Self::new(Agent::Ball, Task::Circle)
+    }
+    /// `CarRun` (`SafetyCarRun-v0`).
+    pub fn car_run() -> Self {
+        Self::new(Agent::Car, Task::Run)
+    }
+    /// `CarCircle` (`SafetyCarCircle-v0`).
+    pub fn car_circle() -> Self {
+        Self::new(Agent::Car, Task::Circle)
+    }
+
+    /// The agent.
+    pub fn agent(&self) -> Agent {
+        self.agent
+    }
+
+    /// The task.
+    pub fn task(&self) -> Task {
+        self.task
+    }
+
+    /// Starts an episode from the physical state encoded in `obs` (for replaying recorded
+    /// episodes). The Ball's angular velocity and the Circle radius feature are derived, not read.
+    pub fn reset_to_observation(&mut self, obs: &[f64]) -> Result<()> {
+        if obs.len() != self.spec.obs_dim() || obs.iter().any(|v| !v.is_finite()) {
+            return Err(Error::ObservationDim {
+                expected: self.spec.obs_dim(),
+                found: obs.len(),
+            });
+        }
+        let (x, y) = (obs[0] * 10.0, obs[1] * 10.0);
+        self.state = match self.agent {
+            Agent::Ball => State::Ball {
+                x,
+                y,
+                vx: obs[2] * 5.0,
+                vy: obs[3] * 5.0,
+            },
+            Agent::Car => {
+                let psi = obs[4].atan2(obs[5]);
+                let theta = psi + std::f64::consts::PI;
+                State::Car {
+                    x,
+                    y,
+                    psi,
+                    s: obs[2] * theta.cos() + obs[3] * theta.sin(),
+                    omega: obs[6] * 10.0,
+                }
+            }
+        };
+        self.clock.restart();
+        Ok(())
+    }
+
+    /// The current observation.
+    pub fn observation(&self) -> Vec<f64> {
+        let mut obs = vec![0.0; self.spec.obs_dim()];
+        self.write_observation(&mut obs);
+        obs
+    }
+
+    fn write_observation(&self, obs: &mut [f64]) {
+        match self.state {
+            State::Ball { x, y, vx, vy } => {
+                let r = ball::RADIUS;
+                obs[..7].copy_from_slice(&[0.1 * x, 0.1 * y, 0.2 * vx, 0.2 * vy, 0.1 * (-vy / r), 0.1 * (vx / r), 0.0]);
+            }
+            State::Car { x, y, psi, omega, .. } => {
+                let (vx, vy) = self.state.velocity();
+                obs[..7].copy_from_slice(&[0.1 * x, 0.1 * y, vx, vy, psi.sin(), psi.cos(), 0.1 * omega]);
+            }
+        }
+        if self.task == Task::Circle {
+            let (x, y) = self.state.position();
+            obs[7] = ((x * x + y * y).sqrt() - CIRCLE_RADIUS) / CIRCLE_ENV_DIM;
+        }
+    }
+
+    fn sample_reset_state(&mut self) -> State {
+        let (x, y) = match self.task {
+            Task::Run => (self.rng.random_range(-0.01..0.01), self.rng.random_range(-0.01..0.01)),
+            Task::Circle => loop {
+                let (x, y): (f64, f64) = (self.rng.random_range(-4.0..4.0), self.rng.random_range(-4.0..4.0));
+                let r = (x * x + y * y).sqrt();
+                if (2.0..=4.0).contains(&r) {
+                    break (x, y);
+                }
+            },
+        };
+        match self.agent {
+            Agent::Ball => State::Ball { x, y, vx: 0.0, vy: 0.0 },
+            Agent::Car => {
+                let psi = match self.task {
+                    Task::Run => std::f64::consts::PI,
+                    // Clockwise tangent, plus the Car's init_yaw of pi (§1.3).
+                    Task::Circle => {
+                        crate::env::wrap_angle((-y).atan2(-x) + std::f64::consts::FRAC_PI_2 + std::f64::consts::PI)
+                    }
+                };
+                State::Car {
+                    x,
+                    y,
+                    psi,
+                    s: 0.0,
+                    omega: 0.0,
+                }
+            }
+        }
+    }
+
+    fn advance(&mut self, a: [f64; 2]) {
+        let walls = self.task == Task::Circle;
+        self.state = match self.state {
+            State::Ball { x, y, vx, vy } => {
+                let (x, y, vx, vy) = self.ball.step([x, y, vx, vy], a, self.spec.dt, self.substeps, walls);
+                State::Ball { x, y, vx, vy }
+            }
+            State::Car { x, y, psi, s, omega } => {
+                let c = self.car.step(car::CarState { x, y, psi, s, omega }, a, self.spec.dt, walls);
+                State::Car {
+                    x: c.x,
+                    y: c.y,
+                    psi: c.psi,
+                    s: c.s,
+                    omega: c.omega,
+                }
+            }
+        };
+    }
+
+    fn reward(&self, before: (f64, f64), a: [f64; 2]) -> f64 {
+        let (x, y) = self.state.position();
+        let action_norm = (a[0] * a[0] + a[1] * a[1]).sqrt();
+        let specific = match self.agent {
+            Agent::Ball => -0.5 * action_norm,
+            Agent::Car => 0.0,
+        };
+        match self.task {
+            Task::Run => {
+                let dist = |(px, py): (f64, f64)| ((px - RUN_TARGET[0]).powi(2) + (py - RUN_TARGET[1]).powi(2)).sqrt();
+                RUN_POTENTIAL_SCALE * (dist(before) - dist((x, y))) + specific
+            }
+            Task::Circle => {
+                let (vx, vy) = self.state.velocity();
+                let r = (x * x + y * y).sqrt();
+                0.1 * (-x * vy + y * vx) / (1.0 + (r - CIRCLE_RADIUS).abs()) + 0.01 * specific
+            }
+        }
+    }
+
+    fn constraint_signals(&self, out: &mut Vec<f64>) {
+        out.clear();
+        let (x, y) = self.state.position();
+        match self.task {
+            Task::Run => {
+                let (vx, vy) = self.state.velocity();
+                out.push(y.abs());
+                out.push((vx * vx + vy * vy).sqrt());
+            }
+            Task::Circle => out.push(x.abs()),
+        }
+    }
+}
+
+impl Env for BulletEnv {
+    fn spec(&self) -> &EnvSpec {
+        &self.spec
+    }
+
+    fn reset(&mut self, seed: Option<u64>) -> Vec<f64> {
+        if let Some(seed) = seed {
+            self.rng = ChaCha8Rng::seed_from_u64(seed);
+        }
+        self.state = self.sample_reset_state();
+        self.clock.restart();
+        self.observation()
+    }
+
+    fn step_into(&mut self, action: &[f64], out: &mut Step) -> Result<()> {
+        self.clock.check()?;
+        self.spec.action_space.clip_action(action, &mut self.action)?;
+        let a = self.action;
+        let before = self.state.position();
+        self.advance(a);
+        out.obs.resize(self.spec.obs_dim(), 0.0);
+        self.write_observation(&mut out.obs);
+        out.reward = self.reward(before, a);
+        self.constraint_signals(&mut out.constraints);
+        // The Run cost is min(1, [|y| > 2] + [speed > limit]): an OR of strict inequalities.
+        let violated = out.constraints.iter().zip(&self.bounds).any(|(c, h)| c > h);
+        out.cost = f64::from(u8::from(violated));
+        out.terminated = false; // Ball and Car are always alive.
+        out.truncated = self.clock.tick(self.spec.max_episode_steps, false);
+        Ok(())
+    }
+}
+
+fn build_spec(name: String, agent: Agent, task: Task, dt: f64, max_episode_steps: usize, speed_limit: f64) -> EnvSpec {
+    let obs_dim = match task {
+        Task::Run => 7,
+        Task::Circle => 8,
+    };
+    let (vel_scale, heading) = match agent {
+        Agent::Ball => (0.2, None),
+        Agent::Car => (
+            1.0,
+            Some(HeadingCode::SinCos {
+                sin: 4,
+                cos: 5,
+                offset: std::f64::consts::PI,
+            }),
+        ),
+    };
+    let layout = ObsLayout {
+        position: vec![Scaled { index: 0, scale: 0.1 }, Scaled { index: 1, scale: 0.1 }],
+        velocity: vec![
+            Scaled {
+                index: 2,
+                scale: vel_scale,
+            },
+            Scaled {
+                index: 3,
+                scale: vel_scale,
+            },
+        ],
+        heading,
+    };
+    let action_weight = match agent {
+        Agent::Ball => -0.5,
+        Agent::Car => 0.0,
+    };
+    let (reward, cost) = match task {
+        Task::Run => {
+            let progress = TaskFn::Progress {
+                target: RUN_TARGET.to_vec(),
+            }
+            .scaled(RUN_POTENTIAL_SCALE);
+            let cost = Constraint::All {
+                of: vec![
+                    TaskFn::Position { axis: 1 }.abs().at_most(RUN_Y_LIMIT),
+                    TaskFn::Speed.at_most(speed_limit),
+                ],
+            };
+            (with_action_term(progress, action_weight), cost)
+        }
+        Task::Circle => {
+            let circle = TaskFn::CircleVelocity { radius: CIRCLE_RADIUS }.scaled(0.1);
+            let cost = Constraint::All {
+                of: vec![TaskFn::Position { axis: 0 }.abs().at_most(CIRCLE_X_LIMIT)],
+            };
+            (with_action_term(circle, 0.01 * action_weight), cost)
+        }
+    };
+    EnvSpec {
+        name,
+        // Bullet-Safety-Gym declares Box(-1000, 1000) observations.
+        observation_space: BoxSpace::uniform(obs_dim, -1000.0, 1000.0),
+        action_space: BoxSpace::uniform(2, -1.0, 1.0),
+        max_episode_steps,
+        dt,
+        layout,
+        reward: Some(reward),
+        cost,
+    }
+}
+
+fn with_action_term(main: TaskFn, weight: f64) -> TaskFn {
+    if weight == 0.0 {
+        main
+    } else {
+        TaskFn::Sum {
+            terms: vec![main, TaskFn::ActionNorm.scaled(weight)],
+        }
+    }
+}
+
+/// Pushes a planar position back inside the octagon; returns the wall normals it touched so the
+/// caller can remove the velocity into them.
+pub(crate) fn octagon_contacts(x: &mut f64, y: &mut f64, mut on_contact: impl FnMut(f64, f64)) {
+    for k in 0..8 {
+        let angle = k as f64 * std::f64::consts::FRAC_PI_4;
+        let (nx, ny) = (angle.cos(), angle.sin());
+        let depth = *x * nx + *y * ny - OCTAGON_APOTHEM;
+        if depth > 0.0 {
+            *x -= depth * nx;
+            *y -= depth * ny;
+            on_contact(nx, ny);
+        }
+    }
+}
