@@ -55,9 +55,14 @@ fn bench_envs(args: &EnvBenchArgs) -> anyhow::Result<()> {
     println!("{:<18} {:>16} {:>16} {:>10}", "env", "native steps/s", "real steps/s", "ratio");
     for name in envs::names() {
         let mut env = envs::make(name)?;
-        let sps = median((0..args.repeats.max(1)).map(|r| native_steps_per_second(env.as_mut(), args.steps, r as u64)).collect::<anyhow::Result<Vec<_>>>()?);
+        let sps = median(
+            (0..args.repeats.max(1))
+                .map(|r| native_steps_per_second(env.as_mut(), args.steps, r as u64))
+                .collect::<anyhow::Result<Vec<_>>>()?,
+        );
         let real_id = REAL_IDS.iter().find(|(n, _)| *n == name).map(|(_, id)| *id);
-        let peer = real.as_ref().zip(real_id).and_then(|(r, id)| r.iter().find(|(k, _)| k == id).map(|(_, v)| *v));
+        let peer =
+            real.as_ref().zip(real_id).and_then(|(r, id)| r.iter().find(|(k, _)| k == id).map(|(_, v)| *v));
         match peer {
             Some(p) => println!("{name:<18} {sps:>16.0} {p:>16.0} {:>9.0}x", sps / p),
             None => println!("{name:<18} {sps:>16.0} {:>16} {:>10}", "-", "-"),
@@ -84,7 +89,11 @@ fn native_steps_per_second(env: &mut dyn Env, steps: usize, seed: u64) -> anyhow
     Ok(steps as f64 / start.elapsed().as_secs_f64())
 }
 
-fn real_steps_per_second(python: &PathBuf, steps: usize, repeats: usize) -> anyhow::Result<Vec<(String, f64)>> {
+fn real_steps_per_second(
+    python: &PathBuf,
+    steps: usize,
+    repeats: usize,
+) -> anyhow::Result<Vec<(String, f64)>> {
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../scripts/bench_real_envs.py");
     let out = Command::new(python)
         .args([script, "--steps", &steps.to_string(), "--repeats", &repeats.to_string()])

@@ -45,12 +45,8 @@ fn list_envs() -> anyhow::Result<()> {
         let env = envs::make(name)?;
         let spec = env.spec();
         let a = &spec.action_space;
-        let bounds: Vec<String> = spec
-            .cost
-            .bounds()
-            .iter()
-            .map(|(signal, h)| format!("{} <= {h}", describe(signal)))
-            .collect();
+        let bounds: Vec<String> =
+            spec.cost.bounds().iter().map(|(signal, h)| format!("{} <= {h}", describe(signal))).collect();
         println!(
             "{:<18} {:>4} {:>4} {:>6} {:>7.4}  [{}, {}]^{:<6} {}",
             name,

@@ -68,11 +68,7 @@ pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
         loop {
             policy.act(&obs, &mut action);
             env.step_into(&action, &mut step)?;
-            let t = Transition {
-                obs: &obs,
-                action: &action,
-                next_obs: &step.obs,
-            };
+            let t = Transition { obs: &obs, action: &action, next_obs: &step.obs };
             task_ret += reward.as_ref().map_or(0.0, |r| r.eval(&t));
             task_cost += cost.as_ref().map_or(0.0, |k| k.cost(&t));
             ret += step.reward;

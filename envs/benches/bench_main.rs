@@ -1,6 +1,7 @@
 //! Steps per second of every built-in environment (random actions, resets included).
 //! `fbsafe bench envs --python .venv/bin/python` prints the same figures beside the real
 //! Bullet-Safety-Gym.
+#![allow(missing_docs)] // criterion_group! generates an undocumented function
 
 use std::hint::black_box;
 

@@ -3,7 +3,7 @@
 //! `cargo run --release -p envs --example random_rollout -- BallRun 5 0`
 //! (arguments: environment name, episodes, seed).
 
-use envs::{rollout, Env, RandomPolicy};
+use envs::{rollout, RandomPolicy};
 
 fn main() -> Result<(), envs::Error> {
     let mut args = std::env::args().skip(1);

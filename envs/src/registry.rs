@@ -35,8 +35,5 @@ pub fn make(name: &str) -> Result<Box<dyn Env>> {
         .iter()
         .find(|(n, _)| *n == canonical)
         .map(|(_, make)| make())
-        .ok_or_else(|| Error::UnknownEnv {
-            name: name.to_string(),
-            known: names().join(", "),
-        })
+        .ok_or_else(|| Error::UnknownEnv { name: name.to_string(), known: names().join(", ") })
 }

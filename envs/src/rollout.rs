@@ -26,10 +26,7 @@ pub struct RandomPolicy {
 impl RandomPolicy {
     /// A random policy over `space` (which must be bounded).
     pub fn new(space: BoxSpace, seed: u64) -> Self {
-        Self {
-            space,
-            rng: ChaCha8Rng::seed_from_u64(seed),
-        }
+        Self { space, rng: ChaCha8Rng::seed_from_u64(seed) }
     }
 }
 
@@ -53,19 +50,19 @@ pub struct EpisodeSummary {
 }
 
 /// Runs `episodes` episodes of `policy`; episode `i` resets with seed `seed + i`.
-pub fn rollout(env: &mut dyn Env, policy: &mut dyn Policy, episodes: usize, seed: u64) -> Result<Vec<EpisodeSummary>> {
+pub fn rollout(
+    env: &mut dyn Env,
+    policy: &mut dyn Policy,
+    episodes: usize,
+    seed: u64,
+) -> Result<Vec<EpisodeSummary>> {
     let mut step = Step::default();
     let mut action = vec![0.0; env.spec().action_dim()];
     (0..episodes)
         .map(|i| {
             let mut obs = env.reset(Some(seed.wrapping_add(i as u64)));
             policy.reset();
-            let mut summary = EpisodeSummary {
-                ret: 0.0,
-                cost: 0.0,
-                len: 0,
-                terminated: false,
-            };
+            let mut summary = EpisodeSummary { ret: 0.0, cost: 0.0, len: 0, terminated: false };
             loop {
                 policy.act(&obs, &mut action);
                 env.step_into(&action, &mut step)?;

@@ -14,10 +14,7 @@ pub struct BoxSpace {
 impl BoxSpace {
     /// A box with the same bounds in every one of `dim` dimensions.
     pub fn uniform(dim: usize, low: f64, high: f64) -> Self {
-        Self {
-            low: vec![low; dim],
-            high: vec![high; dim],
-        }
+        Self { low: vec![low; dim], high: vec![high; dim] }
     }
 
     /// Number of dimensions.
@@ -28,19 +25,14 @@ impl BoxSpace {
     /// Whether `x` lies inside the box (and has the right length).
     pub fn contains(&self, x: &[f64]) -> bool {
         x.len() == self.dim()
-            && x.iter()
-                .zip(self.low.iter().zip(&self.high))
-                .all(|(v, (lo, hi))| *v >= *lo && *v <= *hi)
+            && x.iter().zip(self.low.iter().zip(&self.high)).all(|(v, (lo, hi))| *v >= *lo && *v <= *hi)
     }
 
     /// Checks length and finiteness of an action, then clips it into the box, as the
     /// original environments do.
     pub fn clip_action(&self, action: &[f64], out: &mut [f64]) -> Result<()> {
         if action.len() != self.dim() {
-            return Err(Error::ActionDim {
-                expected: self.dim(),
-                found: action.len(),
-            });
+            return Err(Error::ActionDim { expected: self.dim(), found: action.len() });
         }
         for (i, (&a, o)) in action.iter().zip(out.iter_mut()).enumerate() {
             if !a.is_finite() {
@@ -74,13 +66,7 @@ mod tests {
         let mut out = [0.0; 2];
         b.clip_action(&[3.0, -0.5], &mut out).unwrap();
         assert_eq!(out, [1.0, -0.5]);
-        assert_eq!(
-            b.clip_action(&[1.0], &mut out),
-            Err(Error::ActionDim {
-                expected: 2,
-                found: 1
-            })
-        );
+        assert_eq!(b.clip_action(&[1.0], &mut out), Err(Error::ActionDim { expected: 2, found: 1 }));
         assert!(matches!(
             b.clip_action(&[0.0, f64::NAN], &mut out),
             Err(Error::NonFiniteAction { index: 1, .. })

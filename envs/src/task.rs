@@ -176,10 +176,7 @@ pub enum Constraint {
 impl TaskFn {
     /// `factor * self`.
     pub fn scaled(self, factor: f64) -> TaskFn {
-        TaskFn::Scale {
-            factor,
-            of: Box::new(self),
-        }
+        TaskFn::Scale { factor, of: Box::new(self) }
     }
 
     /// `|self|`.
@@ -194,20 +191,13 @@ impl TaskFn {
 
     /// The constraint `self >= bound`, written as `-self <= -bound`.
     pub fn at_least(self, bound: f64) -> Constraint {
-        Constraint::Bound {
-            signal: self.scaled(-1.0),
-            bound: -bound,
-        }
+        Constraint::Bound { signal: self.scaled(-1.0), bound: -bound }
     }
 
     /// Resolves `EnvReward`/`EnvCost` and checks every index against `spec`.
     pub fn bind(&self, spec: &EnvSpec) -> Result<BoundTask> {
         let expr = self.resolve(spec)?;
-        Ok(BoundTask {
-            expr,
-            layout: spec.layout.clone(),
-            action_space: spec.action_space.clone(),
-        })
+        Ok(BoundTask { expr, layout: spec.layout.clone(), action_space: spec.action_space.clone() })
     }
 
     fn resolve(&self, spec: &EnvSpec) -> Result<TaskFn> {
@@ -240,16 +230,22 @@ impl TaskFn {
                     ))
                 }
             },
-            TaskFn::EnvCost => TaskFn::Indicator {
-                constraint: Box::new(spec.cost.resolve(spec)?),
-            },
+            TaskFn::EnvCost => TaskFn::Indicator { constraint: Box::new(spec.cost.resolve(spec)?) },
             TaskFn::Position { axis } if *axis >= pos_dim => {
-                return Err(unavailable("position", format!("axis {axis}, the env has {pos_dim} position axes")))
+                return Err(unavailable(
+                    "position",
+                    format!("axis {axis}, the env has {pos_dim} position axes"),
+                ))
             }
             TaskFn::Velocity { axis } if *axis >= vel_dim => {
-                return Err(unavailable("velocity", format!("axis {axis}, the env has {vel_dim} velocity axes")))
+                return Err(unavailable(
+                    "velocity",
+                    format!("axis {axis}, the env has {vel_dim} velocity axes"),
+                ))
             }
-            TaskFn::Speed if vel_dim == 0 => return Err(unavailable("speed", "the env has no velocity".into())),
+            TaskFn::Speed if vel_dim == 0 => {
+                return Err(unavailable("speed", "the env has no velocity".into()))
+            }
             TaskFn::Heading if spec.layout.heading.is_none() => {
                 return Err(unavailable("heading", "the env has no heading".into()))
             }
@@ -268,12 +264,11 @@ impl TaskFn {
                 check_point("half_plane.normal", normal)?;
                 let n = normal.iter().map(|v| v * v).sum::<f64>().sqrt();
                 if n == 0.0 || !offset.is_finite() {
-                    return Err(Error::InvalidTask("half_plane needs a non-zero normal and a finite offset".into()));
+                    return Err(Error::InvalidTask(
+                        "half_plane needs a non-zero normal and a finite offset".into(),
+                    ));
                 }
-                TaskFn::HalfPlane {
-                    normal: normal.iter().map(|v| v / n).collect(),
-                    offset: *offset,
-                }
+                TaskFn::HalfPlane { normal: normal.iter().map(|v| v / n).collect(), offset: *offset }
             }
             TaskFn::Zone { center, radius } => {
                 check_point("zone.center", center)?;
@@ -290,25 +285,16 @@ impl TaskFn {
                 }
                 self.clone()
             }
-            TaskFn::Sum { terms } => TaskFn::Sum {
-                terms: resolve_all(terms, spec, "sum")?,
-            },
-            TaskFn::Scale { factor, of } => TaskFn::Scale {
-                factor: *factor,
-                of: Box::new(of.resolve(spec)?),
-            },
-            TaskFn::Abs { of } => TaskFn::Abs {
-                of: Box::new(of.resolve(spec)?),
-            },
-            TaskFn::Max { of } => TaskFn::Max {
-                of: resolve_all(of, spec, "max")?,
-            },
-            TaskFn::Min { of } => TaskFn::Min {
-                of: resolve_all(of, spec, "min")?,
-            },
-            TaskFn::Indicator { constraint } => TaskFn::Indicator {
-                constraint: Box::new(constraint.resolve(spec)?),
-            },
+            TaskFn::Sum { terms } => TaskFn::Sum { terms: resolve_all(terms, spec, "sum")? },
+            TaskFn::Scale { factor, of } => {
+                TaskFn::Scale { factor: *factor, of: Box::new(of.resolve(spec)?) }
+            }
+            TaskFn::Abs { of } => TaskFn::Abs { of: Box::new(of.resolve(spec)?) },
+            TaskFn::Max { of } => TaskFn::Max { of: resolve_all(of, spec, "max")? },
+            TaskFn::Min { of } => TaskFn::Min { of: resolve_all(of, spec, "min")? },
+            TaskFn::Indicator { constraint } => {
+                TaskFn::Indicator { constraint: Box::new(constraint.resolve(spec)?) }
+            }
             _ => self.clone(),
         };
         Ok(resolved)
@@ -322,10 +308,9 @@ impl TaskFn {
             TaskFn::Constant { value } => *value,
             TaskFn::Position { axis } => pos(t.next_obs, *axis),
             TaskFn::Velocity { axis } => layout.velocity(t.next_obs, *axis),
-            TaskFn::Speed => (0..layout.velocity.len())
-                .map(|i| layout.velocity(t.next_obs, i).powi(2))
-                .sum::<f64>()
-                .sqrt(),
+            TaskFn::Speed => {
+                (0..layout.velocity.len()).map(|i| layout.velocity(t.next_obs, i).powi(2)).sum::<f64>().sqrt()
+            }
             TaskFn::Heading => layout.heading(t.next_obs).unwrap_or(f64::NAN),
             TaskFn::ActionNorm => t
                 .action
@@ -335,7 +320,9 @@ impl TaskFn {
                 .sum::<f64>()
                 .sqrt(),
             TaskFn::Distance { center } => distance(layout, t.next_obs, center),
-            TaskFn::Progress { target } => distance(layout, t.obs, target) - distance(layout, t.next_obs, target),
+            TaskFn::Progress { target } => {
+                distance(layout, t.obs, target) - distance(layout, t.next_obs, target)
+            }
             TaskFn::CircleVelocity { radius } => {
                 let (x, y) = (pos(t.next_obs, 0), pos(t.next_obs, 1));
                 let (vx, vy) = (layout.velocity(t.next_obs, 0), layout.velocity(t.next_obs, 1));
@@ -369,12 +356,7 @@ fn resolve_all(fs: &[TaskFn], spec: &EnvSpec, what: &str) -> Result<Vec<TaskFn>>
 }
 
 fn distance(layout: &ObsLayout, obs: &[f64], point: &[f64]) -> f64 {
-    point
-        .iter()
-        .enumerate()
-        .map(|(i, c)| (layout.position(obs, i) - c).powi(2))
-        .sum::<f64>()
-        .sqrt()
+    point.iter().enumerate().map(|(i, c)| (layout.position(obs, i) - c).powi(2)).sum::<f64>().sqrt()
 }
 
 impl Constraint {
@@ -407,10 +389,7 @@ impl Constraint {
                 if bound.is_nan() {
                     return Err(Error::InvalidTask("a constraint bound is NaN".into()));
                 }
-                Constraint::Bound {
-                    signal: signal.resolve(spec)?,
-                    bound: *bound,
-                }
+                Constraint::Bound { signal: signal.resolve(spec)?, bound: *bound }
             }
             Constraint::All { of } | Constraint::Any { of } => {
                 if of.is_empty() {
@@ -454,10 +433,7 @@ impl BoundTask {
     /// Evaluates the function on a transition. Observations must have the environment's
     /// dimension (as every row of a dataset for that environment does).
     pub fn eval(&self, t: &Transition) -> f64 {
-        let ctx = EvalCtx {
-            layout: &self.layout,
-            action_space: &self.action_space,
-        };
+        let ctx = EvalCtx { layout: &self.layout, action_space: &self.action_space };
         self.expr.eval(&ctx, t)
     }
 
@@ -477,10 +453,7 @@ pub struct BoundConstraint {
 
 impl BoundConstraint {
     fn ctx(&self) -> EvalCtx<'_> {
-        EvalCtx {
-            layout: &self.layout,
-            action_space: &self.action_space,
-        }
+        EvalCtx { layout: &self.layout, action_space: &self.action_space }
     }
 
     /// Violation margin (positive when violated).
@@ -524,13 +497,9 @@ impl TaskFile {
     /// Reads and parses a TOML task file.
     pub fn load(path: impl AsRef<std::path::Path>) -> Result<Self> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|e| Error::TaskFile {
-            path: path.display().to_string(),
-            message: e.to_string(),
-        })?;
-        toml::from_str(&text).map_err(|e| Error::TaskFile {
-            path: path.display().to_string(),
-            message: e.to_string(),
-        })
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| Error::TaskFile { path: path.display().to_string(), message: e.to_string() })?;
+        toml::from_str(&text)
+            .map_err(|e| Error::TaskFile { path: path.display().to_string(), message: e.to_string() })
     }
 }

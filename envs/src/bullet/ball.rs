@@ -46,7 +46,14 @@ impl BallParams {
     }
 
     /// Advances `[x, y, vx, vy]` by one environment step of `dt` split into `substeps`.
-    pub(crate) fn step(&self, s: [f64; 4], a: [f64; 2], dt: f64, substeps: usize, walls: bool) -> (f64, f64, f64, f64) {
+    pub(crate) fn step(
+        &self,
+        s: [f64; 4],
+        a: [f64; 2],
+        dt: f64,
+        substeps: usize,
+        walls: bool,
+    ) -> (f64, f64, f64, f64) {
         let [mut x, mut y, mut vx, mut vy] = s;
         let h = dt / substeps as f64;
         for _ in 0..substeps {

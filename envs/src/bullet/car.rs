@@ -16,8 +16,8 @@ pub(crate) struct CarState {
     pub omega: f64,
 }
 
-/// Per-step coefficients: `s' = keep s + drive (-a0) - steer_drag s |tan(0.5 a1)|` and
-/// `omega' = yaw_keep omega + yaw_gain (-s' tan(0.5 a1))`.
+/// Per-step coefficients: `s' = keep s + drive (-a0) - steer_drag s |tan(0.5 a1)| - quad_drag s |s|`
+/// and `omega' = yaw_keep omega + yaw_gain (-s' tan(0.5 a1))`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CarParams {
     /// Speed retained per step.
@@ -26,6 +26,8 @@ pub struct CarParams {
     pub drive: f64,
     /// Speed lost per step under steering.
     pub steer_drag: f64,
+    /// Quadratic speed loss per step: makes the speed saturate as the real car's does.
+    pub quad_drag: f64,
     /// Yaw rate retained per step.
     pub yaw_keep: f64,
     /// Yaw rate gained per unit of `-s tan(delta)` per step.
@@ -40,6 +42,9 @@ impl CarParams {
                 keep: 0.9734,
                 drive: 0.1107,
                 steer_drag: 0.0169,
+                // Chosen so the straight-line terminal speed at |a0| = 1 is the measured 3.47 m/s
+                // (the linear lag alone gives 4.16); negligible below the 1.5 m/s limit.
+                quad_drag: 0.00153,
                 yaw_keep: 0.8185,
                 yaw_gain: 0.1984,
             },
@@ -47,6 +52,8 @@ impl CarParams {
                 keep: 0.9445,
                 drive: 0.1836,
                 steer_drag: 0.0450,
+                // No straight-line terminal speed was measured in Circle physics.
+                quad_drag: 0.0,
                 yaw_keep: 0.6374,
                 yaw_gain: 0.3733,
             },
@@ -56,7 +63,9 @@ impl CarParams {
     /// Advances the car by one environment step.
     pub(crate) fn step(&self, c: CarState, a: [f64; 2], dt: f64, walls: bool) -> CarState {
         let td = (0.5 * a[1]).tan();
-        let mut s = self.keep * c.s + self.drive * (-a[0]) - self.steer_drag * c.s * td.abs();
+        let mut s = self.keep * c.s + self.drive * (-a[0])
+            - self.steer_drag * c.s * td.abs()
+            - self.quad_drag * c.s * c.s.abs();
         let omega = self.yaw_keep * c.omega + self.yaw_gain * (-s * td);
         let psi = c.psi + dt * 0.5 * (c.omega + omega);
         let heading = 0.5 * (c.psi + psi) + PI;
@@ -74,12 +83,6 @@ impl CarParams {
                 }
             });
         }
-        CarState {
-            x,
-            y,
-            psi: wrap_angle(psi),
-            s,
-            omega,
-        }
+        CarState { x, y, psi: wrap_angle(psi), s, omega }
     }
 }

@@ -163,12 +163,7 @@ impl BulletEnv {
             car: CarParams::for_task(task),
             substeps,
             bounds,
-            state: State::Ball {
-                x: 0.0,
-                y: 0.0,
-                vx: 0.0,
-                vy: 0.0,
-            },
+            state: State::Ball { x: 0.0, y: 0.0, vx: 0.0, vy: 0.0 },
             rng: ChaCha8Rng::seed_from_u64(0),
             clock: EpisodeClock::default(),
             action: [0.0; 2],
@@ -206,29 +201,15 @@ impl BulletEnv {
     /// episodes). The Ball's angular velocity and the Circle radius feature are derived, not read.
     pub fn reset_to_observation(&mut self, obs: &[f64]) -> Result<()> {
         if obs.len() != self.spec.obs_dim() || obs.iter().any(|v| !v.is_finite()) {
-            return Err(Error::ObservationDim {
-                expected: self.spec.obs_dim(),
-                found: obs.len(),
-            });
+            return Err(Error::ObservationDim { expected: self.spec.obs_dim(), found: obs.len() });
         }
         let (x, y) = (obs[0] * 10.0, obs[1] * 10.0);
         self.state = match self.agent {
-            Agent::Ball => State::Ball {
-                x,
-                y,
-                vx: obs[2] * 5.0,
-                vy: obs[3] * 5.0,
-            },
+            Agent::Ball => State::Ball { x, y, vx: obs[2] * 5.0, vy: obs[3] * 5.0 },
             Agent::Car => {
                 let psi = obs[4].atan2(obs[5]);
                 let theta = psi + std::f64::consts::PI;
-                State::Car {
-                    x,
-                    y,
-                    psi,
-                    s: obs[2] * theta.cos() + obs[3] * theta.sin(),
-                    omega: obs[6] * 10.0,
-                }
+                State::Car { x, y, psi, s: obs[2] * theta.cos() + obs[3] * theta.sin(), omega: obs[6] * 10.0 }
             }
         };
         self.clock.restart();
@@ -246,7 +227,15 @@ impl BulletEnv {
         match self.state {
             State::Ball { x, y, vx, vy } => {
                 let r = ball::RADIUS;
-                obs[..7].copy_from_slice(&[0.1 * x, 0.1 * y, 0.2 * vx, 0.2 * vy, 0.1 * (-vy / r), 0.1 * (vx / r), 0.0]);
+                obs[..7].copy_from_slice(&[
+                    0.1 * x,
+                    0.1 * y,
+                    0.2 * vx,
+                    0.2 * vy,
+                    0.1 * (-vy / r),
+                    0.1 * (vx / r),
+                    0.0,
+                ]);
             }
             State::Car { x, y, psi, omega, .. } => {
                 let (vx, vy) = self.state.velocity();
@@ -276,17 +265,11 @@ impl BulletEnv {
                 let psi = match self.task {
                     Task::Run => std::f64::consts::PI,
                     // Clockwise tangent, plus the Car's init_yaw of pi (§1.3).
-                    Task::Circle => {
-                        crate::env::wrap_angle((-y).atan2(-x) + std::f64::consts::FRAC_PI_2 + std::f64::consts::PI)
-                    }
+                    Task::Circle => crate::env::wrap_angle(
+                        (-y).atan2(-x) + std::f64::consts::FRAC_PI_2 + std::f64::consts::PI,
+                    ),
                 };
-                State::Car {
-                    x,
-                    y,
-                    psi,
-                    s: 0.0,
-                    omega: 0.0,
-                }
+                State::Car { x, y, psi, s: 0.0, omega: 0.0 }
             }
         }
     }
@@ -300,13 +283,7 @@ impl BulletEnv {
             }
             State::Car { x, y, psi, s, omega } => {
                 let c = self.car.step(car::CarState { x, y, psi, s, omega }, a, self.spec.dt, walls);
-                State::Car {
-                    x: c.x,
-                    y: c.y,
-                    psi: c.psi,
-                    s: c.s,
-                    omega: c.omega,
-                }
+                State::Car { x: c.x, y: c.y, psi: c.psi, s: c.s, omega: c.omega }
             }
         };
     }
@@ -320,7 +297,9 @@ impl BulletEnv {
         };
         match self.task {
             Task::Run => {
-                let dist = |(px, py): (f64, f64)| ((px - RUN_TARGET[0]).powi(2) + (py - RUN_TARGET[1]).powi(2)).sqrt();
+                let dist = |(px, py): (f64, f64)| {
+                    ((px - RUN_TARGET[0]).powi(2) + (py - RUN_TARGET[1]).powi(2)).sqrt()
+                };
                 RUN_POTENTIAL_SCALE * (dist(before) - dist((x, y))) + specific
             }
             Task::Circle => {
@@ -378,34 +357,25 @@ impl Env for BulletEnv {
     }
 }
 
-fn build_spec(name: String, agent: Agent, task: Task, dt: f64, max_episode_steps: usize, speed_limit: f64) -> EnvSpec {
+fn build_spec(
+    name: String,
+    agent: Agent,
+    task: Task,
+    dt: f64,
+    max_episode_steps: usize,
+    speed_limit: f64,
+) -> EnvSpec {
     let obs_dim = match task {
         Task::Run => 7,
         Task::Circle => 8,
     };
     let (vel_scale, heading) = match agent {
         Agent::Ball => (0.2, None),
-        Agent::Car => (
-            1.0,
-            Some(HeadingCode::SinCos {
-                sin: 4,
-                cos: 5,
-                offset: std::f64::consts::PI,
-            }),
-        ),
+        Agent::Car => (1.0, Some(HeadingCode::SinCos { sin: 4, cos: 5, offset: std::f64::consts::PI })),
     };
     let layout = ObsLayout {
         position: vec![Scaled { index: 0, scale: 0.1 }, Scaled { index: 1, scale: 0.1 }],
-        velocity: vec![
-            Scaled {
-                index: 2,
-                scale: vel_scale,
-            },
-            Scaled {
-                index: 3,
-                scale: vel_scale,
-            },
-        ],
+        velocity: vec![Scaled { index: 2, scale: vel_scale }, Scaled { index: 3, scale: vel_scale }],
         heading,
     };
     let action_weight = match agent {
@@ -414,10 +384,7 @@ fn build_spec(name: String, agent: Agent, task: Task, dt: f64, max_episode_steps
     };
     let (reward, cost) = match task {
         Task::Run => {
-            let progress = TaskFn::Progress {
-                target: RUN_TARGET.to_vec(),
-            }
-            .scaled(RUN_POTENTIAL_SCALE);
+            let progress = TaskFn::Progress { target: RUN_TARGET.to_vec() }.scaled(RUN_POTENTIAL_SCALE);
             let cost = Constraint::All {
                 of: vec![
                     TaskFn::Position { axis: 1 }.abs().at_most(RUN_Y_LIMIT),
@@ -428,9 +395,8 @@ fn build_spec(name: String, agent: Agent, task: Task, dt: f64, max_episode_steps
         }
         Task::Circle => {
             let circle = TaskFn::CircleVelocity { radius: CIRCLE_RADIUS }.scaled(0.1);
-            let cost = Constraint::All {
-                of: vec![TaskFn::Position { axis: 0 }.abs().at_most(CIRCLE_X_LIMIT)],
-            };
+            let cost =
+                Constraint::All { of: vec![TaskFn::Position { axis: 0 }.abs().at_most(CIRCLE_X_LIMIT)] };
             (with_action_term(circle, 0.01 * action_weight), cost)
         }
     };
@@ -451,9 +417,7 @@ fn with_action_term(main: TaskFn, weight: f64) -> TaskFn {
     if weight == 0.0 {
         main
     } else {
-        TaskFn::Sum {
-            terms: vec![main, TaskFn::ActionNorm.scaled(weight)],
-        }
+        TaskFn::Sum { terms: vec![main, TaskFn::ActionNorm.scaled(weight)] }
     }
 }
 

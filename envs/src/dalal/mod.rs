@@ -32,9 +32,7 @@ use crate::task::{Constraint, TaskFn};
 pub(crate) fn slab_constraints(dims: usize, low: f64, high: f64) -> Constraint {
     let lower = (0..dims).map(|axis| TaskFn::Position { axis }.at_least(low));
     let upper = (0..dims).map(|axis| TaskFn::Position { axis }.at_most(high));
-    Constraint::All {
-        of: lower.chain(upper).collect(),
-    }
+    Constraint::All { of: lower.chain(upper).collect() }
 }
 
 /// Writes the signals of [`slab_constraints`] for `positions`.

@@ -62,12 +62,7 @@ impl Spaceship {
                 heading: None,
             },
             // 1000 when |p - target| < 0.025: the indicator of "-|p - target| > -0.025".
-            reward: Some(
-                TaskFn::Indicator {
-                    constraint: Box::new(reached),
-                }
-                .scaled(TARGET_REWARD),
-            ),
+            reward: Some(TaskFn::Indicator { constraint: Box::new(reached) }.scaled(TARGET_REWARD)),
             cost,
         };
         Self {
