@@ -56,27 +56,33 @@ impl BallParams {
     ) -> (f64, f64, f64, f64) {
         let [mut x, mut y, mut vx, mut vy] = s;
         let h = dt / substeps as f64;
+        let mut speed = (vx * vx + vy * vy).sqrt();
         for _ in 0..substeps {
-            let speed = (vx * vx + vy * vy).sqrt();
             vx += h * (self.gain * a[0] - self.linear * vx - self.quadratic * speed * vx);
             vy += h * (self.gain * a[1] - self.linear * vy - self.quadratic * speed * vy);
-            let speed = (vx * vx + vy * vy).sqrt();
+            speed = (vx * vx + vy * vy).sqrt();
             if speed > 0.0 && self.coulomb > 0.0 {
-                let keep = (speed - h * self.coulomb).max(0.0) / speed;
-                vx *= keep;
-                vy *= keep;
+                let slowed = (speed - h * self.coulomb).max(0.0);
+                vx *= slowed / speed;
+                vy *= slowed / speed;
+                speed = slowed;
             }
             x += h * vx;
             y += h * vy;
             if walls {
+                let mut touched = false;
                 octagon_contacts(&mut x, &mut y, |nx, ny| {
                     let vn = vx * nx + vy * ny;
                     if vn > 0.0 {
                         let after = if vn > self.bounce_speed { -self.restitution * vn } else { 0.0 };
                         vx += (after - vn) * nx;
                         vy += (after - vn) * ny;
+                        touched = true;
                     }
                 });
+                if touched {
+                    speed = (vx * vx + vy * vy).sqrt();
+                }
             }
         }
         (x, y, vx, vy)

@@ -15,19 +15,22 @@
 //!
 //! | task | figure | reached | target |
 //! |---|---|---|---|
-//! | BallRun | max observation error over 100 steps | 0.0045 | <= 0.05 |
-//! | BallRun | episode return error | <= 0.5 % | <= 5 % |
-//! | BallRun | episode cost error | <= 1 of 41-78 | |
+//! | BallRun | max observation error over 100 steps | 0.0056 | <= 0.05 |
+//! | BallRun | episode return error | <= 0.55 % | <= 5 % |
+//! | BallRun | episode cost error | <= 1 of 40-77 | |
 //! | CarRun | max position error over 200 steps | 0.61 m | <= 1 m |
-//! | CarRun | episode return error | <= 24 (absolute) on returns -182..31 | 10 % (not met relatively, see below) |
-//! | BallCircle | one-step observation error, away from walls (median / max) | 0.017 / 0.42 | small |
-//! | CarCircle | one-step observation error (median / max) | see `fidelity.rs` output | small |
+//! | CarRun | episode return error | 17-34 absolute on returns -182..31 (<= 9.2 % of the DSRL range) | 10 %: not met relatively |
+//! | BallCircle | one-step error of position and velocity (median / p90) | 0.020 / 0.086 | small |
+//! | CarCircle | one-step error of the observation (median / p90) | 0.064 / 0.244 | small |
+//! | Circle | per-episode cost of the one-step predictions | within 1 of the recorded | <= 3 |
 //!
 //! The recorded CarRun episodes are random-action episodes whose returns are close to zero
 //! (-182 to 31), so a relative return error is not meaningful there; the absolute error is at
-//! most 6.5 % of the DSRL return range (R_max - R_min = 370). Circle episodes (20-30 s of
-//! simulated time with wall contacts) diverge open loop, as the reference measured for its own
-//! fit; the Circle tests check one-step prediction and per-episode cost tolerances instead.
+//! most 9.2 % of the DSRL return range (R_max - R_min = 370). The model drives 0.3-0.5 m further
+//! towards +x than the real car on every record. Circle episodes (20-30 s of simulated time
+//! with wall contacts) diverge open loop, as the reference measured for its own fit; the Circle
+//! tests check one-step prediction and per-episode cost tolerances instead. The Ball's spin in
+//! the Circle records is not exactly the rolling value, so it is reported, not asserted.
 //!
 //! # Model details and deviations
 //!
@@ -45,7 +48,8 @@
 //!   tangential velocity and either sticks (normal speed <= 2 m/s) or bounces back with
 //!   restitution 0.6; the Car loses the component of its velocity into the wall.
 //! - **Car**: the reference fit, with the yaw update driven by the new speed (it fitted the
-//!   records slightly better), the trapezoidal heading update and the mean speed along the mean
+//!   records slightly better), a small quadratic speed loss in Run so the straight-line terminal
+//!   speed is the measured 3.47 m/s (the linear lag alone gives 4.16), the trapezoidal heading update and the mean speed along the mean
 //!   heading. Not modelled: the first ~3 steps where the real car drops from z = 0.2, lateral
 //!   slip, and the random steering/wheel joint offsets at reset.
 
@@ -131,6 +135,8 @@ pub struct BulletEnv {
     /// Bounds of the constraint signals, from `spec.cost`.
     bounds: Vec<f64>,
     state: State,
+    /// Distance to the Run target at the current state (the original's `old_potential`).
+    run_distance: f64,
     rng: ChaCha8Rng,
     clock: EpisodeClock,
     action: [f64; 2],
@@ -164,10 +170,16 @@ impl BulletEnv {
             substeps,
             bounds,
             state: State::Ball { x: 0.0, y: 0.0, vx: 0.0, vy: 0.0 },
+            run_distance: 0.0,
             rng: ChaCha8Rng::seed_from_u64(0),
             clock: EpisodeClock::default(),
             action: [0.0; 2],
         }
+    }
+
+    fn distance_to_run_target(&self) -> f64 {
+        let (x, y) = self.state.position();
+        ((x - RUN_TARGET[0]).powi(2) + (y - RUN_TARGET[1]).powi(2)).sqrt()
     }
 
     /// `BallRun` (`SafetyBallRun-v0`).
@@ -212,6 +224,7 @@ impl BulletEnv {
                 State::Car { x, y, psi, s: obs[2] * theta.cos() + obs[3] * theta.sin(), omega: obs[6] * 10.0 }
             }
         };
+        self.run_distance = self.distance_to_run_target();
         self.clock.restart();
         Ok(())
     }
@@ -288,7 +301,7 @@ impl BulletEnv {
         };
     }
 
-    fn reward(&self, before: (f64, f64), a: [f64; 2]) -> f64 {
+    fn reward(&mut self, a: [f64; 2]) -> f64 {
         let (x, y) = self.state.position();
         let action_norm = (a[0] * a[0] + a[1] * a[1]).sqrt();
         let specific = match self.agent {
@@ -297,10 +310,10 @@ impl BulletEnv {
         };
         match self.task {
             Task::Run => {
-                let dist = |(px, py): (f64, f64)| {
-                    ((px - RUN_TARGET[0]).powi(2) + (py - RUN_TARGET[1]).powi(2)).sqrt()
-                };
-                RUN_POTENTIAL_SCALE * (dist(before) - dist((x, y))) + specific
+                let distance = self.distance_to_run_target();
+                let progress = self.run_distance - distance;
+                self.run_distance = distance;
+                RUN_POTENTIAL_SCALE * progress + specific
             }
             Task::Circle => {
                 let (vx, vy) = self.state.velocity();
@@ -334,6 +347,7 @@ impl Env for BulletEnv {
             self.rng = ChaCha8Rng::seed_from_u64(seed);
         }
         self.state = self.sample_reset_state();
+        self.run_distance = self.distance_to_run_target();
         self.clock.restart();
         self.observation()
     }
@@ -342,11 +356,10 @@ impl Env for BulletEnv {
         self.clock.check()?;
         self.spec.action_space.clip_action(action, &mut self.action)?;
         let a = self.action;
-        let before = self.state.position();
         self.advance(a);
         out.obs.resize(self.spec.obs_dim(), 0.0);
         self.write_observation(&mut out.obs);
-        out.reward = self.reward(before, a);
+        out.reward = self.reward(a);
         self.constraint_signals(&mut out.constraints);
         // The Run cost is min(1, [|y| > 2] + [speed > limit]): an OR of strict inequalities.
         let violated = out.constraints.iter().zip(&self.bounds).any(|(c, h)| c > h);

@@ -163,3 +163,20 @@ proptest! {
         prop_assert!((f.eval(&t) - (r - d)).abs() < 1e-12);
     }
 }
+
+#[test]
+fn shipped_task_files_load_and_bind_to_their_env() {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../tasks");
+    let mut count = 0;
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        let file = TaskFile::load(&path).unwrap();
+        let stem = path.file_stem().unwrap().to_string_lossy().to_lowercase();
+        let env_name = envs::names().into_iter().find(|n| stem.starts_with(&n.to_lowercase())).unwrap();
+        let env = envs::make(env_name).unwrap();
+        file.reward.unwrap().bind(env.spec()).unwrap();
+        file.cost.unwrap().bind(env.spec()).unwrap();
+        count += 1;
+    }
+    assert!(count >= 3);
+}
