@@ -1,0 +1,22 @@
+//! The one error type of the `nn` crate.
+
+/// What can go wrong in `nn`.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum Error {
+    /// A buffer has the wrong number of elements.
+    #[error("{what} has {found} elements, expected {expected}")]
+    Shape {
+        /// Which buffer.
+        what: &'static str,
+        /// Expected element count.
+        expected: usize,
+        /// Element count passed.
+        found: usize,
+    },
+    /// A named parameter does not exist in the model.
+    #[error("no parameter named {0:?} in the model")]
+    UnknownParam(String),
+}
+
+/// Shorthand for results in this crate.
+pub type Result<T> = std::result::Result<T, Error>;

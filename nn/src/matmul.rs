@@ -1,0 +1,72 @@
+//! Row-major matrix products on faer: the only kernels the layers need. This is the seam a GPU
+//! backend would replace.
+
+use faer::linalg::matmul::matmul;
+use faer::{Accum, MatMut, MatRef, Par};
+
+/// `c (m x n) = alpha * a (m x k) * b^T` where `b` is `n x k` (both row-major), plus `c` when
+/// `accumulate`.
+pub fn a_bt(c: &mut [f32], a: &[f32], b: &[f32], m: usize, k: usize, n: usize, accumulate: bool) {
+    let a = MatRef::from_row_major_slice(a, m, k);
+    let b = MatRef::from_row_major_slice(b, n, k);
+    let c = MatMut::from_row_major_slice_mut(c, m, n);
+    matmul(c, accum(accumulate), a, b.transpose(), 1.0f32, Par::Seq);
+}
+
+/// `c (m x n) = a (m x k) * b (k x n)`, plus `c` when `accumulate`.
+pub fn a_b(c: &mut [f32], a: &[f32], b: &[f32], m: usize, k: usize, n: usize, accumulate: bool) {
+    let a = MatRef::from_row_major_slice(a, m, k);
+    let b = MatRef::from_row_major_slice(b, k, n);
+    let c = MatMut::from_row_major_slice_mut(c, m, n);
+    matmul(c, accum(accumulate), a, b, 1.0f32, Par::Seq);
+}
+
+/// `c (m x n) = a^T b` where `a` is `k x m` and `b` is `k x n`, plus `c` when `accumulate`.
+pub fn at_b(c: &mut [f32], a: &[f32], b: &[f32], k: usize, m: usize, n: usize, accumulate: bool) {
+    let a = MatRef::from_row_major_slice(a, k, m);
+    let b = MatRef::from_row_major_slice(b, k, n);
+    let c = MatMut::from_row_major_slice_mut(c, m, n);
+    matmul(c, accum(accumulate), a.transpose(), b, 1.0f32, Par::Seq);
+}
+
+fn accum(accumulate: bool) -> Accum {
+    if accumulate {
+        Accum::Add
+    } else {
+        Accum::Replace
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn products_match_the_naive_loops() {
+        let (m, k, n) = (3, 4, 2);
+        let a: Vec<f32> = (0..m * k).map(|i| i as f32 * 0.5 - 2.0).collect();
+        let b: Vec<f32> = (0..n * k).map(|i| 1.0 - i as f32 * 0.25).collect();
+        let mut c = vec![0.0; m * n];
+        a_bt(&mut c, &a, &b, m, k, n, false);
+        for i in 0..m {
+            for j in 0..n {
+                let want: f32 = (0..k).map(|p| a[i * k + p] * b[j * k + p]).sum();
+                assert!((c[i * n + j] - want).abs() < 1e-5);
+            }
+        }
+        let bt: Vec<f32> = (0..k * n).map(|idx| b[(idx % n) * k + idx / n]).collect(); // k x n
+        let mut c2 = vec![1.0; m * n];
+        a_b(&mut c2, &a, &bt, m, k, n, true);
+        for (x, y) in c2.iter().zip(&c) {
+            assert!((x - (y + 1.0)).abs() < 1e-5);
+        }
+        let mut g = vec![0.0; k * n];
+        at_b(&mut g, &a, &c, m, k, n, false); // (k x m)^T? a is m x k: a^T c is k x n
+        for p in 0..k {
+            for j in 0..n {
+                let want: f32 = (0..m).map(|i| a[i * k + p] * c[i * n + j]).sum();
+                assert!((g[p * n + j] - want).abs() < 1e-4);
+            }
+        }
+    }
+}

@@ -1,0 +1,191 @@
+//! A sequential MLP with reusable activation and gradient buffers.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::error::{Error, Result};
+use crate::layers::{Layer, LayerNorm, Linear};
+use crate::param::Param;
+
+/// A sequence of layers, named like a PyTorch `nn.Sequential` (`"0.weight"`, `"1.bias"`, ...).
+/// Buffers are allocated on the first call for a batch size and reused afterwards.
+#[derive(Clone, Debug)]
+pub struct Mlp {
+    input: usize,
+    layers: Vec<Layer>,
+    /// `acts[0]` is the input, `acts[i + 1]` the output of layer `i`.
+    acts: Vec<Vec<f32>>,
+    grad_a: Vec<f32>,
+    grad_b: Vec<f32>,
+    batch: usize,
+}
+
+/// Builds an [`Mlp`] layer by layer.
+#[derive(Clone, Debug)]
+pub struct MlpBuilder {
+    input: usize,
+    width: usize,
+    layers: Vec<Layer>,
+    rng: ChaCha8Rng,
+}
+
+impl MlpBuilder {
+    /// Appends a Linear layer to `output` units (PyTorch default initialisation).
+    pub fn linear(mut self, output: usize) -> Self {
+        let prefix = self.layers.len().to_string();
+        self.layers.push(Layer::Linear(Linear::new(&prefix, self.width, output, &mut self.rng)));
+        self.width = output;
+        self
+    }
+
+    /// Appends a LayerNorm over the current width.
+    pub fn layer_norm(mut self) -> Self {
+        let prefix = self.layers.len().to_string();
+        self.layers.push(Layer::LayerNorm(LayerNorm::new(&prefix, self.width)));
+        self
+    }
+
+    /// Appends a tanh.
+    pub fn tanh(mut self) -> Self {
+        self.layers.push(Layer::Tanh);
+        self
+    }
+
+    /// Appends a ReLU.
+    pub fn relu(mut self) -> Self {
+        self.layers.push(Layer::Relu);
+        self
+    }
+
+    /// Finishes the network.
+    pub fn build(self) -> Mlp {
+        Mlp {
+            input: self.input,
+            acts: vec![Vec::new(); self.layers.len() + 1],
+            layers: self.layers,
+            grad_a: Vec::new(),
+            grad_b: Vec::new(),
+            batch: 0,
+        }
+    }
+}
+
+impl Mlp {
+    /// Starts a network on inputs of width `input`, initialised from `seed`.
+    pub fn builder(input: usize, seed: u64) -> MlpBuilder {
+        MlpBuilder { input, width: input, layers: Vec::new(), rng: ChaCha8Rng::seed_from_u64(seed) }
+    }
+
+    /// The FB-style network: Linear -> LayerNorm -> Tanh, then `hidden_layers - 1` Linear ->
+    /// ReLU blocks, then a linear output.
+    pub fn fb_style(input: usize, hidden: usize, hidden_layers: usize, output: usize, seed: u64) -> Mlp {
+        let mut b = Mlp::builder(input, seed).linear(hidden).layer_norm().tanh();
+        for _ in 1..hidden_layers.max(1) {
+            b = b.linear(hidden).relu();
+        }
+        b.linear(output).build()
+    }
+
+    /// Input width.
+    pub fn input_width(&self) -> usize {
+        self.input
+    }
+
+    /// Output width.
+    pub fn output_width(&self) -> usize {
+        self.layers.iter().fold(self.input, |w, l| l.output_width(w))
+    }
+
+    /// The layers.
+    pub fn layers(&self) -> &[Layer] {
+        &self.layers
+    }
+
+    fn ensure_buffers(&mut self, batch: usize) {
+        if self.batch == batch {
+            return;
+        }
+        let mut width = self.input;
+        self.acts[0].resize(batch * width, 0.0);
+        let mut widest = width;
+        for (i, layer) in self.layers.iter().enumerate() {
+            width = layer.output_width(width);
+            widest = widest.max(width);
+            self.acts[i + 1].resize(batch * width, 0.0);
+        }
+        self.grad_a.resize(batch * widest, 0.0);
+        self.grad_b.resize(batch * widest, 0.0);
+        self.batch = batch;
+    }
+
+    /// Forward pass of `x` (`batch` rows of the input width); returns the output rows.
+    pub fn forward(&mut self, x: &[f32], batch: usize) -> Result<&[f32]> {
+        if x.len() != batch * self.input {
+            return Err(Error::Shape { what: "mlp input", expected: batch * self.input, found: x.len() });
+        }
+        self.ensure_buffers(batch);
+        self.acts[0].copy_from_slice(x);
+        for i in 0..self.layers.len() {
+            let (before, after) = self.acts.split_at_mut(i + 1);
+            self.layers[i].forward(&before[i], &mut after[0], batch);
+        }
+        Ok(self.acts.last().expect("input buffer"))
+    }
+
+    /// Backward pass from the gradient of the output of the last [`Mlp::forward`]; accumulates
+    /// parameter gradients and returns the input gradient.
+    pub fn backward(&mut self, dy: &[f32]) -> Result<&[f32]> {
+        let batch = self.batch;
+        let out_len = self.acts.last().map_or(0, Vec::len);
+        if batch == 0 || dy.len() != out_len {
+            return Err(Error::Shape { what: "mlp output gradient", expected: out_len, found: dy.len() });
+        }
+        self.grad_a[..dy.len()].copy_from_slice(dy);
+        let mut width_out = self.output_width();
+        for i in (0..self.layers.len()).rev() {
+            let width_in = self.acts[i].len() / batch;
+            let (x, y) = (&self.acts[i], &self.acts[i + 1]);
+            self.layers[i].backward(
+                x,
+                y,
+                &self.grad_a[..batch * width_out],
+                &mut self.grad_b[..batch * width_in],
+                batch,
+            );
+            std::mem::swap(&mut self.grad_a, &mut self.grad_b);
+            width_out = width_in;
+        }
+        Ok(&self.grad_a[..batch * self.input])
+    }
+
+    /// Every parameter, in `state_dict` order.
+    pub fn params_mut(&mut self) -> Vec<&mut Param> {
+        self.layers.iter_mut().flat_map(Layer::params_mut).collect()
+    }
+
+    /// Every parameter, read-only.
+    pub fn params(&self) -> Vec<&Param> {
+        self.layers.iter().flat_map(Layer::params).collect()
+    }
+
+    /// Zeroes every gradient.
+    pub fn zero_grad(&mut self) {
+        self.params_mut().into_iter().for_each(Param::zero_grad);
+    }
+
+    /// Copies values from `(name, values)` pairs, as from a PyTorch `state_dict`.
+    pub fn load_values<'a>(&mut self, named: impl IntoIterator<Item = (&'a str, &'a [f32])>) -> Result<()> {
+        let mut params = self.params_mut();
+        for (name, values) in named {
+            let p = params
+                .iter_mut()
+                .find(|p| p.name == name)
+                .ok_or_else(|| Error::UnknownParam(name.to_string()))?;
+            if p.value.len() != values.len() {
+                return Err(Error::Shape { what: "parameter", expected: p.value.len(), found: values.len() });
+            }
+            p.value.copy_from_slice(values);
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,134 @@
+//! Adam / AdamW in place, with PyTorch's defaults written out, and Polyak averaging.
+
+use crate::param::Param;
+
+/// Adam (`decoupled_weight_decay = false`, PyTorch `torch.optim.Adam`) or AdamW
+/// (`true`, `torch.optim.AdamW`).
+#[derive(Clone, Debug)]
+pub struct Adam {
+    /// Learning rate.
+    pub lr: f32,
+    /// First-moment decay (PyTorch 0.9).
+    pub beta1: f32,
+    /// Second-moment decay (PyTorch 0.999).
+    pub beta2: f32,
+    /// Denominator guard (PyTorch 1e-8).
+    pub eps: f32,
+    /// Weight decay (Adam: 0; AdamW: PyTorch 1e-2).
+    pub weight_decay: f32,
+    /// AdamW's decoupled decay instead of Adam's L2 term.
+    pub decoupled_weight_decay: bool,
+    step: u64,
+    m: Vec<Vec<f32>>,
+    v: Vec<Vec<f32>>,
+}
+
+impl Adam {
+    /// PyTorch's `Adam(lr)` defaults: betas (0.9, 0.999), eps 1e-8, no weight decay.
+    pub fn new(lr: f32) -> Self {
+        Self {
+            lr,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            weight_decay: 0.0,
+            decoupled_weight_decay: false,
+            step: 0,
+            m: Vec::new(),
+            v: Vec::new(),
+        }
+    }
+
+    /// PyTorch's `AdamW(lr)` defaults: as Adam with decoupled weight decay 1e-2.
+    pub fn adamw(lr: f32) -> Self {
+        Self { weight_decay: 1e-2, decoupled_weight_decay: true, ..Self::new(lr) }
+    }
+
+    /// Number of steps taken.
+    pub fn steps(&self) -> u64 {
+        self.step
+    }
+
+    /// One update of every parameter from its gradient (the list must be the same, in the
+    /// same order, at every call).
+    pub fn step(&mut self, params: &mut [&mut Param]) {
+        if self.m.len() != params.len() {
+            self.m = params.iter().map(|p| vec![0.0; p.len()]).collect();
+            self.v = self.m.clone();
+        }
+        self.step += 1;
+        let t = self.step as i32;
+        let bias1 = 1.0 - self.beta1.powi(t);
+        let bias2_sqrt = (1.0 - self.beta2.powi(t)).sqrt();
+        let step_size = self.lr / bias1;
+        for ((p, m), v) in params.iter_mut().zip(&mut self.m).zip(&mut self.v) {
+            for i in 0..p.value.len() {
+                let mut g = p.grad[i];
+                if self.decoupled_weight_decay {
+                    p.value[i] *= 1.0 - self.lr * self.weight_decay;
+                } else if self.weight_decay != 0.0 {
+                    g += self.weight_decay * p.value[i];
+                }
+                m[i] = self.beta1 * m[i] + (1.0 - self.beta1) * g;
+                v[i] = self.beta2 * v[i] + (1.0 - self.beta2) * g * g;
+                let denom = v[i].sqrt() / bias2_sqrt + self.eps;
+                p.value[i] -= step_size * m[i] / denom;
+            }
+        }
+    }
+}
+
+/// Polyak averaging in one fused loop: `target = (1 - tau) target + tau source`.
+pub fn polyak(target: &mut [&mut Param], source: &[&Param], tau: f32) {
+    for (t, s) in target.iter_mut().zip(source) {
+        for (a, b) in t.value.iter_mut().zip(&s.value) {
+            *a += tau * (b - *a);
+        }
+    }
+}
+
+/// Scales every gradient so their global L2 norm is at most `max_norm`; returns the norm
+/// before clipping (PyTorch `clip_grad_norm_`).
+pub fn clip_grad_norm(params: &mut [&mut Param], max_norm: f32) -> f32 {
+    let norm = params.iter().flat_map(|p| p.grad.iter()).map(|g| g * g).sum::<f32>().sqrt();
+    let scale = max_norm / (norm + 1e-6);
+    if scale < 1.0 {
+        params.iter_mut().for_each(|p| p.grad.iter_mut().for_each(|g| *g *= scale));
+    }
+    norm
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn polyak_moves_target_by_tau() {
+        let mut t = Param::new("t", vec![2], vec![0.0, 1.0]);
+        let s = Param::new("s", vec![2], vec![1.0, 3.0]);
+        polyak(&mut [&mut t], &[&s], 0.25);
+        assert_eq!(t.value, vec![0.25, 1.5]);
+    }
+
+    #[test]
+    fn clip_grad_norm_scales_to_the_limit() {
+        let mut p = Param::new("p", vec![2], vec![0.0, 0.0]);
+        p.grad = vec![3.0, 4.0];
+        let norm = clip_grad_norm(&mut [&mut p], 1.0);
+        assert!((norm - 5.0).abs() < 1e-6);
+        assert!((p.grad[0] - 0.6).abs() < 1e-5 && (p.grad[1] - 0.8).abs() < 1e-5);
+    }
+
+    #[test]
+    fn adamw_decays_weights_decoupled_from_the_gradient() {
+        let mut p = Param::new("p", vec![1], vec![2.0]);
+        let mut opt = Adam::adamw(0.1);
+        opt.step(&mut [&mut p]); // zero gradient: only the decay acts
+        assert!((p.value[0] - 2.0 * (1.0 - 0.1 * 1e-2)).abs() < 1e-7);
+        // First Adam step moves by lr * sign(g) (bias-corrected).
+        let mut q = Param::new("q", vec![1], vec![0.0]);
+        q.grad = vec![0.3];
+        Adam::new(0.01).step(&mut [&mut q]);
+        assert!((q.value[0] + 0.01).abs() < 1e-6);
+    }
+}
