@@ -13,6 +13,12 @@ pub enum Error {
         /// Element count passed.
         found: usize,
     },
+    /// A checkpoint file is malformed or does not fit the model.
+    #[error("checkpoint: {0}")]
+    Checkpoint(String),
+    /// Reading or writing a file failed.
+    #[error("i/o: {0}")]
+    Io(String),
     /// A named parameter does not exist in the model.
     #[error("no parameter named {0:?} in the model")]
     UnknownParam(String),

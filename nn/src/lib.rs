@@ -13,7 +13,7 @@
 //! against PyTorch.
 //!
 //! ```
-//! use nn::{loss, optim::Adam, Mlp};
+//! use nn::{loss, optim::Adam, Mlp, Module};
 //! let mut net = Mlp::fb_style(4, 16, 2, 2, 0);
 //! let mut adam = Adam::new(1e-2);
 //! let (x, target) = (vec![0.5f32; 8 * 4], vec![1.0f32; 8 * 2]);
@@ -32,15 +32,23 @@
 //! # Ok::<(), nn::Error>(())
 //! ```
 
+mod checkpoint;
+mod ensemble;
 mod error;
+pub mod init;
 mod layers;
 pub mod loss;
 mod matmul;
+pub mod matrix;
 mod mlp;
+pub mod ops;
 pub mod optim;
 mod param;
 
+pub use checkpoint::{Checkpoint, ModuleRef};
+pub use ensemble::Ensemble;
 pub use error::{Error, Result};
 pub use layers::{Layer, LayerNorm, Linear};
+pub use matmul::{set_threads, threads};
 pub use mlp::{Mlp, MlpBuilder};
-pub use param::Param;
+pub use param::{Module, Param};

@@ -1,8 +1,33 @@
 //! Row-major matrix products on faer: the only kernels the layers need. This is the seam a GPU
 //! backend would replace.
 
+use std::num::NonZeroUsize;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
+
+/// Threads used by every matrix product; 1 (measured fastest at these sizes on 2 vCPUs) unless
+/// set with [`set_threads`].
+static THREADS: AtomicUsize = AtomicUsize::new(1);
+
+/// Sets the number of threads the matrix products use (0 is taken as 1). More than one runs
+/// the products on rayon's global pool.
+pub fn set_threads(n: usize) {
+    THREADS.store(n.max(1), Ordering::Relaxed);
+}
+
+/// The number of threads the matrix products use.
+pub fn threads() -> usize {
+    THREADS.load(Ordering::Relaxed)
+}
+
+fn par() -> Par {
+    match NonZeroUsize::new(threads()) {
+        Some(n) if n.get() > 1 => Par::Rayon(n),
+        _ => Par::Seq,
+    }
+}
 
 /// `c (m x n) = alpha * a (m x k) * b^T` where `b` is `n x k` (both row-major), plus `c` when
 /// `accumulate`.
@@ -10,7 +35,7 @@ pub fn a_bt(c: &mut [f32], a: &[f32], b: &[f32], m: usize, k: usize, n: usize, a
     let a = MatRef::from_row_major_slice(a, m, k);
     let b = MatRef::from_row_major_slice(b, n, k);
     let c = MatMut::from_row_major_slice_mut(c, m, n);
-    matmul(c, accum(accumulate), a, b.transpose(), 1.0f32, Par::Seq);
+    matmul(c, accum(accumulate), a, b.transpose(), 1.0f32, par());
 }
 
 /// `c (m x n) = a (m x k) * b (k x n)`, plus `c` when `accumulate`.
@@ -18,7 +43,7 @@ pub fn a_b(c: &mut [f32], a: &[f32], b: &[f32], m: usize, k: usize, n: usize, ac
     let a = MatRef::from_row_major_slice(a, m, k);
     let b = MatRef::from_row_major_slice(b, k, n);
     let c = MatMut::from_row_major_slice_mut(c, m, n);
-    matmul(c, accum(accumulate), a, b, 1.0f32, Par::Seq);
+    matmul(c, accum(accumulate), a, b, 1.0f32, par());
 }
 
 /// `c (m x n) = a^T b` where `a` is `k x m` and `b` is `k x n`, plus `c` when `accumulate`.
@@ -26,7 +51,7 @@ pub fn at_b(c: &mut [f32], a: &[f32], b: &[f32], k: usize, m: usize, n: usize, a
     let a = MatRef::from_row_major_slice(a, k, m);
     let b = MatRef::from_row_major_slice(b, k, n);
     let c = MatMut::from_row_major_slice_mut(c, m, n);
-    matmul(c, accum(accumulate), a.transpose(), b, 1.0f32, Par::Seq);
+    matmul(c, accum(accumulate), a.transpose(), b, 1.0f32, par());
 }
 
 fn accum(accumulate: bool) -> Accum {

@@ -5,7 +5,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::error::{Error, Result};
 use crate::layers::{Layer, LayerNorm, Linear};
-use crate::param::Param;
+use crate::param::{Module, Param};
 
 /// A sequence of layers, named like a PyTorch `nn.Sequential` (`"0.weight"`, `"1.bias"`, ...).
 /// Buffers are allocated on the first call for a batch size and reused afterwards.
@@ -158,34 +158,34 @@ impl Mlp {
         Ok(&self.grad_a[..batch * self.input])
     }
 
-    /// Every parameter, in `state_dict` order.
-    pub fn params_mut(&mut self) -> Vec<&mut Param> {
-        self.layers.iter_mut().flat_map(Layer::params_mut).collect()
+    /// Prefixes every parameter name with `prefix.` (e.g. `"3.0.weight"` for ensemble member 3).
+    pub fn prefix_names(&mut self, prefix: &str) {
+        for p in self.params_mut() {
+            p.name = format!("{prefix}.{}", p.name);
+        }
     }
 
-    /// Every parameter, read-only.
-    pub fn params(&self) -> Vec<&Param> {
+    /// Re-initialises every Linear layer with orthogonal weights of the given gain and zero
+    /// biases (the initialisation of the FB reference code), seeded.
+    pub fn init_orthogonal(&mut self, gain: f32, seed: u64) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        for layer in &mut self.layers {
+            if let Layer::Linear(l) = layer {
+                let (rows, cols) = (l.output(), l.input());
+                l.weight.value = crate::init::orthogonal(rows, cols, gain, &mut rng);
+                l.bias.value.fill(0.0);
+            }
+        }
+    }
+
+}
+
+impl Module for Mlp {
+    fn params(&self) -> Vec<&Param> {
         self.layers.iter().flat_map(Layer::params).collect()
     }
 
-    /// Zeroes every gradient.
-    pub fn zero_grad(&mut self) {
-        self.params_mut().into_iter().for_each(Param::zero_grad);
-    }
-
-    /// Copies values from `(name, values)` pairs, as from a PyTorch `state_dict`.
-    pub fn load_values<'a>(&mut self, named: impl IntoIterator<Item = (&'a str, &'a [f32])>) -> Result<()> {
-        let mut params = self.params_mut();
-        for (name, values) in named {
-            let p = params
-                .iter_mut()
-                .find(|p| p.name == name)
-                .ok_or_else(|| Error::UnknownParam(name.to_string()))?;
-            if p.value.len() != values.len() {
-                return Err(Error::Shape { what: "parameter", expected: p.value.len(), found: values.len() });
-            }
-            p.value.copy_from_slice(values);
-        }
-        Ok(())
+    fn params_mut(&mut self) -> Vec<&mut Param> {
+        self.layers.iter_mut().flat_map(Layer::params_mut).collect()
     }
 }

@@ -49,6 +49,23 @@ impl Adam {
         self.step
     }
 
+    /// Sets the learning rate (for schedules).
+    pub fn set_lr(&mut self, lr: f32) {
+        self.lr = lr;
+    }
+
+    /// First and second moments, one vector per parameter (empty before the first step).
+    pub fn moments(&self) -> (&[Vec<f32>], &[Vec<f32>]) {
+        (&self.m, &self.v)
+    }
+
+    /// Restores the step count and moments (from a checkpoint).
+    pub fn set_state(&mut self, step: u64, m: Vec<Vec<f32>>, v: Vec<Vec<f32>>) {
+        self.step = step;
+        self.m = m;
+        self.v = v;
+    }
+
     /// One update of every parameter from its gradient (the list must be the same, in the
     /// same order, at every call).
     pub fn step(&mut self, params: &mut [&mut Param]) {
@@ -76,6 +93,11 @@ impl Adam {
             }
         }
     }
+}
+
+/// Clamps every gradient component into `[-limit, limit]` (PyTorch `clip_grad_value_`).
+pub fn clip_grad_value(params: &mut [&mut Param], limit: f32) {
+    params.iter_mut().for_each(|p| p.grad.iter_mut().for_each(|g| *g = g.clamp(-limit, limit)));
 }
 
 /// Polyak averaging in one fused loop: `target = (1 - tau) target + tau source`.

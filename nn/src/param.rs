@@ -37,3 +37,41 @@ impl Param {
         self.grad.fill(0.0);
     }
 }
+
+/// Anything made of named parameters: what optimisers, Polyak averaging and checkpoints work on.
+pub trait Module {
+    /// Every parameter, in a stable (`state_dict`) order.
+    fn params(&self) -> Vec<&Param>;
+
+    /// Every parameter, mutable, in the same order.
+    fn params_mut(&mut self) -> Vec<&mut Param>;
+
+    /// Zeroes every gradient.
+    fn zero_grad(&mut self) {
+        self.params_mut().into_iter().for_each(Param::zero_grad);
+    }
+
+    /// Number of scalar parameters.
+    fn num_params(&self) -> usize {
+        self.params().iter().map(|p| p.len()).sum()
+    }
+
+    /// Copies values from `(name, values)` pairs, as from a PyTorch `state_dict`.
+    fn load_values<'a>(&mut self, named: impl IntoIterator<Item = (&'a str, &'a [f32])>) -> crate::Result<()>
+    where
+        Self: Sized,
+    {
+        let mut params = self.params_mut();
+        for (name, values) in named {
+            let p = params
+                .iter_mut()
+                .find(|p| p.name == name)
+                .ok_or_else(|| crate::Error::UnknownParam(name.to_string()))?;
+            if p.value.len() != values.len() {
+                return Err(crate::Error::Shape { what: "parameter", expected: p.value.len(), found: values.len() });
+            }
+            p.value.copy_from_slice(values);
+        }
+        Ok(())
+    }
+}

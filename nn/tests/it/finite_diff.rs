@@ -1,7 +1,7 @@
 //! Central finite differences of every parameter and input gradient, in f32 with a scalar loss
 //! whose gradient is O(1), over random shapes.
 
-use nn::{loss, Mlp};
+use nn::{loss, Mlp, Module};
 use proptest::prelude::*;
 
 fn total_loss(net: &mut Mlp, x: &[f32], t: &[f32], batch: usize, out: usize) -> f32 {

@@ -2,10 +2,10 @@
 //! Linear(5,8) -> LayerNorm(8) -> Tanh -> Linear(8,8) -> ReLU -> Linear(8,3), the loss
 //! `mean((y - t)^2) + 0.1 mean(logsumexp(y, 1))`, every gradient, and one Adam(lr 1e-2) step.
 
-use nn::{loss, optim::Adam, Mlp};
+use nn::{loss, optim::Adam, Mlp, Module};
 use serde_json::Value;
 
-fn flat(v: &Value) -> Vec<f32> {
+pub(crate) fn flat(v: &Value) -> Vec<f32> {
     match v {
         Value::Array(a) => a.iter().flat_map(flat).collect(),
         Value::Number(n) => vec![n.as_f64().expect("number") as f32],
@@ -13,7 +13,7 @@ fn flat(v: &Value) -> Vec<f32> {
     }
 }
 
-fn assert_close(name: &str, got: &[f32], want: &[f32]) {
+pub(crate) fn assert_close(name: &str, got: &[f32], want: &[f32]) {
     assert_eq!(got.len(), want.len(), "{name}: length");
     for (i, (g, w)) in got.iter().zip(want).enumerate() {
         let tol = 1e-5 * w.abs().max(1.0) + 2e-6;

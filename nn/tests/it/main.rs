@@ -1,4 +1,8 @@
-//! Integration tests of `nn`: PyTorch golden values and finite differences.
+//! Integration tests of `nn`: PyTorch golden values, finite differences, ensembles, the FB
+//! matrix helpers and checkpoints.
 
+mod checkpoint;
+mod ensemble;
+mod fb_helpers;
 mod finite_diff;
 mod golden;
