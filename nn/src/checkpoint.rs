@@ -85,7 +85,10 @@ impl Checkpoint {
             let name = join(prefix, &p.name);
             let (shape, values) = self.tensor(&name).ok_or_else(|| Error::UnknownParam(name.clone()))?;
             if shape != p.shape.as_slice() {
-                return Err(Error::Checkpoint(format!("{name} has shape {shape:?}, the model expects {:?}", p.shape)));
+                return Err(Error::Checkpoint(format!(
+                    "{name} has shape {shape:?}, the model expects {:?}",
+                    p.shape
+                )));
             }
             p.value.copy_from_slice(values);
         }
@@ -102,7 +105,10 @@ impl Checkpoint {
                 let t = format!("{name}.{key}.{}", p.name);
                 let (shape, values) = self.tensor(&t).ok_or_else(|| Error::UnknownParam(t.clone()))?;
                 if shape != p.shape.as_slice() {
-                    return Err(Error::Checkpoint(format!("{t} has shape {shape:?}, expected {:?}", p.shape)));
+                    return Err(Error::Checkpoint(format!(
+                        "{t} has shape {shape:?}, expected {:?}",
+                        p.shape
+                    )));
                 }
                 out.push(values.to_vec());
             }
@@ -126,7 +132,9 @@ impl Checkpoint {
         let views = bytes
             .iter()
             .map(|(n, s, b)| {
-                TensorView::new(Dtype::F32, s.clone(), b).map(|t| (n.clone(), t)).map_err(|e| Error::Checkpoint(e.to_string()))
+                TensorView::new(Dtype::F32, s.clone(), b)
+                    .map(|t| (n.clone(), t))
+                    .map_err(|e| Error::Checkpoint(e.to_string()))
             })
             .collect::<Result<Vec<_>>>()?;
         let meta = if self.metadata.is_empty() { None } else { Some(self.metadata.clone()) };
@@ -141,13 +149,21 @@ impl Checkpoint {
         let mut tensors = Vec::new();
         for (name, view) in st.tensors() {
             let values: Vec<f32> = match view.dtype() {
-                Dtype::F32 => view.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect(),
+                Dtype::F32 => view
+                    .data()
+                    .chunks_exact(4)
+                    .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                    .collect(),
                 Dtype::F64 => view
                     .data()
                     .chunks_exact(8)
                     .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")) as f32)
                     .collect(),
-                other => return Err(Error::Checkpoint(format!("tensor {name} has dtype {other:?}, expected F32 or F64"))),
+                other => {
+                    return Err(Error::Checkpoint(format!(
+                        "tensor {name} has dtype {other:?}, expected F32 or F64"
+                    )))
+                }
             };
             tensors.push((name, view.shape().to_vec(), values));
         }

@@ -73,8 +73,11 @@ impl Ensemble {
         }
         self.out.resize(k * batch * out, 0.0);
         self.batch = batch;
-        for ((m, x), o) in
-            self.members.iter_mut().zip(xs.chunks_exact(batch * inp)).zip(self.out.chunks_exact_mut(batch * out))
+        for ((m, x), o) in self
+            .members
+            .iter_mut()
+            .zip(xs.chunks_exact(batch * inp))
+            .zip(self.out.chunks_exact_mut(batch * out))
         {
             o.copy_from_slice(m.forward(x, batch)?);
         }
@@ -87,11 +90,18 @@ impl Ensemble {
         let (inp, out) = self.widths();
         let (k, batch) = (self.members.len(), self.batch);
         if batch == 0 || dy.len() != k * batch * out {
-            return Err(Error::Shape { what: "ensemble output gradient", expected: k * batch * out, found: dy.len() });
+            return Err(Error::Shape {
+                what: "ensemble output gradient",
+                expected: k * batch * out,
+                found: dy.len(),
+            });
         }
         self.dx.resize(k * batch * inp, 0.0);
-        for ((m, g), d) in
-            self.members.iter_mut().zip(dy.chunks_exact(batch * out)).zip(self.dx.chunks_exact_mut(batch * inp))
+        for ((m, g), d) in self
+            .members
+            .iter_mut()
+            .zip(dy.chunks_exact(batch * out))
+            .zip(self.dx.chunks_exact_mut(batch * inp))
         {
             d.copy_from_slice(m.backward(g)?);
         }
@@ -119,5 +129,20 @@ impl Module for Ensemble {
 
     fn params_mut(&mut self) -> Vec<&mut Param> {
         self.members.iter_mut().flat_map(|m| m.params_mut()).collect()
+    }
+
+    fn visit_mut(&mut self, f: &mut dyn FnMut(&mut Param)) {
+        for m in &mut self.members {
+            m.visit_mut(f);
+        }
+    }
+}
+
+impl Ensemble {
+    /// Polyak averaging from `source` (same shape), member by member.
+    pub fn polyak_from(&mut self, source: &Ensemble, tau: f32) {
+        for (t, s) in self.members.iter_mut().zip(&source.members) {
+            t.polyak_from(s, tau);
+        }
     }
 }

@@ -2,8 +2,13 @@
 
 use rand::Rng;
 
+use crate::activation::{sum, sum_zip, sum_zip3};
 use crate::matmul;
 use crate::param::Param;
+
+/// Sizes from which the weight gradient copies `dy^T` instead of using a transposed operand.
+const TRANSPOSE_MIN_ROWS_X_OUT: usize = 1 << 19;
+const TRANSPOSE_MIN_IN: usize = 512;
 
 /// `y = x W^T + b`, with `W` of shape `[out, in]`.
 #[derive(Clone, Debug)]
@@ -12,6 +17,8 @@ pub struct Linear {
     pub weight: Param,
     /// Bias `[out]`.
     pub bias: Param,
+    /// Scratch for `dy^T` (a transposed operand is slower in faer than a copy plus a plain product).
+    dy_t: Vec<f32>,
 }
 
 impl Linear {
@@ -22,6 +29,7 @@ impl Linear {
         Self {
             weight: Param::new(format!("{prefix}.weight"), vec![output, input], uniform(output * input)),
             bias: Param::new(format!("{prefix}.bias"), vec![output], uniform(output)),
+            dy_t: Vec::new(),
         }
     }
 
@@ -43,16 +51,27 @@ impl Linear {
         matmul::a_bt(y, x, &self.weight.value, batch, i, o, true);
     }
 
-    fn backward(&mut self, x: &[f32], dy: &[f32], dx: &mut [f32], batch: usize) {
+    fn backward(&mut self, x: &[f32], dy: &[f32], dx: Option<&mut [f32]>, batch: usize) {
         let (i, o) = (self.input(), self.output());
         // dW += dy^T x ; db += sum_rows dy ; dx = dy W
-        matmul::at_b(&mut self.weight.grad, dy, x, batch, o, i, true);
         for row in dy.chunks_exact(o) {
             for (g, d) in self.bias.grad.iter_mut().zip(row) {
                 *g += d;
             }
         }
-        matmul::a_b(dx, dy, &self.weight.value, batch, o, i, false);
+        if batch * o >= TRANSPOSE_MIN_ROWS_X_OUT && i >= TRANSPOSE_MIN_IN {
+            // Measured at batch 1024, 1024 x 1024: 79 GF/s for the transposed operand,
+            // 122 GF/s for a tiled copy plus a plain product; below these sizes the
+            // transposed operand is as fast.
+            self.dy_t.resize(o * batch, 0.0);
+            matmul::transpose(&mut self.dy_t, dy, batch, o);
+            matmul::a_b(&mut self.weight.grad, &self.dy_t, x, o, batch, i, true);
+        } else {
+            matmul::at_b(&mut self.weight.grad, dy, x, batch, o, i, true);
+        }
+        if let Some(dx) = dx {
+            matmul::a_b(dx, dy, &self.weight.value, batch, o, i, false);
+        }
     }
 }
 
@@ -89,38 +108,41 @@ impl LayerNorm {
         let d = self.dim();
         self.normalized.resize(batch * d, 0.0);
         self.inv_std.resize(batch, 0.0);
-        for r in 0..batch {
-            let row = &x[r * d..(r + 1) * d];
-            let mean = row.iter().sum::<f32>() / d as f32;
-            let var = row.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / d as f32;
-            let inv_std = 1.0 / (var + self.eps).sqrt();
-            self.inv_std[r] = inv_std;
-            for j in 0..d {
-                let n = (row[j] - mean) * inv_std;
-                self.normalized[r * d + j] = n;
-                y[r * d + j] = n * self.weight.value[j] + self.bias.value[j];
+        let (gamma, beta) = (&self.weight.value, &self.bias.value);
+        let rows = x.chunks_exact(d).zip(y.chunks_exact_mut(d)).zip(self.normalized.chunks_exact_mut(d));
+        for (inv_std, ((xr, yr), nr)) in self.inv_std.iter_mut().zip(rows) {
+            let mean = sum(xr) / d as f32;
+            let var = sum_zip(xr, xr, |a, _| (a - mean) * (a - mean)) / d as f32;
+            *inv_std = 1.0 / (var + self.eps).sqrt();
+            let s = *inv_std;
+            for ((n, o), ((v, g), b)) in nr.iter_mut().zip(yr.iter_mut()).zip(xr.iter().zip(gamma).zip(beta))
+            {
+                *n = (v - mean) * s;
+                *o = *n * g + b;
             }
         }
     }
 
-    fn backward(&mut self, dy: &[f32], dx: &mut [f32], batch: usize) {
+    fn backward(&mut self, dy: &[f32], dx: Option<&mut [f32]>, batch: usize) {
         let d = self.dim();
+        let gamma = &self.weight.value;
+        for (n, g) in self.normalized.chunks_exact(d).zip(dy.chunks_exact(d)) {
+            for ((wg, bg), (gi, ni)) in
+                self.weight.grad.iter_mut().zip(self.bias.grad.iter_mut()).zip(g.iter().zip(n))
+            {
+                *wg += gi * ni;
+                *bg += gi;
+            }
+        }
+        let Some(dx) = dx else { return };
         for r in 0..batch {
             let n = &self.normalized[r * d..(r + 1) * d];
             let g = &dy[r * d..(r + 1) * d];
-            let (mut mean_dn, mut mean_dn_n) = (0.0f32, 0.0f32);
-            for j in 0..d {
-                self.weight.grad[j] += g[j] * n[j];
-                self.bias.grad[j] += g[j];
-                let dn = g[j] * self.weight.value[j];
-                mean_dn += dn;
-                mean_dn_n += dn * n[j];
-            }
-            mean_dn /= d as f32;
-            mean_dn_n /= d as f32;
-            for j in 0..d {
-                let dn = g[j] * self.weight.value[j];
-                dx[r * d + j] = self.inv_std[r] * (dn - mean_dn - n[j] * mean_dn_n);
+            let mean_dn = sum_zip(g, gamma, |gi, w| gi * w) / d as f32;
+            let mean_dn_n = sum_zip3(g, gamma, n, |gi, w, ni| gi * w * ni) / d as f32;
+            let s = self.inv_std[r];
+            for ((o, (gi, ni)), w) in dx[r * d..(r + 1) * d].iter_mut().zip(g.iter().zip(n)).zip(gamma) {
+                *o = s * (gi * w - mean_dn - ni * mean_dn_n);
             }
         }
     }
@@ -153,25 +175,41 @@ impl Layer {
         match self {
             Layer::Linear(l) => l.forward(x, y, batch),
             Layer::LayerNorm(l) => l.forward(x, y, batch),
-            Layer::Tanh => y.iter_mut().zip(x).for_each(|(o, i)| *o = i.tanh()),
+            Layer::Tanh => crate::activation::tanh_slice(x, y),
             Layer::Relu => y.iter_mut().zip(x).for_each(|(o, i)| *o = i.max(0.0)),
         }
     }
 
-    /// Accumulates parameter gradients and writes the input gradient `dx`, given the layer's
-    /// input `x`, output `y` and output gradient `dy`.
-    pub(crate) fn backward(&mut self, x: &[f32], y: &[f32], dy: &[f32], dx: &mut [f32], batch: usize) {
+    /// Accumulates parameter gradients and writes the input gradient `dx` (when given), given
+    /// the layer's input `x`, output `y` and output gradient `dy`.
+    pub(crate) fn backward(
+        &mut self,
+        x: &[f32],
+        y: &[f32],
+        dy: &[f32],
+        dx: Option<&mut [f32]>,
+        batch: usize,
+    ) {
+        let dx = match self {
+            Layer::Linear(l) => return l.backward(x, dy, dx, batch),
+            Layer::LayerNorm(l) => return l.backward(dy, dx, batch),
+            _ => match dx {
+                Some(dx) => dx,
+                None => return,
+            },
+        };
         match self {
-            Layer::Linear(l) => l.backward(x, dy, dx, batch),
-            Layer::LayerNorm(l) => l.backward(dy, dx, batch),
+            Layer::Linear(_) | Layer::LayerNorm(_) => {}
             Layer::Tanh => {
                 for ((d, o), g) in dx.iter_mut().zip(y).zip(dy) {
                     *d = g * (1.0 - o * o);
                 }
             }
             Layer::Relu => {
-                for ((d, i), g) in dx.iter_mut().zip(x).zip(dy) {
-                    *d = if *i > 0.0 { *g } else { 0.0 };
+                // The output is positive exactly where the input was: reading y keeps it to the
+                // same two streams as tanh's backward.
+                for ((d, o), g) in dx.iter_mut().zip(y).zip(dy) {
+                    *d = if *o > 0.0 { *g } else { 0.0 };
                 }
             }
         }
@@ -183,6 +221,35 @@ impl Layer {
             Layer::Linear(l) => vec![&mut l.weight, &mut l.bias],
             Layer::LayerNorm(l) => vec![&mut l.weight, &mut l.bias],
             _ => Vec::new(),
+        }
+    }
+
+    /// Calls `f` on each parameter of the layer.
+    pub fn visit_mut(&mut self, f: &mut dyn FnMut(&mut Param)) {
+        match self {
+            Layer::Linear(l) => {
+                f(&mut l.weight);
+                f(&mut l.bias);
+            }
+            Layer::LayerNorm(l) => {
+                f(&mut l.weight);
+                f(&mut l.bias);
+            }
+            _ => {}
+        }
+    }
+
+    /// `self = (1 - tau) self + tau source` for layers of the same kind and shape.
+    pub fn polyak_from(&mut self, source: &Layer, tau: f32) {
+        let pairs: [(&mut Param, &Param); 2] = match (self, source) {
+            (Layer::Linear(t), Layer::Linear(s)) => [(&mut t.weight, &s.weight), (&mut t.bias, &s.bias)],
+            (Layer::LayerNorm(t), Layer::LayerNorm(s)) => {
+                [(&mut t.weight, &s.weight), (&mut t.bias, &s.bias)]
+            }
+            _ => return,
+        };
+        for (t, s) in pairs {
+            t.value.iter_mut().zip(&s.value).for_each(|(a, b)| *a += tau * (b - *a));
         }
     }
 

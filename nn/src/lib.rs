@@ -32,13 +32,14 @@
 //! # Ok::<(), nn::Error>(())
 //! ```
 
+pub mod activation;
 mod checkpoint;
 mod ensemble;
 mod error;
 pub mod init;
 mod layers;
 pub mod loss;
-mod matmul;
+pub mod matmul;
 pub mod matrix;
 mod mlp;
 pub mod ops;

@@ -54,6 +54,22 @@ pub fn at_b(c: &mut [f32], a: &[f32], b: &[f32], k: usize, m: usize, n: usize, a
     matmul(c, accum(accumulate), a.transpose(), b, 1.0f32, par());
 }
 
+/// Writes the transpose of the row-major `rows x cols` matrix `a` into `out` (`cols x rows`),
+/// in 32 x 32 tiles so both sides stay in cache.
+pub fn transpose(out: &mut [f32], a: &[f32], rows: usize, cols: usize) {
+    const TILE: usize = 32;
+    for r0 in (0..rows).step_by(TILE) {
+        for c0 in (0..cols).step_by(TILE) {
+            for c in c0..(c0 + TILE).min(cols) {
+                let dst = &mut out[c * rows + r0..c * rows + (r0 + TILE).min(rows)];
+                for (k, d) in dst.iter_mut().enumerate() {
+                    *d = a[(r0 + k) * cols + c];
+                }
+            }
+        }
+    }
+}
+
 fn accum(accumulate: bool) -> Accum {
     if accumulate {
         Accum::Add

@@ -135,6 +135,17 @@ impl Mlp {
     /// Backward pass from the gradient of the output of the last [`Mlp::forward`]; accumulates
     /// parameter gradients and returns the input gradient.
     pub fn backward(&mut self, dy: &[f32]) -> Result<&[f32]> {
+        self.backward_impl(dy, true)?;
+        Ok(&self.grad_a[..self.batch * self.input])
+    }
+
+    /// [`Mlp::backward`] without the input gradient (as PyTorch skips it for an input that does
+    /// not require grad): parameter gradients only, one product less.
+    pub fn backward_params(&mut self, dy: &[f32]) -> Result<()> {
+        self.backward_impl(dy, false)
+    }
+
+    fn backward_impl(&mut self, dy: &[f32], input_grad: bool) -> Result<()> {
         let batch = self.batch;
         let out_len = self.acts.last().map_or(0, Vec::len);
         if batch == 0 || dy.len() != out_len {
@@ -145,17 +156,12 @@ impl Mlp {
         for i in (0..self.layers.len()).rev() {
             let width_in = self.acts[i].len() / batch;
             let (x, y) = (&self.acts[i], &self.acts[i + 1]);
-            self.layers[i].backward(
-                x,
-                y,
-                &self.grad_a[..batch * width_out],
-                &mut self.grad_b[..batch * width_in],
-                batch,
-            );
+            let dx = (i > 0 || input_grad).then_some(&mut self.grad_b[..batch * width_in]);
+            self.layers[i].backward(x, y, &self.grad_a[..batch * width_out], dx, batch);
             std::mem::swap(&mut self.grad_a, &mut self.grad_b);
             width_out = width_in;
         }
-        Ok(&self.grad_a[..batch * self.input])
+        Ok(())
     }
 
     /// Prefixes every parameter name with `prefix.` (e.g. `"3.0.weight"` for ensemble member 3).
@@ -177,7 +183,6 @@ impl Mlp {
             }
         }
     }
-
 }
 
 impl Module for Mlp {
@@ -187,5 +192,21 @@ impl Module for Mlp {
 
     fn params_mut(&mut self) -> Vec<&mut Param> {
         self.layers.iter_mut().flat_map(Layer::params_mut).collect()
+    }
+
+    fn visit_mut(&mut self, f: &mut dyn FnMut(&mut Param)) {
+        for layer in &mut self.layers {
+            layer.visit_mut(f);
+        }
+    }
+}
+
+impl Mlp {
+    /// Polyak averaging from `source` (same architecture), in place, allocation-free:
+    /// `self = (1 - tau) self + tau source`.
+    pub fn polyak_from(&mut self, source: &Mlp, tau: f32) {
+        for (t, s) in self.layers.iter_mut().zip(&source.layers) {
+            t.polyak_from(s, tau);
+        }
     }
 }

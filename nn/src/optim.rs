@@ -1,6 +1,6 @@
 //! Adam / AdamW in place, with PyTorch's defaults written out, and Polyak averaging.
 
-use crate::param::Param;
+use crate::param::{Module, Param};
 
 /// Adam (`decoupled_weight_decay = false`, PyTorch `torch.optim.Adam`) or AdamW
 /// (`true`, `torch.optim.AdamW`).
@@ -69,28 +69,51 @@ impl Adam {
     /// One update of every parameter from its gradient (the list must be the same, in the
     /// same order, at every call).
     pub fn step(&mut self, params: &mut [&mut Param]) {
-        if self.m.len() != params.len() {
-            self.m = params.iter().map(|p| vec![0.0; p.len()]).collect();
-            self.v = self.m.clone();
+        self.begin_step();
+        for (i, p) in params.iter_mut().enumerate() {
+            self.update(i, p);
         }
+    }
+
+    /// [`Adam::step`] over a module's parameters without allocating after the first call.
+    pub fn step_module(&mut self, module: &mut dyn Module) {
+        self.begin_step();
+        let mut i = 0;
+        module.visit_mut(&mut |p: &mut Param| {
+            self.update(i, p);
+            i += 1;
+        });
+    }
+
+    fn begin_step(&mut self) {
         self.step += 1;
+    }
+
+    fn update(&mut self, index: usize, p: &mut Param) {
+        if self.m.len() <= index {
+            self.m.resize(index + 1, Vec::new());
+            self.v.resize(index + 1, Vec::new());
+        }
+        let (m, v) = (&mut self.m[index], &mut self.v[index]);
+        if m.len() != p.len() {
+            *m = vec![0.0; p.len()];
+            *v = vec![0.0; p.len()];
+        }
         let t = self.step as i32;
         let bias1 = 1.0 - self.beta1.powi(t);
         let bias2_sqrt = (1.0 - self.beta2.powi(t)).sqrt();
         let step_size = self.lr / bias1;
-        for ((p, m), v) in params.iter_mut().zip(&mut self.m).zip(&mut self.v) {
-            for i in 0..p.value.len() {
-                let mut g = p.grad[i];
-                if self.decoupled_weight_decay {
-                    p.value[i] *= 1.0 - self.lr * self.weight_decay;
-                } else if self.weight_decay != 0.0 {
-                    g += self.weight_decay * p.value[i];
-                }
-                m[i] = self.beta1 * m[i] + (1.0 - self.beta1) * g;
-                v[i] = self.beta2 * v[i] + (1.0 - self.beta2) * g * g;
-                let denom = v[i].sqrt() / bias2_sqrt + self.eps;
-                p.value[i] -= step_size * m[i] / denom;
-            }
+        let (beta1, beta2, eps, lr, wd) = (self.beta1, self.beta2, self.eps, self.lr, self.weight_decay);
+        if self.decoupled_weight_decay && wd != 0.0 {
+            let keep = 1.0 - lr * wd;
+            p.value.iter_mut().for_each(|w| *w *= keep);
+        }
+        let l2 = if self.decoupled_weight_decay { 0.0 } else { wd };
+        for (((w, g), m), v) in p.value.iter_mut().zip(&p.grad).zip(m.iter_mut()).zip(v.iter_mut()) {
+            let g = g + l2 * *w;
+            *m = beta1 * *m + (1.0 - beta1) * g;
+            *v = beta2 * *v + (1.0 - beta2) * g * g;
+            *w -= step_size * *m / (v.sqrt() / bias2_sqrt + eps);
         }
     }
 }

@@ -46,9 +46,15 @@ pub trait Module {
     /// Every parameter, mutable, in the same order.
     fn params_mut(&mut self) -> Vec<&mut Param>;
 
+    /// Calls `f` on every parameter in order without allocating (override where
+    /// `params_mut` would allocate on a hot path).
+    fn visit_mut(&mut self, f: &mut dyn FnMut(&mut Param)) {
+        self.params_mut().into_iter().for_each(f);
+    }
+
     /// Zeroes every gradient.
     fn zero_grad(&mut self) {
-        self.params_mut().into_iter().for_each(Param::zero_grad);
+        self.visit_mut(&mut |p: &mut Param| p.zero_grad());
     }
 
     /// Number of scalar parameters.
@@ -68,7 +74,11 @@ pub trait Module {
                 .find(|p| p.name == name)
                 .ok_or_else(|| crate::Error::UnknownParam(name.to_string()))?;
             if p.value.len() != values.len() {
-                return Err(crate::Error::Shape { what: "parameter", expected: p.value.len(), found: values.len() });
+                return Err(crate::Error::Shape {
+                    what: "parameter",
+                    expected: p.value.len(),
+                    found: values.len(),
+                });
             }
             p.value.copy_from_slice(values);
         }

@@ -1,1 +1,71 @@
-fn main() {}
+//! A training step allocates nothing after warm-up: forward, backward, Adam, Polyak, on an MLP
+//! and an ensemble, counted by a wrapping global allocator.
+#![allow(unsafe_code)] // a GlobalAlloc wrapper is the only way to count allocations
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use nn::{loss, optim::Adam, Ensemble, Mlp, Module};
+
+struct Counting;
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+// SAFETY: delegates to the system allocator unchanged; only counts calls.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn training_steps_allocate_nothing_after_warm_up() {
+    let (batch, inp, out) = (64, 12, 6);
+    let mut net = Mlp::fb_style(inp, 64, 2, out, 0);
+    let mut target = net.clone();
+    let mut ens = Ensemble::new(2, 1, |s| Mlp::fb_style(inp, 32, 2, out, s));
+    let mut adam = Adam::new(1e-3);
+    let mut adam_ens = Adam::new(1e-3);
+    let x: Vec<f32> = (0..batch * inp).map(|i| (i as f32 * 0.1).sin()).collect();
+    let t: Vec<f32> = vec![0.1; batch * out];
+    let mut dy = vec![0.0f32; batch * out];
+    let mut dy_ens = vec![0.0f32; 2 * batch * out];
+    let t_ens = vec![0.1; 2 * batch * out];
+
+    let mut step = |count: bool| {
+        let before = ALLOCATIONS.load(Ordering::Relaxed);
+        net.zero_grad();
+        let y = net.forward(&x, batch).unwrap();
+        dy.fill(0.0);
+        loss::mse(y, &t, 1.0, &mut dy);
+        net.backward(&dy).unwrap();
+        adam.step_module(&mut net);
+        target.polyak_from(&net, 0.01);
+
+        ens.zero_grad();
+        let y = ens.forward_shared(&x, batch).unwrap();
+        dy_ens.fill(0.0);
+        loss::mse(y, &t_ens, 1.0, &mut dy_ens);
+        ens.backward_shared(&dy_ens).unwrap();
+        adam_ens.step_module(&mut ens);
+        let after = ALLOCATIONS.load(Ordering::Relaxed);
+        if count {
+            assert_eq!(after - before, 0, "allocations in one training step after warm-up");
+        }
+    };
+    step(false);
+    step(false);
+    for _ in 0..5 {
+        step(true);
+    }
+}

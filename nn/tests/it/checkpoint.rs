@@ -7,7 +7,9 @@ use serde_json::Value;
 use crate::golden::{assert_close, flat};
 
 fn golden() -> Value {
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/mlp_golden.json")).unwrap();
+    let text =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/mlp_golden.json"))
+            .unwrap();
     serde_json::from_str(&text).unwrap()
 }
 
@@ -18,7 +20,8 @@ fn golden_shape(seed: u64) -> Mlp {
 #[test]
 fn a_pytorch_written_state_dict_loads_and_reproduces_the_golden_output() {
     // Written by scripts/make_nn_safetensors_fixture.py with safetensors.torch.save_file.
-    let ck = Checkpoint::load(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/mlp_golden.safetensors")).unwrap();
+    let ck = Checkpoint::load(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/mlp_golden.safetensors"))
+        .unwrap();
     assert_eq!(ck.meta("writer"), Some("torch"));
     let mut net = golden_shape(99);
     ck.restore_module("", &mut net).unwrap();

@@ -10,8 +10,9 @@ use crate::golden::{assert_close, flat};
 
 #[test]
 fn fb_measure_and_ortho_losses_match_pytorch() {
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/fb_loss_golden.json"))
-        .expect("fixture");
+    let text =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/fb_loss_golden.json"))
+            .expect("fixture");
     let g: Value = serde_json::from_str(&text).unwrap();
     let n = g["N"].as_u64().unwrap() as usize;
     let d = g["d"].as_u64().unwrap() as usize;
@@ -28,9 +29,9 @@ fn fb_measure_and_ortho_losses_match_pytorch() {
         let diff: Vec<f32> = (0..n * n).map(|ij| m[ij] - disc[ij / n] * mbar[ij]).collect();
         let mut dm = vec![0.0f32; n * n];
         fb_loss += offdiag_sq_mean(&diff, n, 0.5, &mut dm); // d diff / d M = 1
-        fb_loss -= diag_mean(&m, n, -1.0, &mut dm) * -1.0;
+        fb_loss += diag_mean(&m, n, -1.0, &mut dm); // - mean(diag M)
         let (df, db) = gram.backward(&dm, &f, &b);
-        assert_close(&format!("grad_{head}"), df, &flat(&g[&format!("grad_{head}")]).to_vec().iter().map(|v| *v).collect::<Vec<_>>());
+        assert_close(&format!("grad_{head}"), df, &flat(&g[&format!("grad_{head}")]));
         grad_b.iter_mut().zip(db).for_each(|(a, v)| *a += v);
     }
     let want = g["fb_loss"].as_f64().unwrap() as f32;
