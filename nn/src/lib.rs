@@ -1,16 +1,64 @@
 //! # nn: the training core of fbsafe
 //!
-//! **Partly built** (issue "`nn`: the small, fast, exact training core"). What exists:
-//! named f32 parameters in PyTorch layout ([`Param`]), `Linear`, `LayerNorm` (eps 1e-5,
-//! affine), `Tanh` and `ReLU` with explicit forward passes into reusable buffers and backward
-//! passes from them ([`Mlp`]), MSE and mean log-sum-exp losses with their gradients
-//! ([`loss`]), Adam/AdamW in place with PyTorch's defaults, Polyak averaging and gradient-norm
-//! clipping ([`optim`]). The products run on faer (`matmul`), the seam a GPU backend would
-//! replace. Reproduces the PyTorch golden values of `tests/fixtures/mlp_golden.json`.
+//! A small, exact, allocation-free training core for the networks of FB and the cost models:
+//! MLPs of 2-4 layers, 256-1024 wide, batches of 256-1024, on CPU.
 //!
-//! Not built yet: batched ensembles, safetensors checkpoints and optimizer-state saving,
-//! orthogonal initialisation, the FB matrix helpers, threading options, the criterion bench
-//! against PyTorch.
+//! - [`Param`]: a named f32 tensor in PyTorch layout (a Linear weight is `[out, in]`, names as
+//!   in a `state_dict`) with its gradient; [`Module`]: anything made of them.
+//! - Layers ([`Linear`], [`LayerNorm`] with eps 1e-5 and affine, tanh, ReLU) with a forward
+//!   pass into buffers reused across steps and an explicit backward pass giving parameter
+//!   gradients and the input gradient. [`Mlp`] chains them (`Mlp::fb_style` is the FB shape:
+//!   Linear, LayerNorm, Tanh, then Linear + ReLU blocks, a linear output);
+//!   [`ops::concat_rows`] builds concatenated inputs such as `[s, a]`.
+//! - [`Ensemble`]: K identical MLPs in one call, on one shared input or one input per member.
+//! - [`loss`]: MSE and mean log-sum-exp with their gradients; [`matrix`]: `A B^T` with its
+//!   gradients and the diagonal / off-diagonal reductions of the FB loss, on reusable buffers.
+//! - [`optim`]: Adam and AdamW in place with PyTorch's defaults written out, learning-rate
+//!   setting, gradient clipping by global norm and by value, Polyak averaging
+//!   ([`Mlp::polyak_from`]).
+//! - [`Checkpoint`]: safetensors files with PyTorch-compatible names, optimizer state included,
+//!   written atomically.
+//! - [`init`]: PyTorch's default uniform initialisation (the layers' default) and orthogonal
+//!   ([`Mlp::init_orthogonal`]).
+//!
+//! ## Correctness
+//! `tests/it/golden.rs` reproduces PyTorch's float64 values for one MLP step (output, loss,
+//! every gradient, the input gradient, the weights after one Adam step) to 1e-5 relative;
+//! `tests/it/fb_helpers.rs` reproduces the FB measure and orthonormality losses and their
+//! gradients; finite differences check every layer, the ensemble and the matrix helpers over
+//! random shapes; `tests/alloc.rs` counts allocations (none in a training step after warm-up).
+//!
+//! ## Threads and kernels
+//! Matrix products run on faer, one thread by default ([`set_threads`] for more: measured
+//! slower at the small size on 2 vCPUs, faster at hidden 1024). faer dispatches to AVX-512
+//! kernels at run time where the CPU has them (about 140 GF/s single-threaded here for
+//! 1024 x 1024 products). Elementwise work is written to vectorise: a rational `tanh`
+//! ([`activation::tanh`], within 5e-7 of the exact value) and 16-accumulator reductions.
+//!
+//! ## Performance against PyTorch
+//! `fbsafe bench mlp --python .venv/bin/python` times one training step beside
+//! `scripts/peers/mlp_step_torch.py` (PyTorch 2.15, MKL) in the same run. Two runs on the
+//! shared 2-core machine gave nn/PyTorch speed-ups of 1.00-1.14x (hidden 256, batch 512,
+//! 1 thread; target 2x: **not met**), 0.56-0.99x (same, 2 threads), 0.90-0.92x (hidden 1024,
+//! batch 1024, 1 thread; target parity: **not met**) and 0.57-0.59x (2 threads: **not met**).
+//! Where the time goes at hidden 1024 (`cargo run --release -p nn --example profile_step`):
+//! the products run at 120-145 GF/s, but the weight gradient `dy^T x` runs at 79 GF/s with a
+//! transposed operand in faer (a tiled copy plus a plain product reaches 122 GF/s and is used
+//! at large sizes), and the elementwise passes (LayerNorm, tanh, ReLU, bias) are
+//! memory-bound at about 1 ms per 1M-element pass and single-threaded. At the small size the
+//! products alone need about 1.8 ms at 140 GF/s, so 2x PyTorch (1.7 ms) is beyond this
+//! kernel's reach on this CPU. With 2 threads faer's products scale 1.2-1.7x, MKL's almost 2x.
+//!
+//! ## A GPU backend later
+//! The algorithms touch the kernels only through `matmul` (three row-major products and a
+//! transpose), the elementwise loops of `layers`/`activation`, and `optim`. The plan: a
+//! `Backend` trait owning device buffers (`alloc`, `upload`, `download`), the three products
+//! (cuBLAS `sgemm` with the same row-major conventions), and fused elementwise kernels
+//! (LayerNorm, tanh, ReLU forward/backward, Adam), with [`Param`] holding a backend buffer
+//! instead of a `Vec<f32>`. `fb-core` and `safety-layer` program against [`Mlp`],
+//! [`Ensemble`], [`optim::Adam`] and [`matrix::Gram`], so they would not change. It is not
+//! built: no GPU is available to these builds, and neither candle's nor burn's CUDA builds
+//! compile here.
 //!
 //! ```
 //! use nn::{loss, optim::Adam, Mlp, Module};
