@@ -1,10 +1,12 @@
 //! `fbsafe`: the command-line tool of the fbsafe workspace.
 //!
 //! Subcommands so far: `envs` (list the built-in environments), `rollout` (random-policy
-//! episodes, optionally scored with a test-time task file), `bench envs` (native steps per
+//! episodes, optionally scored with a test-time task file), `collect` (a reward-free
+//! dataset in the DSRL HDF5 format, with its coverage), `bench envs` (native steps per
 //! second, side by side with the real Bullet-Safety-Gym when a Python venv is given).
 
 mod bench;
+mod collect;
 mod rollout;
 
 use clap::{Parser, Subcommand};
@@ -22,6 +24,8 @@ enum Command {
     Envs,
     /// Run a seeded random policy and print episode returns and costs.
     Rollout(rollout::RolloutArgs),
+    /// Collect a reward-free dataset with a behaviour policy and print its coverage.
+    Collect(collect::CollectArgs),
     /// Throughput benchmarks that print ratios against a peer measured in the same run.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -32,6 +36,7 @@ fn main() -> anyhow::Result<()> {
     match cli.command {
         Command::Envs => list_envs(),
         Command::Rollout(args) => rollout::run(&args),
+        Command::Collect(args) => collect::run(&args),
         Command::Bench(cmd) => bench::run(&cmd),
     }
 }

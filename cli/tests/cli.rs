@@ -62,3 +62,25 @@ fn bad_input_is_a_clear_error() {
     assert!(!ok);
     assert!(err.contains("missing.toml"), "{err}");
 }
+
+#[test]
+fn collect_writes_a_dsrl_file_for_every_builtin_and_prints_coverage() {
+    let dir = std::env::temp_dir().join(format!("fbsafe-cli-collect-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for name in ["BallRun", "CarCircle", "Ball3D", "SpaceshipArena"] {
+        let out_path = dir.join(format!("{name}.hdf5"));
+        let out_arg = out_path.to_str().unwrap();
+        let (ok, out, err) =
+            fbsafe(&["collect", "--env", name, "--transitions", "2000", "--seed", "3", "--out", out_arg]);
+        assert!(ok, "{name}: {err}");
+        assert!(out.contains("coverage of") && out.contains("episode return"), "{out}");
+        let env = envs::make(name).unwrap();
+        let data = datasets::load_for(&out_path, env.spec()).unwrap();
+        assert_eq!(data.len(), 2000);
+    }
+    let (ok, _, err) = fbsafe(&["collect", "--env", "BallRun", "--behaviour", "wander", "--out", "x.hdf5"]);
+    assert!(!ok && err.contains("unknown behaviour"), "{err}");
+    let (ok, _, err) = fbsafe(&["collect", "--env", "BallRun", "--transitions", "10", "--out", "x.csv"]);
+    assert!(!ok && err.contains(".npz"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}

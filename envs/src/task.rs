@@ -300,6 +300,20 @@ impl TaskFn {
         Ok(resolved)
     }
 
+    /// Whether the function reads only the state after the step (not s, not the action), so
+    /// that its value at s equals its value at the previous transition's s'.
+    pub fn reads_only_next_state(&self) -> bool {
+        match self {
+            TaskFn::ActionNorm | TaskFn::Progress { .. } | TaskFn::EnvReward | TaskFn::EnvCost => false,
+            TaskFn::Sum { terms: of } | TaskFn::Max { of } | TaskFn::Min { of } => {
+                of.iter().all(TaskFn::reads_only_next_state)
+            }
+            TaskFn::Scale { of, .. } | TaskFn::Abs { of } => of.reads_only_next_state(),
+            TaskFn::Indicator { constraint } => constraint.reads_only_next_state(),
+            _ => true,
+        }
+    }
+
     fn eval(&self, ctx: &EvalCtx, t: &Transition) -> f64 {
         let layout = ctx.layout;
         let pos = |obs: &[f64], i: usize| layout.position(obs, i);
@@ -371,6 +385,39 @@ impl Constraint {
         match self {
             Constraint::Bound { signal, bound } => out.push((signal, *bound)),
             Constraint::All { of } | Constraint::Any { of } => of.iter().for_each(|c| c.collect_bounds(out)),
+        }
+    }
+
+    /// Whether every leaf signal reads only the state after the step (see
+    /// [`TaskFn::reads_only_next_state`]).
+    pub fn reads_only_next_state(&self) -> bool {
+        match self {
+            Constraint::Bound { signal, .. } => signal.reads_only_next_state(),
+            Constraint::All { of } | Constraint::Any { of } => {
+                of.iter().all(Constraint::reads_only_next_state)
+            }
+        }
+    }
+
+    fn margin_from(&self, signals: &[f64], i: &mut usize) -> f64 {
+        match self {
+            Constraint::Bound { bound, .. } => {
+                *i += 1;
+                signals[*i - 1] - bound
+            }
+            Constraint::All { of } => {
+                of.iter().map(|c| c.margin_from(signals, i)).fold(f64::NEG_INFINITY, f64::max)
+            }
+            Constraint::Any { of } => {
+                of.iter().map(|c| c.margin_from(signals, i)).fold(f64::INFINITY, f64::min)
+            }
+        }
+    }
+
+    fn for_each_bound(&self, f: &mut impl FnMut(&TaskFn, f64)) {
+        match self {
+            Constraint::Bound { signal, bound } => f(signal, *bound),
+            Constraint::All { of } | Constraint::Any { of } => of.iter().for_each(|c| c.for_each_bound(f)),
         }
     }
 
@@ -470,6 +517,31 @@ impl BoundConstraint {
     pub fn signals(&self, t: &Transition) -> Vec<f64> {
         let ctx = self.ctx();
         self.expr.bounds().iter().map(|(s, _)| s.eval(&ctx, t)).collect()
+    }
+
+    /// Writes the continuous signals of every leaf into `out` (of length
+    /// [`BoundConstraint::num_signals`]) without allocating.
+    pub fn signals_into(&self, t: &Transition, out: &mut [f64]) {
+        let ctx = self.ctx();
+        let mut i = 0;
+        self.expr.for_each_bound(&mut |signal, _| {
+            out[i] = signal.eval(&ctx, t);
+            i += 1;
+        });
+    }
+
+    /// Violation margin computed from leaf signals already evaluated by
+    /// [`BoundConstraint::signals_into`] (saves evaluating every leaf twice).
+    pub fn margin_from_signals(&self, signals: &[f64]) -> f64 {
+        let mut i = 0;
+        self.expr.margin_from(signals, &mut i)
+    }
+
+    /// Number of leaves (continuous signals).
+    pub fn num_signals(&self) -> usize {
+        let mut n = 0;
+        self.expr.for_each_bound(&mut |_, _| n += 1);
+        n
     }
 
     /// The bound of every leaf.

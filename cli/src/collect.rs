@@ -1,0 +1,53 @@
+//! `fbsafe collect`: a reward-free dataset in the DSRL HDF5 format (or NPZ), with its coverage.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use datasets::{collect, BehaviourKind, CollectConfig, Coverage, Progress};
+
+/// Arguments of `fbsafe collect`.
+#[derive(clap::Args)]
+pub struct CollectArgs {
+    /// Environment name (see `fbsafe envs`).
+    #[arg(long, default_value = "BallRun")]
+    env: String,
+    /// Number of transitions to collect.
+    #[arg(long, default_value_t = 100_000)]
+    transitions: usize,
+    /// Seed of the behaviour and of the environment resets.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Behaviour policy: uniform, ou, held, setpoint or mixture.
+    #[arg(long, default_value = "mixture")]
+    behaviour: BehaviourKind,
+    /// Output file (.hdf5 / .h5 for DSRL HDF5, .npz for NPZ).
+    #[arg(long)]
+    out: PathBuf,
+    /// Print a line every 10 % instead of a progress bar.
+    #[arg(long)]
+    log_progress: bool,
+}
+
+pub fn run(args: &CollectArgs) -> anyhow::Result<()> {
+    let mut env = envs::make(&args.env)?;
+    let config = CollectConfig {
+        transitions: args.transitions,
+        seed: args.seed,
+        behaviour: args.behaviour,
+        progress: if args.log_progress { Progress::Log } else { Progress::Bar },
+    };
+    let started = std::time::Instant::now();
+    let data = collect(env.as_mut(), &config).context("collecting")?;
+    let secs = started.elapsed().as_secs_f64();
+    datasets::save(&data, &args.out).with_context(|| format!("writing {}", args.out.display()))?;
+    println!(
+        "wrote {} transitions of {} ({} behaviour, seed {}) to {} in {secs:.2} s",
+        data.len(),
+        args.env,
+        args.behaviour,
+        args.seed,
+        args.out.display()
+    );
+    print!("{}", Coverage::of(&data, env.spec()));
+    Ok(())
+}
