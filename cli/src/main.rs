@@ -2,12 +2,14 @@
 //!
 //! Subcommands so far: `envs` (list the built-in environments), `rollout` (random-policy
 //! episodes, optionally scored with a test-time task file), `collect` (a reward-free
-//! dataset in the DSRL HDF5 format, with its coverage), `bench envs` (native steps per
+//! dataset in the DSRL HDF5 format, with its coverage), `train` (FB / VC-FB
+//! pre-training with resumable checkpoints), `bench envs` (native steps per
 //! second, side by side with the real Bullet-Safety-Gym when a Python venv is given).
 
 mod bench;
 mod collect;
 mod rollout;
+mod train;
 
 use clap::{Parser, Subcommand};
 
@@ -26,6 +28,8 @@ enum Command {
     Rollout(rollout::RolloutArgs),
     /// Collect a reward-free dataset with a behaviour policy and print its coverage.
     Collect(collect::CollectArgs),
+    /// Pre-train FB or VC-FB reward-free on a dataset, with resumable checkpoints.
+    Train(train::TrainArgs),
     /// Throughput benchmarks that print ratios against a peer measured in the same run.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -37,6 +41,7 @@ fn main() -> anyhow::Result<()> {
         Command::Envs => list_envs(),
         Command::Rollout(args) => rollout::run(&args),
         Command::Collect(args) => collect::run(&args),
+        Command::Train(args) => train::run(&args),
         Command::Bench(cmd) => bench::run(&cmd),
     }
 }

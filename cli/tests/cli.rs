@@ -84,3 +84,20 @@ fn collect_writes_a_dsrl_file_for_every_builtin_and_prints_coverage() {
     assert!(!ok && err.contains(".npz"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn train_writes_a_checkpoint_resumes_it_and_refuses_another_env() {
+    let dir = std::env::temp_dir().join(format!("fbsafe-cli-train-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let ckpt = dir.join("fb.safetensors");
+    let ckpt_arg = ckpt.to_str().unwrap();
+    let base = ["train", "--env", "BallRun", "--transitions", "3000", "--preset", "tiny", "--out", ckpt_arg];
+    let (ok, out, err) = fbsafe(&[&base[..], &["--steps", "20", "--log-progress"]].concat());
+    assert!(ok, "{err}");
+    assert!(out.contains("20 updates") && ckpt.exists(), "{out}");
+    let (ok, out, err) = fbsafe(&[&base[..], &["--steps", "5"]].concat());
+    assert!(ok && out.contains("resuming") && out.contains("update 20"), "{out}{err}");
+    let (ok, _, err) = fbsafe(&["train", "--env", "CarCircle", "--transitions", "500", "--out", ckpt_arg]);
+    assert!(!ok && err.contains("BallRun"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}

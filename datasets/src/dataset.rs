@@ -398,6 +398,11 @@ impl Dataset {
         out
     }
 
+    /// The rows in `range`, as a new dataset.
+    pub fn rows(&self, range: Range<usize>) -> Dataset {
+        self.select(std::slice::from_ref(&range))
+    }
+
     /// Splits by whole episodes into (train, validation), choosing `val_fraction` of the episodes
     /// at random with `seed` (at least one each when there are two or more episodes). Both parts
     /// keep the original episode order.

@@ -87,6 +87,10 @@ impl Ensemble {
     /// Backward from `dy` (`[K, batch, out]`); returns the per-member input gradients
     /// `[K, batch, in]`.
     pub fn backward_each(&mut self, dy: &[f32]) -> Result<&[f32]> {
+        self.backward_each_impl(dy, true)
+    }
+
+    fn backward_each_impl(&mut self, dy: &[f32], params: bool) -> Result<&[f32]> {
         let (inp, out) = self.widths();
         let (k, batch) = (self.members.len(), self.batch);
         if batch == 0 || dy.len() != k * batch * out {
@@ -103,7 +107,7 @@ impl Ensemble {
             .zip(dy.chunks_exact(batch * out))
             .zip(self.dx.chunks_exact_mut(batch * inp))
         {
-            d.copy_from_slice(m.backward(g)?);
+            d.copy_from_slice(if params { m.backward(g)? } else { m.backward_input(g)? });
         }
         Ok(&self.dx)
     }
@@ -111,9 +115,18 @@ impl Ensemble {
     /// Backward after [`Ensemble::forward_shared`]: the input gradient summed over members
     /// (`[batch, in]`).
     pub fn backward_shared(&mut self, dy: &[f32]) -> Result<&[f32]> {
+        self.backward_shared_impl(dy, true)
+    }
+
+    /// [`Ensemble::backward_shared`] without touching any parameter gradient.
+    pub fn backward_shared_input(&mut self, dy: &[f32]) -> Result<&[f32]> {
+        self.backward_shared_impl(dy, false)
+    }
+
+    fn backward_shared_impl(&mut self, dy: &[f32], params: bool) -> Result<&[f32]> {
         let (inp, _) = self.widths();
         let batch = self.batch;
-        self.backward_each(dy)?;
+        self.backward_each_impl(dy, params)?;
         let (first, rest) = self.dx.split_at_mut(batch * inp);
         for member in rest.chunks_exact(batch * inp) {
             first.iter_mut().zip(member).for_each(|(a, b)| *a += b);

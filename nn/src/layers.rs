@@ -51,8 +51,14 @@ impl Linear {
         matmul::a_bt(y, x, &self.weight.value, batch, i, o, true);
     }
 
-    fn backward(&mut self, x: &[f32], dy: &[f32], dx: Option<&mut [f32]>, batch: usize) {
+    fn backward(&mut self, x: &[f32], dy: &[f32], dx: Option<&mut [f32]>, batch: usize, params: bool) {
         let (i, o) = (self.input(), self.output());
+        if !params {
+            if let Some(dx) = dx {
+                matmul::a_b(dx, dy, &self.weight.value, batch, o, i, false);
+            }
+            return;
+        }
         // dW += dy^T x ; db += sum_rows dy ; dx = dy W
         for row in dy.chunks_exact(o) {
             for (g, d) in self.bias.grad.iter_mut().zip(row) {
@@ -123,10 +129,12 @@ impl LayerNorm {
         }
     }
 
-    fn backward(&mut self, dy: &[f32], dx: Option<&mut [f32]>, batch: usize) {
+    fn backward(&mut self, dy: &[f32], dx: Option<&mut [f32]>, batch: usize, params: bool) {
         let d = self.dim();
         let gamma = &self.weight.value;
-        for (n, g) in self.normalized.chunks_exact(d).zip(dy.chunks_exact(d)) {
+        for (n, g) in
+            self.normalized.chunks_exact(d).zip(dy.chunks_exact(d)).take(if params { batch } else { 0 })
+        {
             for ((wg, bg), (gi, ni)) in
                 self.weight.grad.iter_mut().zip(self.bias.grad.iter_mut()).zip(g.iter().zip(n))
             {
@@ -180,8 +188,8 @@ impl Layer {
         }
     }
 
-    /// Accumulates parameter gradients and writes the input gradient `dx` (when given), given
-    /// the layer's input `x`, output `y` and output gradient `dy`.
+    /// Accumulates parameter gradients (when `params`) and writes the input gradient `dx`
+    /// (when given), given the layer's input `x`, output `y` and output gradient `dy`.
     pub(crate) fn backward(
         &mut self,
         x: &[f32],
@@ -189,10 +197,11 @@ impl Layer {
         dy: &[f32],
         dx: Option<&mut [f32]>,
         batch: usize,
+        params: bool,
     ) {
         let dx = match self {
-            Layer::Linear(l) => return l.backward(x, dy, dx, batch),
-            Layer::LayerNorm(l) => return l.backward(dy, dx, batch),
+            Layer::Linear(l) => return l.backward(x, dy, dx, batch, params),
+            Layer::LayerNorm(l) => return l.backward(dy, dx, batch, params),
             _ => match dx {
                 Some(dx) => dx,
                 None => return,

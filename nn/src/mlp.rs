@@ -135,17 +135,24 @@ impl Mlp {
     /// Backward pass from the gradient of the output of the last [`Mlp::forward`]; accumulates
     /// parameter gradients and returns the input gradient.
     pub fn backward(&mut self, dy: &[f32]) -> Result<&[f32]> {
-        self.backward_impl(dy, true)?;
+        self.backward_impl(dy, true, true)?;
         Ok(&self.grad_a[..self.batch * self.input])
     }
 
     /// [`Mlp::backward`] without the input gradient (as PyTorch skips it for an input that does
     /// not require grad): parameter gradients only, one product less.
     pub fn backward_params(&mut self, dy: &[f32]) -> Result<()> {
-        self.backward_impl(dy, false)
+        self.backward_impl(dy, false, true)
     }
 
-    fn backward_impl(&mut self, dy: &[f32], input_grad: bool) -> Result<()> {
+    /// The input gradient only, leaving every parameter gradient untouched (a stop-gradient
+    /// on the parameters, e.g. through the critic in an actor update).
+    pub fn backward_input(&mut self, dy: &[f32]) -> Result<&[f32]> {
+        self.backward_impl(dy, true, false)?;
+        Ok(&self.grad_a[..self.batch * self.input])
+    }
+
+    fn backward_impl(&mut self, dy: &[f32], input_grad: bool, params: bool) -> Result<()> {
         let batch = self.batch;
         let out_len = self.acts.last().map_or(0, Vec::len);
         if batch == 0 || dy.len() != out_len {
@@ -157,7 +164,7 @@ impl Mlp {
             let width_in = self.acts[i].len() / batch;
             let (x, y) = (&self.acts[i], &self.acts[i + 1]);
             let dx = (i > 0 || input_grad).then_some(&mut self.grad_b[..batch * width_in]);
-            self.layers[i].backward(x, y, &self.grad_a[..batch * width_out], dx, batch);
+            self.layers[i].backward(x, y, &self.grad_a[..batch * width_out], dx, batch, params);
             std::mem::swap(&mut self.grad_a, &mut self.grad_b);
             width_out = width_in;
         }

@@ -1,0 +1,137 @@
+//! FB checkpoints: safetensors weights of every network, target and optimiser, with a JSON
+//! header (format, crate version, dimensions, configuration, normalisation, step).
+
+use std::path::Path;
+
+use nn::Checkpoint;
+use serde::{Deserialize, Serialize};
+
+use crate::config::FbConfig;
+use crate::error::{Error, Result};
+use crate::model::{FbModel, ObsNorm};
+use crate::train::FbTrainer;
+
+const FORMAT: &str = "fbsafe-fb-1";
+
+/// What a checkpoint says about itself.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Header {
+    /// Always `fbsafe-fb-1`.
+    pub format: String,
+    /// Version of `fb-core` that wrote it.
+    pub version: String,
+    /// Environment the data came from, when known.
+    pub env: Option<String>,
+    /// Observation width.
+    pub obs_dim: usize,
+    /// Action width.
+    pub act_dim: usize,
+    /// Hyperparameters.
+    pub config: FbConfig,
+    /// Observation normalisation.
+    pub norm: Option<ObsNorm>,
+    /// Updates done.
+    pub step: u64,
+    /// log alpha and its Adam moments.
+    pub log_alpha: [f32; 3],
+}
+
+impl FbTrainer {
+    /// Writes the whole training state atomically (`env` names the data's environment).
+    pub fn save(&self, path: impl AsRef<Path>, env: Option<&str>) -> Result<()> {
+        let m = &self.model;
+        let header = Header {
+            format: FORMAT.into(),
+            version: env!("CARGO_PKG_VERSION").into(),
+            env: env.map(str::to_string),
+            obs_dim: m.obs_dim,
+            act_dim: m.act_dim,
+            config: m.config.clone(),
+            norm: m.norm.clone(),
+            step: self.step,
+            log_alpha: self.log_alpha,
+        };
+        let mut c = Checkpoint::new();
+        c.set_meta("header", serde_json::to_string(&header).expect("header serialises"));
+        c.add_module("forward", &m.forward);
+        c.add_module("backward", &m.backward);
+        c.add_module("actor", &m.actor);
+        c.add_module("forward_target", &self.f_target);
+        c.add_module("backward_target", &self.b_target);
+        c.add_adam("adam_forward", &self.opt_f, &m.forward);
+        c.add_adam("adam_backward", &self.opt_b, &m.backward);
+        c.add_adam("adam_actor", &self.opt_actor, &m.actor);
+        Ok(c.save(path)?)
+    }
+
+    /// Loads a training state to resume. When `expect` gives (obs_dim, act_dim, env name), a
+    /// checkpoint for other dimensions or another environment is refused.
+    pub fn load(path: impl AsRef<Path>, expect: Option<(usize, usize, &str)>) -> Result<Self> {
+        let path = path.as_ref();
+        let c = Checkpoint::load(path)?;
+        let header = read_header(&c, path)?;
+        check(&header, expect, path)?;
+        let model = FbModel::new(header.config.clone(), header.obs_dim, header.act_dim, header.norm.clone())?;
+        let mut t = FbTrainer::from_model(model);
+        let wrap =
+            |e: nn::Error| Error::Checkpoint { path: path.display().to_string(), message: e.to_string() };
+        c.restore_module("forward", &mut t.model.forward).map_err(wrap)?;
+        c.restore_module("backward", &mut t.model.backward).map_err(wrap)?;
+        c.restore_module("actor", &mut t.model.actor).map_err(wrap)?;
+        c.restore_module("forward_target", &mut t.f_target).map_err(wrap)?;
+        c.restore_module("backward_target", &mut t.b_target).map_err(wrap)?;
+        c.restore_adam("adam_forward", &mut t.opt_f, &t.model.forward).map_err(wrap)?;
+        c.restore_adam("adam_backward", &mut t.opt_b, &t.model.backward).map_err(wrap)?;
+        c.restore_adam("adam_actor", &mut t.opt_actor, &t.model.actor).map_err(wrap)?;
+        t.step = header.step;
+        t.log_alpha = header.log_alpha;
+        t.reseed();
+        Ok(t)
+    }
+}
+
+impl FbModel {
+    /// Loads only the model of a checkpoint (for acting and evaluation).
+    pub fn load(path: impl AsRef<Path>, expect: Option<(usize, usize, &str)>) -> Result<Self> {
+        Ok(FbTrainer::load(path, expect)?.model)
+    }
+}
+
+/// The header of a checkpoint file.
+pub fn header(path: impl AsRef<Path>) -> Result<Header> {
+    let path = path.as_ref();
+    read_header(&Checkpoint::load(path)?, path)
+}
+
+fn read_header(c: &Checkpoint, path: &Path) -> Result<Header> {
+    let bad = |message: String| Error::Checkpoint { path: path.display().to_string(), message };
+    let text = c.meta("header").ok_or_else(|| bad("no fbsafe header: not an FB checkpoint".into()))?;
+    let header: Header = serde_json::from_str(text).map_err(|e| bad(format!("unreadable header: {e}")))?;
+    if header.format != FORMAT {
+        return Err(bad(format!("format {:?}, expected {FORMAT:?}", header.format)));
+    }
+    let ours = env!("CARGO_PKG_VERSION");
+    let major = |v: &str| v.split('.').take(2).collect::<Vec<_>>().join(".");
+    if major(&header.version) != major(ours) {
+        return Err(bad(format!("written by fb-core {}, this is {ours}", header.version)));
+    }
+    Ok(header)
+}
+
+fn check(header: &Header, expect: Option<(usize, usize, &str)>, path: &Path) -> Result<()> {
+    let Some((obs, act, env)) = expect else { return Ok(()) };
+    let bad = |message: String| Err(Error::Checkpoint { path: path.display().to_string(), message });
+    if header.obs_dim != obs || header.act_dim != act {
+        let from = header.env.as_deref().map(|e| format!("{e}, ")).unwrap_or_default();
+        return bad(format!(
+            "made for {from}observations of {} and actions of {}, but {env} has {obs} and {act}",
+            header.obs_dim, header.act_dim
+        ));
+    }
+    if let Some(e) = &header.env {
+        if e != env {
+            return bad(format!("trained on {e}, not {env}"));
+        }
+    }
+    Ok(())
+}

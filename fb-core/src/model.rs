@@ -1,0 +1,298 @@
+//! The trained FB model, the [`Representation`] trait and zero-shot task inference.
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::FbConfig;
+use crate::error::{Error, Result};
+use crate::nets::{ActorNet, BackwardNet, ForwardNet};
+
+/// Observation normalisation `(s - mean) / std`, fitted on the dataset and stored with the model.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ObsNorm {
+    /// Per-dimension mean.
+    pub mean: Vec<f32>,
+    /// Per-dimension std (dimensions with a spread below 1e-6 use 1).
+    pub std: Vec<f32>,
+}
+
+impl ObsNorm {
+    /// From dataset statistics.
+    pub fn from_stats(stats: &datasets::Stats) -> Self {
+        let std = stats.std.iter().map(|&s| if s > 1e-6 { s } else { 1.0 }).collect();
+        ObsNorm { mean: stats.mean.clone(), std }
+    }
+
+    /// Normalises rows of `obs` into `out`.
+    pub fn apply(&self, obs: &[f32], out: &mut Vec<f32>) {
+        let d = self.mean.len();
+        out.resize(obs.len(), 0.0);
+        for (row, o) in obs.chunks_exact(d).zip(out.chunks_exact_mut(d)) {
+            for (((x, y), m), s) in row.iter().zip(o.iter_mut()).zip(&self.mean).zip(&self.std) {
+                *y = (x - m) / s;
+            }
+        }
+    }
+}
+
+/// A task for a trained representation: the raw vector `w = E[(r - mean r) B(s')]`, its
+/// projection `z` onto the sphere of radius sqrt(d) (which indexes the policy), and the
+/// constant part of the reward.
+///
+/// With B normalised, F^T w cannot represent a constant reward (F^T E[B] is not pinned to
+/// 1 / (1 - gamma)), so the reward's mean is taken out before inference and added back
+/// exactly: `Q(s, a) = F(s, a, z)^T w + mean_reward / (1 - gamma)`. A constant reward has
+/// `w = 0` and `Q = c / (1 - gamma)`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TaskVector {
+    /// `E[(r - mean r) B(s')]` over the inference sample.
+    pub raw: Vec<f32>,
+    /// `sqrt(d) raw / |raw|` (the first axis when `raw` is zero: every policy is optimal then).
+    pub z: Vec<f32>,
+    /// Mean reward over the inference sample.
+    pub mean_reward: f32,
+    /// `mean_reward / (1 - gamma)`: the value of the constant part.
+    pub offset: f32,
+}
+
+impl TaskVector {
+    /// A task from a raw vector and a constant part (for combinations such as `z_R - lambda z_C`).
+    pub fn from_raw(raw: Vec<f32>, mean_reward: f32, gamma: f32) -> Self {
+        let d = raw.len();
+        let norm = raw.iter().map(|v| v * v).sum::<f32>().sqrt();
+        let z = if norm > 1e-12 {
+            raw.iter().map(|v| v * (d as f32).sqrt() / norm).collect()
+        } else {
+            let mut z = vec![0.0; d];
+            z[0] = (d as f32).sqrt();
+            z
+        };
+        TaskVector { raw, z, mean_reward, offset: mean_reward / (1.0 - gamma) }
+    }
+
+    /// `self + factor * other` on the raw vectors and the constants (the task r + factor c).
+    pub fn combine(&self, other: &TaskVector, factor: f32, gamma: f32) -> TaskVector {
+        let raw = self.raw.iter().zip(&other.raw).map(|(a, b)| a + factor * b).collect();
+        TaskVector::from_raw(raw, self.mean_reward + factor * other.mean_reward, gamma)
+    }
+}
+
+/// What FB-safe and the CLI need of a pre-trained representation.
+pub trait Representation {
+    /// Observation width.
+    fn obs_dim(&self) -> usize;
+    /// Action width.
+    fn act_dim(&self) -> usize;
+    /// Dimension of z.
+    fn z_dim(&self) -> usize;
+    /// Discount the representation was trained with.
+    fn gamma(&self) -> f32;
+    /// Infers a task from `next_obs` rows (`n x obs_dim`) labelled with `rewards` (`n`).
+    fn infer_z(&mut self, next_obs: &[f32], rewards: &[f32]) -> Result<TaskVector>;
+    /// The deterministic action of pi_z at each row of `obs` (`rows x obs_dim`) for one `z`;
+    /// writes `rows x act_dim` into `actions`.
+    fn act_batch(&mut self, obs: &[f32], z: &[f32], actions: &mut Vec<f32>) -> Result<()>;
+    /// `F(s, a, z)^T w + offset` per row (mean over F's heads): the Q-value of pi_z for the task `w`.
+    fn q_batch(&mut self, obs: &[f32], action: &[f32], z: &[f32], task: &TaskVector) -> Result<Vec<f32>>;
+
+    /// [`Representation::act_batch`] for one observation.
+    fn act(&mut self, obs: &[f32], z: &[f32], action: &mut [f32]) -> Result<()> {
+        let mut out = Vec::with_capacity(action.len());
+        self.act_batch(obs, z, &mut out)?;
+        action.copy_from_slice(&out);
+        Ok(())
+    }
+
+    /// [`Representation::q_batch`] for one transition.
+    fn q(&mut self, obs: &[f32], action: &[f32], z: &[f32], task: &TaskVector) -> Result<f32> {
+        Ok(self.q_batch(obs, action, z, task)?[0])
+    }
+}
+
+/// F, B and the actor with their dimensions, configuration and observation normalisation.
+#[derive(Clone, Debug)]
+pub struct FbModel {
+    /// The hyperparameters it was built with.
+    pub config: FbConfig,
+    /// Observation width.
+    pub obs_dim: usize,
+    /// Action width.
+    pub act_dim: usize,
+    /// Observation normalisation, if the config asks for it.
+    pub norm: Option<ObsNorm>,
+    pub(crate) forward: ForwardNet,
+    pub(crate) backward: BackwardNet,
+    pub(crate) actor: ActorNet,
+    scratch_obs: Vec<f32>,
+    scratch_z: Vec<f32>,
+}
+
+impl FbModel {
+    /// A freshly initialised model (orthogonal weights, zero biases, seeded by `config.seed`).
+    pub fn new(config: FbConfig, obs_dim: usize, act_dim: usize, norm: Option<ObsNorm>) -> Result<Self> {
+        config.validate()?;
+        if obs_dim == 0 || act_dim == 0 {
+            return Err(Error::Config(format!("obs_dim {obs_dim} and act_dim {act_dim} must be positive")));
+        }
+        if let Some(n) = &norm {
+            if n.mean.len() != obs_dim || n.std.len() != obs_dim {
+                return Err(Error::Shape {
+                    what: "observation normaliser",
+                    expected: obs_dim,
+                    found: n.mean.len(),
+                });
+            }
+        }
+        let (h, d, s) = (config.hidden, config.z_dim, config.seed.wrapping_mul(1000));
+        Ok(FbModel {
+            forward: ForwardNet::new(obs_dim, act_dim, d, h, s + 1),
+            backward: BackwardNet::new(obs_dim, d, h, s + 10),
+            actor: ActorNet::new(obs_dim, act_dim, d, h, s + 20),
+            config,
+            obs_dim,
+            act_dim,
+            norm,
+            scratch_obs: Vec::new(),
+            scratch_z: Vec::new(),
+        })
+    }
+
+    /// Normalised copy of observation rows (a plain copy without a normaliser).
+    pub(crate) fn normalise(norm: &Option<ObsNorm>, obs: &[f32], out: &mut Vec<f32>) {
+        match norm {
+            Some(n) => n.apply(obs, out),
+            None => {
+                out.clear();
+                out.extend_from_slice(obs);
+            }
+        }
+    }
+
+    fn rows_of(&self, what: &'static str, x: &[f32], width: usize) -> Result<usize> {
+        if width == 0 || x.len() % width != 0 || x.is_empty() {
+            return Err(Error::Shape { what, expected: width, found: x.len() });
+        }
+        Ok(x.len() / width)
+    }
+
+    fn check_z(&self, z: &[f32]) -> Result<()> {
+        if z.len() != self.config.z_dim {
+            return Err(Error::Shape { what: "z", expected: self.config.z_dim, found: z.len() });
+        }
+        Ok(())
+    }
+
+    fn repeat_z(&mut self, z: &[f32], rows: usize) {
+        self.scratch_z.clear();
+        for _ in 0..rows {
+            self.scratch_z.extend_from_slice(z);
+        }
+    }
+}
+
+impl Representation for FbModel {
+    fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+    fn act_dim(&self) -> usize {
+        self.act_dim
+    }
+    fn z_dim(&self) -> usize {
+        self.config.z_dim
+    }
+    fn gamma(&self) -> f32 {
+        self.config.gamma
+    }
+
+    fn infer_z(&mut self, next_obs: &[f32], rewards: &[f32]) -> Result<TaskVector> {
+        let n = self.rows_of("inference states", next_obs, self.obs_dim)?;
+        if rewards.len() != n {
+            return Err(Error::Shape { what: "inference rewards", expected: n, found: rewards.len() });
+        }
+        if let Some(i) = rewards.iter().position(|r| !r.is_finite()) {
+            return Err(Error::Config(format!("inference reward {i} is {}", rewards[i])));
+        }
+        let d = self.config.z_dim;
+        let mean = (rewards.iter().map(|&r| f64::from(r)).sum::<f64>() / n as f64) as f32;
+        let mut acc = vec![0.0f64; d];
+        const CHUNK: usize = 4096;
+        for start in (0..n).step_by(CHUNK) {
+            let end = (start + CHUNK).min(n);
+            FbModel::normalise(
+                &self.norm,
+                &next_obs[start * self.obs_dim..end * self.obs_dim],
+                &mut self.scratch_obs,
+            );
+            let b = self.backward.forward(&self.scratch_obs, end - start)?;
+            for (row, &r) in b.chunks_exact(d).zip(&rewards[start..end]) {
+                let w = f64::from(r - mean);
+                for (a, v) in acc.iter_mut().zip(row) {
+                    *a += w * f64::from(*v);
+                }
+            }
+        }
+        let raw = acc.iter().map(|a| (a / n as f64) as f32).collect();
+        Ok(TaskVector::from_raw(raw, mean, self.config.gamma))
+    }
+
+    fn act_batch(&mut self, obs: &[f32], z: &[f32], actions: &mut Vec<f32>) -> Result<()> {
+        let rows = self.rows_of("observations", obs, self.obs_dim)?;
+        self.check_z(z)?;
+        self.repeat_z(z, rows);
+        FbModel::normalise(&self.norm, obs, &mut self.scratch_obs);
+        let mu = self.actor.forward(&self.scratch_obs, &self.scratch_z, rows)?;
+        actions.clear();
+        actions.extend_from_slice(mu);
+        Ok(())
+    }
+
+    fn q_batch(&mut self, obs: &[f32], action: &[f32], z: &[f32], task: &TaskVector) -> Result<Vec<f32>> {
+        let rows = self.rows_of("observations", obs, self.obs_dim)?;
+        if action.len() != rows * self.act_dim {
+            return Err(Error::Shape { what: "actions", expected: rows * self.act_dim, found: action.len() });
+        }
+        self.check_z(z)?;
+        self.check_z(&task.raw)?;
+        self.repeat_z(z, rows);
+        FbModel::normalise(&self.norm, obs, &mut self.scratch_obs);
+        let d = self.config.z_dim;
+        let f = self.forward.forward(&self.scratch_obs, action, &self.scratch_z, rows)?;
+        let (f1, f2) = f.split_at(rows * d);
+        Ok(f1
+            .chunks_exact(d)
+            .zip(f2.chunks_exact(d))
+            .map(|(a, b)| {
+                let q1: f32 = a.iter().zip(&task.raw).map(|(x, w)| x * w).sum();
+                let q2: f32 = b.iter().zip(&task.raw).map(|(x, w)| x * w).sum();
+                0.5 * (q1 + q2) + task.offset
+            })
+            .collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn constant_rewards_get_c_over_one_minus_gamma() {
+        let mut m = FbModel::new(FbConfig::tiny(), 3, 1, None).unwrap();
+        let states: Vec<f32> = (0..300).map(|i| (i as f32 * 0.37).sin()).collect();
+        let task = m.infer_z(&states, &vec![2.5; 100]).unwrap();
+        assert!(task.raw.iter().all(|v| v.abs() < 1e-6), "{:?}", task.raw);
+        let q = m.q(&[0.1, 0.2, 0.3], &[0.5], &task.z.clone(), &task).unwrap();
+        assert!((q - 2.5 / (1.0 - 0.98)).abs() < 1e-3, "{q}");
+    }
+
+    #[test]
+    fn inputs_of_the_wrong_size_are_errors() {
+        let mut m = FbModel::new(FbConfig::tiny(), 3, 1, None).unwrap();
+        let z = vec![0.0; 16];
+        let mut a = Vec::new();
+        assert!(m.act_batch(&[0.0; 4], &z, &mut a).is_err());
+        assert!(m.act_batch(&[0.0; 3], &z[..3], &mut a).is_err());
+        assert!(m.infer_z(&[0.0; 6], &[1.0]).is_err());
+        m.act_batch(&[0.0; 6], &z, &mut a).unwrap();
+        assert_eq!(a.len(), 2);
+        assert!(a.iter().all(|v| v.abs() < 1.0));
+    }
+}

@@ -1,0 +1,88 @@
+//! The training loop: N updates from a dataset with progress, a JSON-lines metrics file and
+//! atomic periodic checkpoints.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use datasets::{Batch, Dataset, Progress, Reporter, Sampler};
+
+use crate::error::{Error, Result};
+use crate::train::{FbTrainer, Metrics};
+
+/// How to run training.
+#[derive(Clone, Debug, Default)]
+pub struct TrainOptions {
+    /// Updates to run (in addition to those already done by a resumed trainer).
+    pub steps: u64,
+    /// Progress reporting.
+    pub progress: Progress,
+    /// JSON-lines metrics file (appended to), one line every `log_every` updates.
+    pub metrics: Option<PathBuf>,
+    /// Metrics line interval (default 100 when 0).
+    pub log_every: u64,
+    /// Checkpoint file, rewritten atomically every `checkpoint_every` updates and at the end.
+    pub checkpoint: Option<PathBuf>,
+    /// Checkpoint interval (only at the end when 0).
+    pub checkpoint_every: u64,
+    /// Environment name stored in checkpoints.
+    pub env: Option<String>,
+}
+
+/// A metrics line: the update's losses plus throughput.
+#[derive(serde::Serialize)]
+struct Line<'a> {
+    #[serde(flatten)]
+    metrics: &'a Metrics,
+    steps_per_s: f64,
+}
+
+impl FbTrainer {
+    /// Runs `options.steps` updates on `data`; returns the last update's metrics.
+    pub fn train(&mut self, data: &Dataset, options: &TrainOptions) -> Result<Metrics> {
+        let n = self.model.config.batch;
+        let mut sampler =
+            Sampler::new(data, self.model.config.seed ^ self.steps().wrapping_mul(0x2545_f491))?;
+        let mut batch = Batch::default();
+        let mut states = Vec::new();
+        let mut metrics_file = match &options.metrics {
+            Some(p) => Some(
+                std::fs::OpenOptions::new()
+                    .create(true)
+                    .append(true)
+                    .open(p)
+                    .map_err(|e| Error::Io { path: p.display().to_string(), source: e })?,
+            ),
+            None => None,
+        };
+        let log_every = if options.log_every == 0 { 100 } else { options.log_every };
+        let mut reporter = Reporter::new(options.progress, "updates", options.steps);
+        let start = Instant::now();
+        let mut last = Metrics::default();
+        for i in 1..=options.steps {
+            sampler.sample_into(n, &mut batch);
+            sampler.sample_states_into(n, &mut states);
+            last = self.update(&batch, &states)?;
+            let rate = i as f64 / start.elapsed().as_secs_f64().max(1e-9);
+            if i % log_every == 0 || i == options.steps {
+                if let (Some(f), Some(p)) = (metrics_file.as_mut(), &options.metrics) {
+                    let line = serde_json::to_string(&Line { metrics: &last, steps_per_s: rate })
+                        .expect("metrics serialise");
+                    writeln!(f, "{line}")
+                        .map_err(|e| Error::Io { path: p.display().to_string(), source: e })?;
+                }
+                reporter.update(i, Some(&format!("q {:.1} orth {:.2}", last.q_mean, last.orth_linf)));
+            }
+            if let Some(path) = &options.checkpoint {
+                if options.checkpoint_every > 0 && i % options.checkpoint_every == 0 && i != options.steps {
+                    self.save(path, options.env.as_deref())?;
+                }
+            }
+        }
+        reporter.finish();
+        if let Some(path) = &options.checkpoint {
+            self.save(path, options.env.as_deref())?;
+        }
+        Ok(last)
+    }
+}

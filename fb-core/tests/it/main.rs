@@ -1,0 +1,4 @@
+//! Integration tests of fb-core.
+
+mod golden;
+mod learning;
