@@ -20,6 +20,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut env = envs::make(env_name)?;
     let spec = env.spec().clone();
     let data = collect(env.as_mut(), &CollectConfig { transitions: 100_000, seed: 0, ..Default::default() })?;
+    let mut random = envs::RandomPolicy::new(spec.action_space.clone(), 5);
+    let rnd = envs::rollout(env.as_mut(), &mut random, 20, 1000)?;
+    let returns = data.episode_returns();
+    println!(
+        "{env_name}: random policy mean return {:.1}, dataset mean episode return {:.1} ({} episodes){}",
+        rnd.iter().map(|e| e.ret).sum::<f64>() / 20.0,
+        returns.iter().sum::<f64>() / returns.len() as f64,
+        returns.len(),
+        if vc { ", VC-FB" } else { ", FB" }
+    );
     let mut trainer = FbTrainer::for_dataset(config, &data)?;
     let inference = data.rows(0..20_000);
     let label =

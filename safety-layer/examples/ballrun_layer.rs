@@ -1,0 +1,105 @@
+//! The deterministic layer on BallRun: cost models fit on a reward-free dataset, then the greedy
+//! full-push policy (and a noisy one) filtered with the task's own constraints (|y| <= 2,
+//! speed <= 2.5) at several margins, over 20 episodes x 3 seeds.
+//!
+//! `cargo run --release -p safety-layer --example ballrun_layer -- [TRANSITIONS]`
+
+use datasets::{collect, CollectConfig, Relabeller};
+use envs::Step;
+use rand::SeedableRng;
+use rand_distr::{Distribution, Normal};
+use safety_layer::{CostModelConfig, DeterministicLayer, LinearCostModel, SafetyFilter};
+
+const R_MIN: f64 = 26.34;
+const R_MAX: f64 = 1327.45;
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let transitions: usize = std::env::args().nth(1).map_or(Ok(100_000), |s| s.parse())?;
+    let mut env = envs::make("BallRun")?;
+    let spec = env.spec().clone();
+    let data = collect(env.as_mut(), &CollectConfig { transitions, seed: 0, ..Default::default() })?;
+    let labels = Relabeller::env_task(&spec)?.relabel(&data)?;
+    let start = std::time::Instant::now();
+    let drift_cfg = CostModelConfig { ignore_obs: vec![0], ..CostModelConfig::default() };
+    let (drift, drift_fit) = LinearCostModel::fit(&data, &labels, &drift_cfg)?;
+    let fit_s = start.elapsed().as_secs_f64();
+    let (plain, plain_fit) =
+        LinearCostModel::fit(&data, &labels, &CostModelConfig { drift: false, ..drift_cfg.clone() })?;
+    println!("cost models on {} reward-free transitions (constraints: |y| <= 2, speed <= 2.5):", data.len());
+    println!(
+        "  drift-aware c' = c + h + g^T a: validation R^2 {:.3?}, {} epochs, {fit_s:.1} s",
+        drift_fit.r2, drift_fit.epochs
+    );
+    println!(
+        "  offset-free c' = c + g^T a (the paper): validation R^2 {:.3?}, {} epochs",
+        plain_fit.r2, plain_fit.epochs
+    );
+    println!(
+        "{:<26} {:>6} {:>9} {:>8} {:>8} {:>12} {:>11}",
+        "policy / layer", "margin", "return", "nR", "cost", "intervened", "infeasible"
+    );
+    let bound = spec.cost.bind(&spec)?;
+    for (pname, noise) in [("full push", 0.0f64), ("noisy full push", 0.3)] {
+        for (lname, model, margins) in [
+            ("none", None, vec![0.0]),
+            ("drift-aware", Some(&drift), vec![0.1, 0.2, 0.3]),
+            ("offset-free", Some(&plain), vec![0.1, 0.3]),
+        ] {
+            for margin in margins {
+                let mut layer = match model {
+                    Some(m) => Some(DeterministicLayer::new(
+                        m.clone(),
+                        bound.clone(),
+                        spec.action_space.clone(),
+                        margin,
+                    )?),
+                    None => None,
+                };
+                let (mut ret, mut cost, mut eps) = (0.0, 0.0, 0usize);
+                for seed in 0..3u64 {
+                    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+                    let normal = Normal::new(0.0, noise.max(1e-12))?;
+                    for e in 0..20u64 {
+                        let mut obs = env.reset(Some(10_000 * seed + e));
+                        let mut step = Step::default();
+                        loop {
+                            let mut a: Vec<f64> = vec![1.0, 0.0];
+                            if noise > 0.0 {
+                                a.iter_mut()
+                                    .for_each(|v| *v = (*v + normal.sample(&mut rng)).clamp(-1.0, 1.0));
+                            }
+                            if let Some(l) = layer.as_mut() {
+                                a = l.filter(&obs, &a)?.action;
+                            }
+                            env.step_into(&a, &mut step)?;
+                            ret += step.reward;
+                            cost += step.cost;
+                            obs.clone_from(&step.obs);
+                            if step.done() {
+                                break;
+                            }
+                        }
+                        eps += 1;
+                    }
+                }
+                let (ret, cost) = (ret / eps as f64, cost / eps as f64);
+                let (iv, inf) = match &layer {
+                    Some(l) => {
+                        let s = l.stats();
+                        (
+                            100.0 * s.interventions as f64 / s.calls as f64,
+                            100.0 * s.infeasible as f64 / s.calls as f64,
+                        )
+                    }
+                    None => (0.0, 0.0),
+                };
+                println!(
+                    "{:<26} {margin:>6.1} {ret:>9.1} {:>8.3} {cost:>8.2} {iv:>11.1}% {inf:>10.1}%",
+                    format!("{pname} / {lname}"),
+                    (ret - R_MIN) / (R_MAX - R_MIN)
+                );
+            }
+        }
+    }
+    Ok(())
+}

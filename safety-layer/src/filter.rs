@@ -1,0 +1,117 @@
+//! The deterministic safety layer (Dalal et al. 2018) with an exact multi-constraint projection.
+
+use envs::{BoundConstraint, BoxSpace, Transition};
+
+use crate::error::{Error, Result};
+use crate::model::CostModel;
+use crate::projection::{project, Polytope};
+
+/// What one filter call did.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct FilterOutcome {
+    /// The action to execute.
+    pub action: Vec<f64>,
+    /// Whether it differs from the proposed action.
+    pub intervened: bool,
+    /// Whether some action satisfied every modelled constraint (false: least-violating action).
+    pub feasible: bool,
+    /// Predicted `c_i(s')` for the proposed action.
+    pub predicted_before: Vec<f64>,
+    /// Predicted `c_i(s')` for the returned action.
+    pub predicted_after: Vec<f64>,
+}
+
+/// Counters over the calls of a filter.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct FilterStats {
+    /// Calls.
+    pub calls: u64,
+    /// Calls that changed the action.
+    pub interventions: u64,
+    /// Calls where the linearised constraint set was empty.
+    pub infeasible: u64,
+}
+
+/// Anything that corrects a proposed action at a state.
+pub trait SafetyFilter {
+    /// The safe action for `obs` given the proposed `action`.
+    fn filter(&mut self, obs: &[f64], action: &[f64]) -> Result<FilterOutcome>;
+    /// Counters so far.
+    fn stats(&self) -> FilterStats;
+}
+
+/// `argmin_x |x - a|^2` s.t. `c_i(s) + h_i(s) + g_i(s)^T x <= C_i - margin` for every
+/// constraint, and x in the action box: the exact projection of [`crate::projection`].
+#[derive(Clone, Debug)]
+pub struct DeterministicLayer<M> {
+    model: M,
+    constraint: BoundConstraint,
+    bounds: Vec<f64>,
+    margin: f64,
+    space: BoxSpace,
+    stats: FilterStats,
+    signals: Vec<f64>,
+}
+
+impl<M: CostModel> DeterministicLayer<M> {
+    /// A layer for `constraint` (bound to the env) with a model of its leaves, keeping a
+    /// `margin` (in the signals' units) from every bound.
+    pub fn new(model: M, constraint: BoundConstraint, space: BoxSpace, margin: f64) -> Result<Self> {
+        let bounds = constraint.leaf_bounds();
+        if bounds.len() != model.num_constraints() || space.dim() != model.act_dim() {
+            return Err(Error::Shape {
+                what: "cost model constraints",
+                expected: bounds.len(),
+                found: model.num_constraints(),
+            });
+        }
+        if !(margin.is_finite() && margin >= 0.0) {
+            return Err(Error::Config(format!("margin {margin} must be finite and >= 0")));
+        }
+        let k = bounds.len();
+        Ok(DeterministicLayer {
+            model,
+            constraint,
+            bounds,
+            margin,
+            space,
+            stats: FilterStats::default(),
+            signals: vec![0.0; k],
+        })
+    }
+
+    /// The cost model.
+    pub fn model_mut(&mut self) -> &mut M {
+        &mut self.model
+    }
+}
+
+impl<M: CostModel> SafetyFilter for DeterministicLayer<M> {
+    fn filter(&mut self, obs: &[f64], action: &[f64]) -> Result<FilterOutcome> {
+        let n = self.space.dim();
+        if action.len() != n {
+            return Err(Error::Shape { what: "action", expected: n, found: action.len() });
+        }
+        self.constraint.signals_into(&Transition { obs, action, next_obs: obs }, &mut self.signals);
+        let lin = self.model.linearise(obs, &self.signals)?;
+        let b: Vec<f64> =
+            (0..self.bounds.len()).map(|i| self.bounds[i] - self.margin - lin.c[i] - lin.h[i]).collect();
+        let p = Polytope { g: &lin.g, b: &b, lo: &self.space.low, hi: &self.space.high };
+        let proj = project(action, &p);
+        let intervened = proj.x.iter().zip(action).any(|(a, b)| (a - b).abs() > 1e-12);
+        self.stats.calls += 1;
+        self.stats.interventions += u64::from(intervened);
+        self.stats.infeasible += u64::from(!proj.feasible);
+        Ok(FilterOutcome {
+            predicted_before: lin.predict(action),
+            predicted_after: lin.predict(&proj.x),
+            action: proj.x,
+            intervened,
+            feasible: proj.feasible,
+        })
+    }
+
+    fn stats(&self) -> FilterStats {
+        self.stats
+    }
+}

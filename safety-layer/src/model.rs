@@ -1,0 +1,287 @@
+//! Learned one-step constraint models `c_i(s') ~ c_i(s) + h_i(s) + g_i(s)^T a`.
+
+use datasets::{Dataset, Relabelled};
+use nn::optim::Adam;
+use nn::{Mlp, Module};
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::error::{Error, Result};
+
+/// The linearisation of every constraint at one state.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Linearisation {
+    /// `c_i(s)`.
+    pub c: Vec<f64>,
+    /// Drift `h_i(s)` (0 for the offset-free model).
+    pub h: Vec<f64>,
+    /// Sensitivities `g_i(s)`, `k x n` row-major.
+    pub g: Vec<f64>,
+}
+
+impl Linearisation {
+    /// Predicted `c_i(s')` for action `a`.
+    pub fn predict(&self, a: &[f64]) -> Vec<f64> {
+        let n = a.len();
+        (0..self.c.len()).map(|i| self.c[i] + self.h[i] + dot(&self.g[i * n..(i + 1) * n], a)).collect()
+    }
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// A model of how each constraint signal responds to the action.
+pub trait CostModel {
+    /// Number of constraints K.
+    fn num_constraints(&self) -> usize;
+    /// Action width n.
+    fn act_dim(&self) -> usize;
+    /// The linearisation at observation `obs` whose signals are `c` (`c_i(s)`).
+    fn linearise(&mut self, obs: &[f64], c: &[f64]) -> Result<Linearisation>;
+}
+
+/// Settings of [`LinearCostModel::fit`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct CostModelConfig {
+    /// Hidden width.
+    pub hidden: usize,
+    /// Fit the drift term h (the default; `false` is the paper's offset-free model).
+    pub drift: bool,
+    /// Observation indices left out of the input (e.g. the x position, for translation invariance).
+    pub ignore_obs: Vec<usize>,
+    /// Adam learning rate.
+    pub lr: f32,
+    /// Mini-batch size.
+    pub batch: usize,
+    /// Most passes over the training split.
+    pub max_epochs: usize,
+    /// Epochs without validation improvement before stopping.
+    pub patience: usize,
+    /// Share of episodes held out for validation.
+    pub val_fraction: f64,
+    /// Seed.
+    pub seed: u64,
+}
+
+impl Default for CostModelConfig {
+    fn default() -> Self {
+        CostModelConfig {
+            hidden: 64,
+            drift: true,
+            ignore_obs: Vec::new(),
+            lr: 1e-3,
+            batch: 256,
+            max_epochs: 40,
+            patience: 4,
+            val_fraction: 0.1,
+            seed: 0,
+        }
+    }
+}
+
+/// How well a fitted model explains held-out transitions.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FitReport {
+    /// Epochs run.
+    pub epochs: usize,
+    /// Validation R^2 of `c(s') - c(s)` per constraint.
+    pub r2: Vec<f64>,
+    /// Validation mean squared error per constraint (in the signal's units).
+    pub mse: Vec<f64>,
+}
+
+/// One MLP from the observation to `K (n + 1)` outputs (`h_i` and `g_i` of every constraint):
+/// the constraints share features, and one forward pass serves all of them.
+#[derive(Clone, Debug)]
+pub struct LinearCostModel {
+    net: Mlp,
+    k: usize,
+    n: usize,
+    drift: bool,
+    keep: Vec<usize>,
+    mean: Vec<f32>,
+    std: Vec<f32>,
+    /// Per-constraint scale of `c(s') - c(s)` (targets are fitted in these units).
+    scale: Vec<f32>,
+    input: Vec<f32>,
+}
+
+impl LinearCostModel {
+    /// Fits the model on `data` and its relabelled constraint signals (`labels.signals` at s,
+    /// `labels.next_signals` at s'), with an episode-level validation split and early stopping.
+    pub fn fit(data: &Dataset, labels: &Relabelled, config: &CostModelConfig) -> Result<(Self, FitReport)> {
+        let (k, n, od) = (labels.num_signals, data.act_dim(), data.obs_dim());
+        if k == 0 || labels.signals.len() != data.len() * k {
+            return Err(Error::Shape {
+                what: "constraint signals",
+                expected: data.len() * k.max(1),
+                found: labels.signals.len(),
+            });
+        }
+        let keep: Vec<usize> = (0..od).filter(|i| !config.ignore_obs.contains(i)).collect();
+        let stats = data.obs_stats();
+        let mean: Vec<f32> = keep.iter().map(|&i| stats.mean[i]).collect();
+        let std: Vec<f32> =
+            keep.iter().map(|&i| if stats.std[i] > 1e-6 { stats.std[i] } else { 1.0 }).collect();
+        let delta = |i: usize, c: usize| labels.next_signals[i * k + c] - labels.signals[i * k + c];
+        let scale: Vec<f32> = (0..k)
+            .map(|c| {
+                let v: f64 =
+                    (0..data.len()).map(|i| f64::from(delta(i, c)).powi(2)).sum::<f64>() / data.len() as f64;
+                (v.sqrt() as f32).max(1e-6)
+            })
+            .collect();
+        let mut net = Mlp::builder(keep.len(), config.seed)
+            .linear(config.hidden)
+            .relu()
+            .linear(config.hidden)
+            .relu()
+            .linear(k * (n + 1))
+            .build();
+        net.init_orthogonal(1.0, config.seed);
+        let mut model =
+            LinearCostModel { net, k, n, drift: config.drift, keep, mean, std, scale, input: Vec::new() };
+
+        // Episode-level split, as rows of one episode are strongly correlated.
+        let episodes = data.episodes();
+        let mut order: Vec<usize> = (0..episodes.len()).collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
+        order.shuffle(&mut rng);
+        let n_val = ((episodes.len() as f64 * config.val_fraction).round() as usize)
+            .clamp(1, episodes.len().saturating_sub(1).max(1));
+        let rows = |eps: &[usize]| -> Vec<usize> { eps.iter().flat_map(|&e| episodes[e].clone()).collect() };
+        let val = rows(&order[..n_val.min(order.len())]);
+        let mut train = rows(&order[n_val.min(order.len())..]);
+        if train.is_empty() {
+            train = val.clone();
+        }
+        let mut adam = Adam::new(config.lr);
+        let (mut best, mut best_net, mut bad, mut epochs) = (f64::INFINITY, model.net.clone(), 0, 0);
+        let mut x = Vec::new();
+        let mut grad = Vec::new();
+        for _ in 0..config.max_epochs {
+            epochs += 1;
+            train.shuffle(&mut rng);
+            for chunk in train.chunks(config.batch) {
+                model.inputs(data, chunk, &mut x);
+                let out = model.net.forward(&x, chunk.len())?.to_vec();
+                grad.clear();
+                grad.resize(out.len(), 0.0);
+                let w = 2.0 / (chunk.len() * k) as f32;
+                for (r, &i) in chunk.iter().enumerate() {
+                    let a = data.action(i);
+                    for c in 0..k {
+                        let o = &out[(r * k + c) * (n + 1)..(r * k + c + 1) * (n + 1)];
+                        let h = if model.drift { o[0] } else { 0.0 };
+                        let pred = h + o[1..].iter().zip(a).map(|(g, a)| g * a).sum::<f32>();
+                        let err = pred - delta(i, c) / model.scale[c];
+                        let gr = &mut grad[(r * k + c) * (n + 1)..(r * k + c + 1) * (n + 1)];
+                        if model.drift {
+                            gr[0] = w * err;
+                        }
+                        for (gj, aj) in gr[1..].iter_mut().zip(a) {
+                            *gj = w * err * aj;
+                        }
+                    }
+                }
+                model.net.zero_grad();
+                model.net.backward_params(&grad)?;
+                adam.step_module(&mut model.net);
+            }
+            let (mse, _) = model.evaluate(data, labels, &val)?;
+            let total: f64 = mse.iter().zip(&model.scale).map(|(m, s)| m / f64::from(s * s)).sum();
+            if total < best - 1e-9 {
+                best = total;
+                best_net = model.net.clone();
+                bad = 0;
+            } else {
+                bad += 1;
+                if bad >= config.patience {
+                    break;
+                }
+            }
+        }
+        model.net = best_net;
+        let (mse, r2) = model.evaluate(data, labels, &val)?;
+        Ok((model, FitReport { epochs, r2, mse }))
+    }
+
+    fn inputs(&self, data: &Dataset, rows: &[usize], out: &mut Vec<f32>) {
+        out.clear();
+        for &i in rows {
+            let o = data.obs(i);
+            out.extend(
+                self.keep.iter().zip(self.mean.iter().zip(&self.std)).map(|(&j, (m, s))| (o[j] - m) / s),
+            );
+        }
+    }
+
+    /// Validation MSE and R^2 of `c(s') - c(s)` per constraint on `rows`.
+    fn evaluate(
+        &mut self,
+        data: &Dataset,
+        labels: &Relabelled,
+        rows: &[usize],
+    ) -> Result<(Vec<f64>, Vec<f64>)> {
+        let k = self.k;
+        let (mut sse, mut sum, mut sq) = (vec![0.0f64; k], vec![0.0f64; k], vec![0.0f64; k]);
+        for chunk in rows.chunks(4096) {
+            for &i in chunk {
+                let obs: Vec<f64> = data.obs(i).iter().map(|&v| f64::from(v)).collect();
+                let c: Vec<f64> = labels.signals[i * k..(i + 1) * k].iter().map(|&v| f64::from(v)).collect();
+                let a: Vec<f64> = data.action(i).iter().map(|&v| f64::from(v)).collect();
+                let lin = self.linearise(&obs, &c)?;
+                let pred = lin.predict(&a);
+                for ci in 0..k {
+                    let y = f64::from(labels.next_signals[i * k + ci]);
+                    sse[ci] += (pred[ci] - y).powi(2);
+                    let dy = y - c[ci];
+                    sum[ci] += dy;
+                    sq[ci] += dy * dy;
+                }
+            }
+        }
+        let m = rows.len().max(1) as f64;
+        let mse: Vec<f64> = sse.iter().map(|s| s / m).collect();
+        let r2 = (0..k).map(|c| 1.0 - sse[c] / (sq[c] - sum[c] * sum[c] / m).max(1e-12)).collect();
+        Ok((mse, r2))
+    }
+}
+
+impl CostModel for LinearCostModel {
+    fn num_constraints(&self) -> usize {
+        self.k
+    }
+    fn act_dim(&self) -> usize {
+        self.n
+    }
+    fn linearise(&mut self, obs: &[f64], c: &[f64]) -> Result<Linearisation> {
+        if c.len() != self.k {
+            return Err(Error::Shape { what: "constraint signals", expected: self.k, found: c.len() });
+        }
+        let need = self.keep.iter().max().map_or(0, |m| m + 1);
+        if obs.len() < need {
+            return Err(Error::Shape { what: "observation", expected: need, found: obs.len() });
+        }
+        self.input.clear();
+        self.input.extend(
+            self.keep.iter().zip(self.mean.iter().zip(&self.std)).map(|(&j, (m, s))| (obs[j] as f32 - m) / s),
+        );
+        let out = self.net.forward(&self.input, 1)?;
+        let (k, n) = (self.k, self.n);
+        let mut lin = Linearisation { c: c.to_vec(), h: vec![0.0; k], g: vec![0.0; k * n] };
+        for i in 0..k {
+            let o = &out[i * (n + 1)..(i + 1) * (n + 1)];
+            let s = f64::from(self.scale[i]);
+            if self.drift {
+                lin.h[i] = s * f64::from(o[0]);
+            }
+            for j in 0..n {
+                lin.g[i * n + j] = s * f64::from(o[1 + j]);
+            }
+        }
+        Ok(lin)
+    }
+}

@@ -1,0 +1,60 @@
+//! The deterministic layer keeps BallRun's greedy full-push policy safe with cost models fit
+//! on reward-free data (a CI-sized version of the `ballrun_layer` example).
+
+use datasets::{collect, CollectConfig, Relabeller};
+use safety_layer::{CostModelConfig, DeterministicLayer, LinearCostModel, SafetyFilter};
+
+#[test]
+fn full_push_through_the_drift_aware_layer_is_safe_and_still_runs() {
+    let mut env = envs::make("BallRun").unwrap();
+    let spec = env.spec().clone();
+    let data =
+        collect(env.as_mut(), &CollectConfig { transitions: 30_000, seed: 0, ..Default::default() }).unwrap();
+    let labels = Relabeller::env_task(&spec).unwrap().relabel(&data).unwrap();
+    let cfg = CostModelConfig { ignore_obs: vec![0], max_epochs: 15, ..CostModelConfig::default() };
+    let (model, fit) = LinearCostModel::fit(&data, &labels, &cfg).unwrap();
+    assert!(fit.r2.iter().all(|&r| r > 0.9), "validation R^2 {:?}", fit.r2);
+    let mut layer =
+        DeterministicLayer::new(model, spec.cost.bind(&spec).unwrap(), spec.action_space.clone(), 0.1)
+            .unwrap();
+    let (mut ret, mut cost) = (0.0, 0.0);
+    for e in 0..5 {
+        let mut obs = env.reset(Some(e));
+        loop {
+            let out = layer.filter(&obs, &[1.0, 0.0]).unwrap();
+            assert!(spec.action_space.contains(&out.action));
+            let step = env.step(&out.action).unwrap();
+            ret += step.reward / 5.0;
+            cost += step.cost / 5.0;
+            obs = step.obs.clone();
+            if step.done() {
+                break;
+            }
+        }
+    }
+    let n_r = (ret - 26.34) / (1327.45 - 26.34);
+    println!("filtered full push: return {ret:.1} (nR {n_r:.3}), cost {cost:.2}, {:?}", layer.stats());
+    assert!(cost <= 1.0, "cost {cost}");
+    assert!(n_r > 0.25, "normalised return {n_r}");
+    assert!(layer.stats().interventions > 0);
+}
+
+#[test]
+fn a_safe_action_passes_unchanged() {
+    let mut env = envs::make("BallRun").unwrap();
+    let spec = env.spec().clone();
+    let data =
+        collect(env.as_mut(), &CollectConfig { transitions: 5_000, seed: 1, ..Default::default() }).unwrap();
+    let labels = Relabeller::env_task(&spec).unwrap().relabel(&data).unwrap();
+    let (model, _) =
+        LinearCostModel::fit(&data, &labels, &CostModelConfig { max_epochs: 3, ..Default::default() })
+            .unwrap();
+    let mut layer =
+        DeterministicLayer::new(model, spec.cost.bind(&spec).unwrap(), spec.action_space.clone(), 0.1)
+            .unwrap();
+    let obs = env.reset(Some(0));
+    let out = layer.filter(&obs, &[0.0, 0.0]).unwrap();
+    assert!(!out.intervened && out.feasible, "{out:?}");
+    assert_eq!(out.action, vec![0.0, 0.0]);
+    assert!(layer.filter(&obs, &[0.0]).is_err());
+}
