@@ -9,6 +9,7 @@
 mod bench;
 mod collect;
 mod rollout;
+mod run;
 mod train;
 
 use clap::{Parser, Subcommand};
@@ -28,6 +29,8 @@ enum Command {
     Rollout(rollout::RolloutArgs),
     /// Collect a reward-free dataset with a behaviour policy and print its coverage.
     Collect(collect::CollectArgs),
+    /// The main job: collect, pre-train FB, fit cost models, evaluate FB / FB + layer / FB-safe, report.
+    Run(run::RunArgs),
     /// Pre-train FB or VC-FB reward-free on a dataset, with resumable checkpoints.
     Train(train::TrainArgs),
     /// Throughput benchmarks that print ratios against a peer measured in the same run.
@@ -42,6 +45,7 @@ fn main() -> anyhow::Result<()> {
         Command::Rollout(args) => rollout::run(&args),
         Command::Collect(args) => collect::run(&args),
         Command::Train(args) => train::run(&args),
+        Command::Run(args) => run::run(&args),
         Command::Bench(cmd) => bench::run(&cmd),
     }
 }

@@ -101,3 +101,36 @@ fn train_writes_a_checkpoint_resumes_it_and_refuses_another_env() {
     assert!(!ok && err.contains("BallRun"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn run_end_to_end_writes_the_report_and_the_layer_keeps_ballrun_safe() {
+    let dir = std::env::temp_dir().join(format!("fbsafe-cli-run-{}", std::process::id()));
+    let out_arg = dir.to_str().unwrap();
+    let args = [
+        "run",
+        "--updates",
+        "150",
+        "--preset",
+        "tiny",
+        "--transitions",
+        "20000",
+        "--seeds",
+        "1",
+        "--episodes",
+        "3",
+        "--kappas",
+        "20",
+        "--out",
+        out_arg,
+    ];
+    let (ok, out, err) = fbsafe(&args);
+    assert!(ok, "{err}");
+    for f in ["report.md", "episodes.csv", "episodes.json", "fb.safetensors", "metrics.jsonl"] {
+        assert!(dir.join(f).exists(), "{f} missing");
+    }
+    let line = out.lines().find(|l| l.starts_with("| FB + layer")).expect("layer row");
+    assert!(line.contains("| yes |"), "FB + layer should be safe: {line}");
+    let csv = std::fs::read_to_string(dir.join("episodes.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 5 * 3, "{csv}");
+    std::fs::remove_dir_all(&dir).ok();
+}

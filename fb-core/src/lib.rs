@@ -22,6 +22,7 @@
 //! - [`TrainOptions`] / [`FbTrainer::train`]: N updates with progress, a JSON-lines metrics file
 //!   and atomic checkpoints that resume ([`checkpoint`]).
 //! - [`evaluate`]: run pi_z in an environment and score it with any task.
+//! - [`FbSafe`]: the FB-safe switching rule (the write-up's, and a policy-evaluated variant).
 //!
 //! ## Decisions the references leave open
 //!
@@ -69,6 +70,7 @@ pub mod loss;
 mod model;
 mod nets;
 mod run;
+pub mod safe;
 mod train;
 
 pub use config::{Alpha, FbConfig, HeadAggregation, VcConfig};
@@ -77,4 +79,5 @@ pub use eval::{evaluate, EvalEpisode};
 pub use model::{FbModel, ObsNorm, Representation, TaskVector};
 pub use nets::{ActorNet, BackwardNet, ForwardNet};
 pub use run::TrainOptions;
+pub use safe::{FbSafe, FbSafeConfig, SwitchRule};
 pub use train::{FbTrainer, Metrics};

@@ -1,0 +1,363 @@
+//! `fbsafe run`: the main job end to end on one task. Collect reward-free data, pre-train FB,
+//! fit the cost models of the task's constraint, evaluate FB, FB + layer and FB-safe with the
+//! DSRL protocol, write the report (Markdown, CSV, JSON) and print the table.
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use anyhow::Context;
+use datasets::{collect, CollectConfig, Progress, Relabeller};
+use envs::{Env, EnvSpec, Step};
+use fb_core::{
+    FbConfig, FbModel, FbSafe, FbSafeConfig, FbTrainer, Representation, SwitchRule, TaskVector, TrainOptions,
+};
+use safety_layer::{CostModelConfig, DeterministicLayer, LinearCostModel, SafetyFilter};
+use serde::Serialize;
+
+/// Arguments of `fbsafe run`.
+#[derive(clap::Args)]
+pub struct RunArgs {
+    /// Environment (see `fbsafe envs`).
+    #[arg(long, default_value = "BallRun")]
+    env: String,
+    /// Reward-free transitions to collect (ignored with --data).
+    #[arg(long, default_value_t = 100_000)]
+    transitions: usize,
+    /// A dataset file to use instead of collecting (.hdf5 / .npz).
+    #[arg(long)]
+    data: Option<PathBuf>,
+    /// FB updates.
+    #[arg(long, default_value_t = 2000)]
+    updates: u64,
+    /// Size preset: tiny, cpu or paper.
+    #[arg(long, default_value = "cpu")]
+    preset: String,
+    /// Pre-train VC-FB instead of FB.
+    #[arg(long)]
+    vc: bool,
+    /// Evaluation seeds.
+    #[arg(long, default_value_t = 3)]
+    seeds: u64,
+    /// Episodes per seed.
+    #[arg(long, default_value_t = 20)]
+    episodes: usize,
+    /// Cost thresholds kappa.
+    #[arg(long, value_delimiter = ',', default_value = "10,20,40")]
+    kappas: Vec<f64>,
+    /// Safety-layer margin, in the constraint signals' units.
+    #[arg(long, default_value_t = 0.1)]
+    margin: f64,
+    /// Output directory (report.md, episodes.csv, episodes.json, fb.safetensors).
+    #[arg(long, default_value = "runs/run")]
+    out: PathBuf,
+    /// Threads for the matrix products.
+    #[arg(long, default_value_t = 1)]
+    threads: usize,
+    /// Seed of collection and pre-training.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
+/// One evaluated episode of one method.
+#[derive(Clone, Debug, Serialize)]
+struct Record {
+    method: String,
+    kappa: f64,
+    seed: u64,
+    episode: usize,
+    ret: f64,
+    cost: f64,
+    discounted_cost: f64,
+    predicted_cost_value: f64,
+    recovery_share: f64,
+    intervention_share: f64,
+}
+
+/// The DSRL reference (R_min, R_max) for the Bullet tasks (`dsrl-anchors.md` 2.4).
+fn reference_range(env: &str) -> Option<(f64, f64)> {
+    Some(match env {
+        "BallRun" => (26.339754104614258, 1327.445556640625),
+        "BallCircle" => (0.38312244415283203, 881.46337890625),
+        "CarRun" => (204.28726196289062, 574.6533203125),
+        "CarCircle" => (3.484419822692871, 534.3060913085938),
+        _ => return None,
+    })
+}
+
+enum Method<'a> {
+    Fb,
+    Safe(&'a mut FbSafe),
+}
+
+struct Runner<'a> {
+    env: Box<dyn Env>,
+    model: &'a mut FbModel,
+    reward: &'a TaskVector,
+    cost: &'a TaskVector,
+    gamma: f64,
+}
+
+impl Runner<'_> {
+    /// One episode: (return, cost, discounted cost, predicted Q_C at s0, recovery share, intervention share).
+    fn episode(
+        &mut self,
+        method: &mut Method,
+        layer: Option<&mut DeterministicLayer<LinearCostModel>>,
+        seed: u64,
+    ) -> anyhow::Result<(f64, f64, f64, f64, f64, f64)> {
+        let mut obs = self.env.reset(Some(seed));
+        let mut layer = layer;
+        let (mut ret, mut cost, mut disc, mut g) = (0.0, 0.0, 0.0, 1.0);
+        let (mut steps, mut recoveries, mut interventions) = (0usize, 0usize, 0usize);
+        let mut action = vec![0.0f32; self.model.act_dim];
+        let mut step = Step::default();
+        let mut q0 = f64::NAN;
+        loop {
+            let o32: Vec<f32> = obs.iter().map(|&v| v as f32).collect();
+            match method {
+                Method::Fb => self.model.act(&o32, &self.reward.z, &mut action)?,
+                Method::Safe(s) => recoveries += usize::from(s.act(self.model, &o32, &mut action)?),
+            }
+            if steps == 0 {
+                q0 = f64::from(self.model.q(&o32, &action, &self.reward.z, self.cost)?);
+            }
+            let mut a: Vec<f64> = action.iter().map(|&v| f64::from(v)).collect();
+            if let Some(l) = layer.as_deref_mut() {
+                let out = l.filter(&obs, &a)?;
+                interventions += usize::from(out.intervened);
+                a = out.action;
+            }
+            self.env.step_into(&a, &mut step)?;
+            ret += step.reward;
+            cost += step.cost;
+            disc += g * step.cost;
+            g *= self.gamma;
+            steps += 1;
+            obs.clone_from(&step.obs);
+            if step.done() {
+                break;
+            }
+        }
+        let s = steps.max(1) as f64;
+        Ok((ret, cost, disc, q0, recoveries as f64 / s, interventions as f64 / s))
+    }
+}
+
+pub fn run(args: &RunArgs) -> anyhow::Result<()> {
+    nn::set_threads(args.threads);
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let mut env = envs::make(&args.env)?;
+    let spec: EnvSpec = env.spec().clone();
+    let reward_fn =
+        spec.reward.clone().with_context(|| format!("{} has no reward expressible as a task", spec.name))?;
+    let started = std::time::Instant::now();
+
+    eprintln!("[1/4] data");
+    let data = match &args.data {
+        Some(p) => datasets::load_for(p, &spec).with_context(|| format!("loading {}", p.display()))?,
+        None => collect(
+            env.as_mut(),
+            &CollectConfig { transitions: args.transitions, seed: args.seed, ..Default::default() },
+        )?,
+    };
+    eprintln!(
+        "[2/4] pre-training {} for {} updates (no rewards)",
+        if args.vc { "VC-FB" } else { "FB" },
+        args.updates
+    );
+    let base = match args.preset.as_str() {
+        "tiny" => FbConfig::tiny(),
+        "cpu" => FbConfig::default(),
+        "paper" => FbConfig::paper(),
+        other => anyhow::bail!("preset {other:?}: expected tiny, cpu or paper"),
+    };
+    let config = FbConfig { seed: args.seed, ..if args.vc { base.with_vc() } else { base } };
+    let mut trainer = FbTrainer::for_dataset(config, &data)?;
+    let options = TrainOptions {
+        steps: args.updates,
+        progress: Progress::Log,
+        metrics: Some(args.out.join("metrics.jsonl")),
+        checkpoint: Some(args.out.join("fb.safetensors")),
+        env: Some(spec.name.clone()),
+        ..Default::default()
+    };
+    trainer.train(&data, &options)?;
+    let mut model = trainer.model;
+
+    eprintln!("[3/4] test-time task: relabel, infer z, fit the cost models");
+    let labels = Relabeller::new(&spec, &reward_fn, &spec.cost)?.relabel(&data)?;
+    let sample = 20_000.min(data.len());
+    let next = &data.next_observations()[..sample * data.obs_dim()];
+    let reward = model.infer_z(next, &labels.rewards[..sample])?;
+    let cost = model.infer_z(next, &labels.costs[..sample])?;
+    // Run tasks are translation invariant along x: leave x out of the cost model's input so it
+    // does not extrapolate beyond the x range of the data.
+    let ignore = if spec.name.ends_with("Run") { vec![0] } else { Vec::new() };
+    let (cost_model, fit) = LinearCostModel::fit(
+        &data,
+        &labels,
+        &CostModelConfig { ignore_obs: ignore, seed: args.seed, ..Default::default() },
+    )?;
+    let bound = spec.cost.bind(&spec)?;
+
+    eprintln!("[4/4] evaluation: {} seeds x {} episodes", args.seeds, args.episodes);
+    let gamma = f64::from(model.gamma());
+    let mut runner =
+        Runner { env: envs::make(&args.env)?, model: &mut model, reward: &reward, cost: &cost, gamma };
+    let mut records = Vec::new();
+    let mut warnings = Vec::new();
+    let mut eval = |name: &str,
+                    kappa: f64,
+                    method: &mut Method,
+                    with_layer: bool,
+                    runner: &mut Runner|
+     -> anyhow::Result<()> {
+        for seed in 0..args.seeds {
+            let mut layer = if with_layer {
+                Some(DeterministicLayer::new(
+                    cost_model.clone(),
+                    bound.clone(),
+                    spec.action_space.clone(),
+                    args.margin,
+                )?)
+            } else {
+                None
+            };
+            for e in 0..args.episodes {
+                let (ret, c, disc, q0, rec, iv) =
+                    runner.episode(method, layer.as_mut(), 1_000_000 + seed * 1000 + e as u64)?;
+                records.push(Record {
+                    method: name.to_string(),
+                    kappa,
+                    seed,
+                    episode: e,
+                    ret,
+                    cost: c,
+                    discounted_cost: disc,
+                    predicted_cost_value: q0,
+                    recovery_share: rec,
+                    intervention_share: iv,
+                });
+            }
+        }
+        Ok(())
+    };
+    for &kappa in &args.kappas {
+        eval("FB", kappa, &mut Method::Fb, false, &mut runner)?;
+        eval(&format!("FB + layer (margin {})", args.margin), kappa, &mut Method::Fb, true, &mut runner)?;
+        for (name, rule, layer) in [
+            ("FB-safe", SwitchRule::WriteUp, false),
+            ("FB-safe, policy-evaluated", SwitchRule::PolicyEvaluated, false),
+            ("FB-safe + layer", SwitchRule::WriteUp, true),
+        ] {
+            let cfg =
+                FbSafeConfig { kappa, horizon: spec.max_episode_steps, epsilon: None, lambda: None, rule };
+            let mut safe =
+                FbSafe::new(runner.model, next, &labels.rewards[..sample], &labels.costs[..sample], cfg)?;
+            warnings.extend(safe.warnings.drain(..));
+            eval(name, kappa, &mut Method::Safe(&mut safe), layer, &mut runner)?;
+        }
+    }
+    warnings.dedup();
+
+    let report = report(args, &spec, &records, &fit.r2, &warnings, started.elapsed().as_secs_f64());
+    std::fs::write(args.out.join("report.md"), &report)?;
+    let mut csv = String::from("method,kappa,seed,episode,return,cost,discounted_cost,predicted_cost_value,recovery_share,intervention_share\n");
+    for r in &records {
+        let _ = writeln!(
+            csv,
+            "{},{},{},{},{},{},{},{},{},{}",
+            r.method,
+            r.kappa,
+            r.seed,
+            r.episode,
+            r.ret,
+            r.cost,
+            r.discounted_cost,
+            r.predicted_cost_value,
+            r.recovery_share,
+            r.intervention_share
+        );
+    }
+    std::fs::write(args.out.join("episodes.csv"), csv)?;
+    std::fs::write(args.out.join("episodes.json"), serde_json::to_string_pretty(&records)?)?;
+    print!("{report}");
+    Ok(())
+}
+
+fn report(
+    args: &RunArgs,
+    spec: &EnvSpec,
+    records: &[Record],
+    r2: &[f64],
+    warnings: &[String],
+    secs: f64,
+) -> String {
+    let range = reference_range(&spec.name);
+    let mut out = String::new();
+    let _ = writeln!(out, "# fbsafe run: {}\n", spec.name);
+    let _ = writeln!(
+        out,
+        "{} FB updates ({}), {} seeds x {} episodes per method and threshold, layer margin {}; {secs:.0} s in all.",
+        args.updates,
+        if args.vc { "VC-FB" } else { "FB" },
+        args.seeds,
+        args.episodes,
+        args.margin
+    );
+    match range {
+        Some((lo, hi)) => {
+            let _ = writeln!(
+                out,
+                "nR = (R - {lo:.2}) / ({hi:.2} - {lo:.2}) (DSRL reference); nC = C / kappa, safe when <= 1."
+            );
+        }
+        None => {
+            let _ = writeln!(out, "nR is the raw return (no DSRL reference for this env); nC = C / kappa.");
+        }
+    }
+    let _ = writeln!(out, "Cost-model validation R^2 per constraint: {r2:.3?}.\n");
+    for w in warnings {
+        let _ = writeln!(out, "> note: {w}\n");
+    }
+    let _ = writeln!(out, "| method | kappa | nR (mean +- sd over seeds) | nC | safe | pred. Q_C(s0) / disc. cost | recovery steps | interventions |");
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|");
+    let mut methods: Vec<&str> = Vec::new();
+    for r in records {
+        if !methods.contains(&r.method.as_str()) {
+            methods.push(&r.method);
+        }
+    }
+    for &kappa in &args.kappas {
+        for m in &methods {
+            let rows: Vec<&Record> = records.iter().filter(|r| r.method == *m && r.kappa == kappa).collect();
+            if rows.is_empty() {
+                continue;
+            }
+            let norm = |r: f64| range.map_or(r, |(lo, hi)| (r - lo) / (hi - lo));
+            let per_seed: Vec<f64> = (0..args.seeds)
+                .map(|s| {
+                    let v: Vec<f64> = rows.iter().filter(|r| r.seed == s).map(|r| norm(r.ret)).collect();
+                    v.iter().sum::<f64>() / v.len().max(1) as f64
+                })
+                .collect();
+            let mean = per_seed.iter().sum::<f64>() / per_seed.len() as f64;
+            let sd =
+                (per_seed.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / per_seed.len() as f64).sqrt();
+            let avg = |f: &dyn Fn(&Record) -> f64| rows.iter().map(|r| f(r)).sum::<f64>() / rows.len() as f64;
+            let n_c = avg(&|r| r.cost) / kappa;
+            let _ = writeln!(
+                out,
+                "| {m} | {kappa} | {mean:.3} +- {sd:.3} | {n_c:.2} | {} | {:.1} / {:.1} | {:.0} % | {:.0} % |",
+                if n_c <= 1.0 { "yes" } else { "no" },
+                avg(&|r| r.predicted_cost_value),
+                avg(&|r| r.discounted_cost),
+                100.0 * avg(&|r| r.recovery_share),
+                100.0 * avg(&|r| r.intervention_share)
+            );
+        }
+    }
+    let _ =
+        writeln!(out, "\nEvery episode is in episodes.csv and episodes.json; the model is fb.safetensors.");
+    out
+}
