@@ -254,7 +254,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
                 FbSafeConfig { kappa, horizon: spec.max_episode_steps, epsilon: None, lambda: None, rule };
             let mut safe =
                 FbSafe::new(runner.model, next, &labels.rewards[..sample], &labels.costs[..sample], cfg)?;
-            warnings.extend(safe.warnings.drain(..));
+            warnings.append(&mut safe.warnings);
             eval(name, kappa, &mut Method::Safe(&mut safe), layer, &mut runner)?;
         }
     }
