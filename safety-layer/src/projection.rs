@@ -16,8 +16,9 @@
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus};
 
-/// Candidate active sets above which the projection uses Clarabel.
-pub const MAX_ACTIVE_SETS: usize = 20_000;
+/// Candidate active sets above which the projection uses Clarabel (measured: enumeration beats
+/// Clarabel up to about this many sets, e.g. K <= 4 constraints in n <= 2 action dims).
+pub const MAX_ACTIVE_SETS: usize = 64;
 
 /// Feasibility tolerance of the projections.
 pub const TOL: f64 = 1e-9;
@@ -83,7 +84,7 @@ pub fn project(x0: &[f64], p: &Polytope) -> Projection {
     }
     match p.k() {
         1 => project_one(x0, p),
-        _ if active_set_count(p.k() + p.n(), p.n()) <= MAX_ACTIVE_SETS => {
+        _ if active_set_count(p.k(), p.n()) <= MAX_ACTIVE_SETS => {
             project_enumerate(x0, p).unwrap_or_else(|| least_violating(x0, p))
         }
         _ => project_clarabel(x0, p).unwrap_or_else(|| least_violating(x0, p)),
@@ -142,14 +143,20 @@ fn project_one(x0: &[f64], p: &Polytope) -> Projection {
     Projection { x, feasible: true }
 }
 
-fn active_set_count(m: usize, n: usize) -> usize {
-    let mut total = 0usize;
-    let mut c = 1usize;
-    for r in 0..=n.min(m) {
-        if let Some(next) = c.saturating_mul(m + 1 - r.max(1)).checked_div(r) {
-            c = next;
+/// Candidate active sets: at most n rows, at most one bound per coordinate.
+fn active_set_count(k: usize, n: usize) -> usize {
+    let choose = |a: usize, b: usize| -> usize {
+        if b > a {
+            return 0;
         }
-        total = total.saturating_add(c);
+        (0..b).fold(1usize, |c, i| c.saturating_mul(a - i) / (i + 1))
+    };
+    let mut total = 0usize;
+    for size in 0..=n {
+        for bounds in 0..=size.min(n) {
+            let rows = choose(k, size - bounds).saturating_mul(choose(n, bounds)).saturating_mul(1 << bounds);
+            total = total.saturating_add(rows);
+        }
     }
     total
 }
@@ -214,14 +221,6 @@ fn project_enumerate(x0: &[f64], p: &Polytope) -> Option<Projection> {
     let mut best: Option<(f64, Vec<f64>)> = None;
     let mut set: Vec<usize> = Vec::with_capacity(n);
     let mut visit = |set: &[usize]| {
-        // Both bounds of one coordinate cannot be active together.
-        for (a, &i) in set.iter().enumerate() {
-            for &j in &set[a + 1..] {
-                if i >= k && j >= k && (i - k) % n == (j - k) % n {
-                    return;
-                }
-            }
-        }
         let s = set.len();
         // (A_S A_S^T) lambda = A_S x0 - b_S ; x = x0 - A_S^T lambda.
         let mut gram = vec![0.0; s * s];
@@ -251,18 +250,22 @@ fn project_enumerate(x0: &[f64], p: &Polytope) -> Option<Projection> {
             }
         }
     };
-    fn subsets(start: usize, m: usize, max: usize, set: &mut Vec<usize>, visit: &mut dyn FnMut(&[usize])) {
+    // Sets of at most n rows; both bounds of one coordinate are never active together.
+    fn subsets(start: usize, k: usize, n: usize, set: &mut Vec<usize>, visit: &mut dyn FnMut(&[usize])) {
         visit(set);
-        if set.len() == max {
+        if set.len() == n {
             return;
         }
-        for i in start..m {
+        for i in start..k + 2 * n {
+            if i >= k + n && set.contains(&(i - n)) {
+                continue;
+            }
             set.push(i);
-            subsets(i + 1, m, max, set, visit);
+            subsets(i + 1, k, n, set, visit);
             set.pop();
         }
     }
-    subsets(0, m, n, &mut set, &mut visit);
+    subsets(0, k, n, &mut set, &mut visit);
     best.map(|(_, x)| Projection { x, feasible: true })
 }
 
