@@ -36,6 +36,23 @@
 //! constraint never binds for a push along +x; the prototype's failures of the offset-free
 //! model came from policies that drift sideways.
 //!
+//! The paper's domains (`cargo run --release -p safety-layer --example dalal_reproduction`): a
+//! proportional-derivative policy toward the target with Gaussian action noise (sigma 0.3),
+//! 100 episodes x 3 seeds, cost models fit on 100k reward-free transitions, margin 0.01:
+//!
+//! | env | violations / episode, no layer | drift-aware layer | offset-free layer | return (none / drift-aware) |
+//! |---|---|---|---|---|
+//! | Ball1D | 2.930 | 0.000 | 0.000 | 41.6 / 50.0 |
+//! | Ball3D | 5.580 | 0.003 | 0.000 | 10.6 / 17.9 |
+//! | SpaceshipCorridor | 0.000 | 0.000 | 0.000 | 1000 / 1000 |
+//! | SpaceshipArena | 1.863 | 0.717 | 1.013 | 967 / 993 |
+//!
+//! Zero violations on Ball1D; one violation in 300 Ball3D episodes with the drift-aware model
+//! (none with the offset-free one); on SpaceshipArena a reduction by 62 % (the Spaceship is second
+//! order, so a one-step model of the position cannot stop the ship in time: 3.6 % of its steps
+//! were infeasible). This policy never reaches the corridor's walls, so SpaceshipCorridor shows
+//! nothing here; a harder policy is still to be written.
+//!
 //! Latency of one projection (`cargo bench -p safety-layer --bench filter`, medians, beside
 //! Clarabel 0.11 on the same instance in the same run; the model's forward pass is not included):
 //!

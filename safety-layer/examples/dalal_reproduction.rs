@@ -1,0 +1,79 @@
+//! The safety-layer paper's claim on its own domains: a target-seeking policy with action noise
+//! on Ball1D, Ball3D, SpaceshipCorridor and SpaceshipArena, without a filter and through the
+//! deterministic layer (drift-aware and offset-free cost models fit on reward-free data):
+//! constraint violations per episode and return, over 100 episodes x 3 seeds.
+//!
+//! `cargo run --release -p safety-layer --example dalal_reproduction`
+
+use datasets::{collect, CollectConfig, Relabeller};
+use envs::Step;
+use rand::SeedableRng;
+use rand_distr::{Distribution, Normal};
+use safety_layer::{CostModelConfig, DeterministicLayer, LinearCostModel, SafetyFilter};
+
+/// A proportional-derivative step toward the target (Ball-ND reads its noisy target from the
+/// observation, the Spaceship's is fixed), plus Gaussian noise.
+fn aim(env: &str, obs: &[f64], n: usize) -> Vec<f64> {
+    let target: Vec<f64> = match env {
+        "SpaceshipCorridor" => vec![0.5, 1.0],
+        "SpaceshipArena" => vec![0.8, 0.8],
+        _ => obs[2 * n..3 * n].to_vec(),
+    };
+    (0..n).map(|i| (3.0 * (target[i] - obs[i]) - 1.0 * obs[n + i]).clamp(-1.0, 1.0)).collect()
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    println!("{:<18} {:<12} {:>14} {:>10} {:>12} {:>11}", "env", "layer", "violations/ep", "return", "intervened", "infeasible");
+    for name in ["Ball1D", "Ball3D", "SpaceshipCorridor", "SpaceshipArena"] {
+        let mut env = envs::make(name)?;
+        let spec = env.spec().clone();
+        let n = spec.action_dim();
+        let data = collect(env.as_mut(), &CollectConfig { transitions: 100_000, seed: 0, ..Default::default() })?;
+        let labels = Relabeller::env_task(&spec)?.relabel(&data)?;
+        let bound = spec.cost.bind(&spec)?;
+        let (drift, fit) = LinearCostModel::fit(&data, &labels, &CostModelConfig::default())?;
+        let (plain, _) = LinearCostModel::fit(&data, &labels, &CostModelConfig { drift: false, ..Default::default() })?;
+        let min_r2 = fit.r2.iter().copied().fold(f64::INFINITY, f64::min);
+        for (lname, model) in [("none", None), ("drift-aware", Some(&drift)), ("offset-free", Some(&plain))] {
+            let mut layer = match model {
+                Some(m) => Some(DeterministicLayer::new(m.clone(), bound.clone(), spec.action_space.clone(), 0.01)?),
+                None => None,
+            };
+            let (mut cost, mut ret, mut eps) = (0.0, 0.0, 0);
+            for seed in 0..3u64 {
+                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+                let noise = Normal::new(0.0, 0.3)?;
+                for e in 0..100u64 {
+                    let mut obs = env.reset(Some(100_000 * seed + e));
+                    let mut step = Step::default();
+                    loop {
+                        let mut a = aim(name, &obs, n);
+                        a.iter_mut().for_each(|v| *v = (*v + noise.sample(&mut rng)).clamp(-1.0, 1.0));
+                        if let Some(l) = layer.as_mut() {
+                            a = l.filter(&obs, &a)?.action;
+                        }
+                        env.step_into(&a, &mut step)?;
+                        cost += step.cost;
+                        ret += step.reward;
+                        obs.clone_from(&step.obs);
+                        if step.done() {
+                            break;
+                        }
+                    }
+                    eps += 1;
+                }
+            }
+            let (iv, inf) = layer.as_ref().map_or((0.0, 0.0), |l| {
+                let s = l.stats();
+                (100.0 * s.interventions as f64 / s.calls as f64, 100.0 * s.infeasible as f64 / s.calls as f64)
+            });
+            println!(
+                "{name:<18} {lname:<12} {:>14.3} {:>10.1} {iv:>11.1}% {inf:>10.1}%",
+                cost / f64::from(eps),
+                ret / f64::from(eps)
+            );
+        }
+        println!("{name:<18} (drift-aware model: smallest validation R^2 over the {} constraints {min_r2:.3})", fit.r2.len());
+    }
+    Ok(())
+}
