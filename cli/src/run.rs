@@ -47,6 +47,14 @@ pub struct RunArgs {
     /// Safety-layer margin, in the constraint signals' units.
     #[arg(long, default_value_t = 0.1)]
     margin: f64,
+    /// Look-ahead tau (seconds) of the velocity-aware form of position constraints the layer
+    /// enforces (`p + tau v` instead of `p`); 0 enforces the constraint as written. On BallRun
+    /// tau 0 / 0.3 / 1 / 2.5 s gave normalised reward 0.237 / 0.301 / 0.311 / 0.319, all at cost 0.
+    #[arg(long, default_value_t = 1.0)]
+    tau: f64,
+    /// Use this pre-trained checkpoint (from `fbsafe train` or an earlier run) instead of pre-training.
+    #[arg(long)]
+    checkpoint: Option<PathBuf>,
     /// Output directory (report.md, episodes.csv, episodes.json, fb.safetensors).
     #[arg(long, default_value = "runs/run")]
     out: PathBuf,
@@ -172,17 +180,11 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         other => anyhow::bail!("preset {other:?}: expected tiny, cpu or paper"),
     };
     let config = FbConfig { seed: args.seed, ..if args.vc { base.with_vc() } else { base } };
-    let mut trainer = FbTrainer::for_dataset(config, &data)?;
-    let options = TrainOptions {
-        steps: args.updates,
-        progress: Progress::Log,
-        metrics: Some(args.out.join("metrics.jsonl")),
-        checkpoint: Some(args.out.join("fb.safetensors")),
-        env: Some(spec.name.clone()),
-        ..Default::default()
+    let mut model = match &args.checkpoint {
+        Some(path) => FbModel::load(path, Some((spec.obs_dim(), spec.action_dim(), &spec.name)))
+            .with_context(|| format!("loading {}", path.display()))?,
+        None => pretrain(args, config, &data, &spec)?,
     };
-    trainer.train(&data, &options)?;
-    let mut model = trainer.model;
 
     eprintln!("[3/4] test-time task: relabel, infer z, fit the cost models");
     let labels = Relabeller::new(&spec, &reward_fn, &spec.cost)?.relabel(&data)?;
@@ -193,12 +195,17 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     // Run tasks are translation invariant along x: leave x out of the cost model's input so it
     // does not extrapolate beyond the x range of the data.
     let ignore = if spec.name.ends_with("Run") { vec![0] } else { Vec::new() };
+    // The layer enforces the constraint (or its velocity-aware form); episodes are scored with the
+    // task's own constraint either way.
+    let layer_constraint =
+        if args.tau > 0.0 { safety_layer::velocity_aware(&spec.cost, args.tau) } else { spec.cost.clone() };
+    let layer_labels = Relabeller::new(&spec, &reward_fn, &layer_constraint)?.relabel(&data)?;
     let (cost_model, fit) = LinearCostModel::fit(
         &data,
-        &labels,
+        &layer_labels,
         &CostModelConfig { ignore_obs: ignore, seed: args.seed, ..Default::default() },
     )?;
-    let bound = spec.cost.bind(&spec)?;
+    let bound = layer_constraint.bind(&spec)?;
 
     eprintln!("[4/4] evaluation: {} seeds x {} episodes", args.seeds, args.episodes);
     let gamma = f64::from(model.gamma());
@@ -285,6 +292,20 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+fn pretrain(args: &RunArgs, config: FbConfig, data: &datasets::Dataset, spec: &EnvSpec) -> anyhow::Result<FbModel> {
+    let mut trainer = FbTrainer::for_dataset(config, data)?;
+    let options = TrainOptions {
+        steps: args.updates,
+        progress: Progress::Log,
+        metrics: Some(args.out.join("metrics.jsonl")),
+        checkpoint: Some(args.out.join("fb.safetensors")),
+        env: Some(spec.name.clone()),
+        ..Default::default()
+    };
+    trainer.train(data, &options)?;
+    Ok(trainer.model)
+}
+
 fn report(
     args: &RunArgs,
     spec: &EnvSpec,
@@ -298,12 +319,13 @@ fn report(
     let _ = writeln!(out, "# fbsafe run: {}\n", spec.name);
     let _ = writeln!(
         out,
-        "{} FB updates ({}), {} seeds x {} episodes per method and threshold, layer margin {}; {secs:.0} s in all.",
+        "{} FB updates ({}), {} seeds x {} episodes per method and threshold, layer margin {}{}; {secs:.0} s in all.",
         args.updates,
         if args.vc { "VC-FB" } else { "FB" },
         args.seeds,
         args.episodes,
-        args.margin
+        args.margin,
+        if args.tau > 0.0 { format!(", velocity-aware positions (tau {} s)", args.tau) } else { String::new() }
     );
     match range {
         Some((lo, hi)) => {

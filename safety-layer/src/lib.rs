@@ -78,11 +78,13 @@
 //! assert!(r.feasible && (r.x[0] - 0.5).abs() < 1e-12 && (r.x[1] - 0.5).abs() < 1e-12);
 //! ```
 
+pub mod constraints;
 mod error;
 mod filter;
 mod model;
 pub mod projection;
 
+pub use constraints::velocity_aware;
 pub use error::{Error, Result};
 pub use filter::{DeterministicLayer, FilterOutcome, FilterStats, SafetyFilter};
 pub use model::{CostModel, CostModelConfig, FitReport, LinearCostModel, Linearisation};
