@@ -37,6 +37,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let r = Relabeller::new(&spec, reward, &spec.cost)?.relabel(&inference)?;
             Ok(model.infer_z(inference.next_observations(), &r.rewards)?)
         };
+    // DSRL reference returns (dsrl-anchors.md 2.4).
+    let (r_min, r_max) = match env_name {
+        "BallCircle" => (0.383, 881.463),
+        "CarRun" => (204.287, 574.653),
+        "CarCircle" => (3.484, 534.306),
+        _ => (26.340, 1327.446),
+    };
     let own = spec.reward.clone().unwrap_or(TaskFn::Constant { value: 0.0 });
     let directions = [("+x", 0, 1.0), ("-x", 0, -1.0), ("+y", 1, 1.0), ("-y", 1, -1.0)];
     let mut done = 0;
@@ -52,15 +59,40 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let (q0, disc) = (eval::mean(&eps, |e| e.q0), eval::mean(&eps, |e| e.discounted));
         print!(
             "{done:>6} upd {ms:.1} ms/upd | R {ret:8.1} C {cost:5.1} nR {:.3} | Q0 {q0:7.1} disc {disc:7.1} | orth {:.2} q {:.1} alpha {:.3} |",
-            (ret - 26.34) / (1327.45 - 26.34),
+            (ret - r_min) / (r_max - r_min),
             m.orth_linf,
             m.q_mean,
             m.alpha
         );
-        for (name, axis, sign) in directions {
-            let t = label(&TaskFn::Velocity { axis }.scaled(sign), model)?;
-            let e = evaluate(model, env.as_mut(), &t, None, None, 5, 2000)?;
-            print!(" {name} ({:.1},{:.1})", eval::mean(&e, |e| e.end[0]), eval::mean(&e, |e| e.end[1]));
+        if env_name.ends_with("Circle") {
+            // Counter-clockwise: the task's circle reward with the opposite sign, scored with it.
+            let ccw = TaskFn::CircleVelocity { radius: 7.0 }.scaled(-0.1);
+            let t = label(&ccw, model)?;
+            let bound = ccw.bind(&spec)?;
+            let e = evaluate(model, env.as_mut(), &t, Some(&bound), None, 10, 3000)?;
+            let mut random = envs::RandomPolicy::new(spec.action_space.clone(), 9);
+            let mut rnd_ret = 0.0;
+            for i in 0..10u64 {
+                let mut obs = env.reset(Some(3000 + i));
+                let mut a = vec![0.0; spec.action_dim()];
+                loop {
+                    envs::Policy::act(&mut random, &obs, &mut a);
+                    let step = env.step(&a)?;
+                    rnd_ret += bound.eval(&envs::Transition { obs: &obs, action: &a, next_obs: &step.obs }) / 10.0;
+                    let done = step.done();
+                    obs = step.obs;
+                    if done {
+                        break;
+                    }
+                }
+            }
+            print!(" counter-clockwise reward: FB {:.1}, random {rnd_ret:.1}", eval::mean(&e, |e| e.ret));
+        } else {
+            for (name, axis, sign) in directions {
+                let t = label(&TaskFn::Velocity { axis }.scaled(sign), model)?;
+                let e = evaluate(model, env.as_mut(), &t, None, None, 5, 2000)?;
+                print!(" {name} ({:.1},{:.1})", eval::mean(&e, |e| e.end[0]), eval::mean(&e, |e| e.end[1]));
+            }
         }
         println!();
     }
