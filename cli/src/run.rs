@@ -292,7 +292,12 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn pretrain(args: &RunArgs, config: FbConfig, data: &datasets::Dataset, spec: &EnvSpec) -> anyhow::Result<FbModel> {
+fn pretrain(
+    args: &RunArgs,
+    config: FbConfig,
+    data: &datasets::Dataset,
+    spec: &EnvSpec,
+) -> anyhow::Result<FbModel> {
     let mut trainer = FbTrainer::for_dataset(config, data)?;
     let options = TrainOptions {
         steps: args.updates,

@@ -78,7 +78,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 loop {
                     envs::Policy::act(&mut random, &obs, &mut a);
                     let step = env.step(&a)?;
-                    rnd_ret += bound.eval(&envs::Transition { obs: &obs, action: &a, next_obs: &step.obs }) / 10.0;
+                    rnd_ret +=
+                        bound.eval(&envs::Transition { obs: &obs, action: &a, next_obs: &step.obs }) / 10.0;
                     let done = step.done();
                     obs = step.obs;
                     if done {

@@ -22,7 +22,9 @@ fn benches(c: &mut Criterion) {
             let reference = project_clarabel(&x0, &p).expect("feasible instance");
             assert!(ours.x.iter().zip(&reference.x).all(|(a, r)| (a - r).abs() < 1e-6));
             let id = format!("K{k} n{n}");
-            group.bench_with_input(BenchmarkId::new("exact", &id), &(), |bch, _| bch.iter(|| project(&x0, &p)));
+            group.bench_with_input(BenchmarkId::new("exact", &id), &(), |bch, _| {
+                bch.iter(|| project(&x0, &p))
+            });
             group.bench_with_input(BenchmarkId::new("clarabel", &id), &(), |bch, _| {
                 bch.iter(|| project_clarabel(&x0, &p))
             });

@@ -23,20 +23,27 @@ fn aim(env: &str, obs: &[f64], n: usize) -> Vec<f64> {
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    println!("{:<18} {:<12} {:>14} {:>10} {:>12} {:>11}", "env", "layer", "violations/ep", "return", "intervened", "infeasible");
+    println!(
+        "{:<18} {:<12} {:>14} {:>10} {:>12} {:>11}",
+        "env", "layer", "violations/ep", "return", "intervened", "infeasible"
+    );
     for name in ["Ball1D", "Ball3D", "SpaceshipCorridor", "SpaceshipArena"] {
         let mut env = envs::make(name)?;
         let spec = env.spec().clone();
         let n = spec.action_dim();
-        let data = collect(env.as_mut(), &CollectConfig { transitions: 100_000, seed: 0, ..Default::default() })?;
+        let data =
+            collect(env.as_mut(), &CollectConfig { transitions: 100_000, seed: 0, ..Default::default() })?;
         let labels = Relabeller::env_task(&spec)?.relabel(&data)?;
         let bound = spec.cost.bind(&spec)?;
         let (drift, fit) = LinearCostModel::fit(&data, &labels, &CostModelConfig::default())?;
-        let (plain, _) = LinearCostModel::fit(&data, &labels, &CostModelConfig { drift: false, ..Default::default() })?;
+        let (plain, _) =
+            LinearCostModel::fit(&data, &labels, &CostModelConfig { drift: false, ..Default::default() })?;
         let min_r2 = fit.r2.iter().copied().fold(f64::INFINITY, f64::min);
         for (lname, model) in [("none", None), ("drift-aware", Some(&drift)), ("offset-free", Some(&plain))] {
             let mut layer = match model {
-                Some(m) => Some(DeterministicLayer::new(m.clone(), bound.clone(), spec.action_space.clone(), 0.01)?),
+                Some(m) => {
+                    Some(DeterministicLayer::new(m.clone(), bound.clone(), spec.action_space.clone(), 0.01)?)
+                }
                 None => None,
             };
             let (mut cost, mut ret, mut eps) = (0.0, 0.0, 0);
@@ -65,7 +72,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
             let (iv, inf) = layer.as_ref().map_or((0.0, 0.0), |l| {
                 let s = l.stats();
-                (100.0 * s.interventions as f64 / s.calls as f64, 100.0 * s.infeasible as f64 / s.calls as f64)
+                (
+                    100.0 * s.interventions as f64 / s.calls as f64,
+                    100.0 * s.infeasible as f64 / s.calls as f64,
+                )
             });
             println!(
                 "{name:<18} {lname:<12} {:>14.3} {:>10.1} {iv:>11.1}% {inf:>10.1}%",
@@ -73,7 +83,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 ret / f64::from(eps)
             );
         }
-        println!("{name:<18} (drift-aware model: smallest validation R^2 over the {} constraints {min_r2:.3})", fit.r2.len());
+        println!(
+            "{name:<18} (drift-aware model: smallest validation R^2 over the {} constraints {min_r2:.3})",
+            fit.r2.len()
+        );
     }
     Ok(())
 }

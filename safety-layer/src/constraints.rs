@@ -11,7 +11,9 @@ use envs::{Constraint, TaskFn};
 /// step earlier.
 pub fn velocity_aware(constraint: &Constraint, tau: f64) -> Constraint {
     match constraint {
-        Constraint::Bound { signal, bound } => Constraint::Bound { signal: ahead(signal, tau), bound: *bound },
+        Constraint::Bound { signal, bound } => {
+            Constraint::Bound { signal: ahead(signal, tau), bound: *bound }
+        }
         Constraint::All { of } => Constraint::All { of: of.iter().map(|c| velocity_aware(c, tau)).collect() },
         Constraint::Any { of } => Constraint::Any { of: of.iter().map(|c| velocity_aware(c, tau)).collect() },
     }
