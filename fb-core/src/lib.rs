@@ -57,6 +57,22 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 //!
+//! ## Measured
+//!
+//! Zero-shot on a reward-free BallRun dataset (100k transitions of the default mixture, CPU
+//! preset, 20 episodes; `--example zero_shot`): DSRL-normalised reward 1.14-1.17 from 2k to 8k
+//! updates (target >= 1.0); predicted Q_R(s0) against the empirical discounted return -87 % at
+//! 2k updates, -16 % at 6k and +3.5 % at 8k (target +-30 %). The rewards "+x", "-x", "+y", "-y"
+//! move the ball 23-27 m the asked way. VC-FB: nR 1.20 at 2k and 4k updates, values slower
+//! (-67 % at 4k). BallCircle: return 504 against random 9.2 and a dataset mean of 2.1, but
+//! values far off (Q0 8-14 against 99). CarRun: return 639 against random 24 and a dataset mean
+//! of 50.
+//!
+//! One update at the CPU preset (`fbsafe bench fb`): 94.7 ms against PyTorch's 83.6 ms on one
+//! thread (0.88x), VC-FB 395 ms against 317 ms (0.80x); the 2x target is not met.
+//! `--example profile_update` shows where the time goes (F 63 %, the actor 27 %, B 7 %, the
+//! N x N matrices 4 %).
+//!
 //! `cargo run --release -p fb-core --example zero_shot -- BallRun 8000 2000` trains on a
 //! collected BallRun dataset and prints returns, Q calibration and the four direction tasks;
 //! `cargo bench -p fb-core` times one update and acting; `fbsafe bench fb --python PY` compares
