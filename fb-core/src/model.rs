@@ -38,7 +38,7 @@ impl ObsNorm {
 /// projection `z` onto the sphere of radius sqrt(d) (which indexes the policy), and the
 /// constant part of the reward.
 ///
-/// With B normalised, F^T w cannot represent a constant reward (F^T E[B] is not pinned to
+/// With B normalised, F^T w cannot represent a constant reward (`F^T E[B]` is not pinned to
 /// 1 / (1 - gamma)), so the reward's mean is taken out before inference and added back
 /// exactly: `Q(s, a) = F(s, a, z)^T w + mean_reward / (1 - gamma)`. A constant reward has
 /// `w = 0` and `Q = c / (1 - gamma)`.

@@ -28,7 +28,7 @@ pub struct FbSafeConfig {
     pub horizon: usize,
     /// Overrides the converted threshold eps.
     pub epsilon: Option<f32>,
-    /// Overrides lambda (otherwise E[r] / E[c], or E|r| / E[c] when that is not positive).
+    /// Overrides lambda (otherwise `E[r] / E[c]`, or `E|r| / E[c]` when that is not positive).
     pub lambda: Option<f32>,
     /// The switching criterion.
     pub rule: SwitchRule,
