@@ -52,6 +52,10 @@ pub struct RunArgs {
     /// tau 0 / 0.3 / 1 / 2.5 s gave normalised reward 0.237 / 0.301 / 0.311 / 0.319, all at cost 0.
     #[arg(long, default_value_t = 1.0)]
     tau: f64,
+    /// A TOML task file (reward and/or constraint, see `tasks/`) for the test-time task instead
+    /// of the env's own: the model is not retrained; z, the cost models and the scores follow it.
+    #[arg(long)]
+    task: Option<PathBuf>,
     /// Use this pre-trained checkpoint (from `fbsafe train` or an earlier run) instead of pre-training.
     #[arg(long)]
     checkpoint: Option<PathBuf>,
@@ -103,6 +107,9 @@ struct Runner<'a> {
     reward: &'a TaskVector,
     cost: &'a TaskVector,
     gamma: f64,
+    /// The test-time task's reward and constraint, which score every episode.
+    score_reward: envs::BoundTask,
+    score_cost: envs::BoundConstraint,
 }
 
 impl Runner<'_> {
@@ -136,9 +143,11 @@ impl Runner<'_> {
                 a = out.action;
             }
             self.env.step_into(&a, &mut step)?;
-            ret += step.reward;
-            cost += step.cost;
-            disc += g * step.cost;
+            let t = envs::Transition { obs: &obs, action: &a, next_obs: &step.obs };
+            let c = self.score_cost.cost(&t);
+            ret += self.score_reward.eval(&t);
+            cost += c;
+            disc += g * c;
             g *= self.gamma;
             steps += 1;
             obs.clone_from(&step.obs);
@@ -156,8 +165,20 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let mut env = envs::make(&args.env)?;
     let spec: EnvSpec = env.spec().clone();
-    let reward_fn =
-        spec.reward.clone().with_context(|| format!("{} has no reward expressible as a task", spec.name))?;
+    // The test-time task: the env's own unless a task file names another reward or constraint.
+    let task = match &args.task {
+        Some(p) => envs::TaskFile::load(p)?,
+        None => envs::TaskFile::default(),
+    };
+    let own_reward = task.reward.is_none() || task.reward == Some(envs::TaskFn::EnvReward);
+    let reward_fn = match task.reward.clone() {
+        Some(r) => r,
+        None => spec
+            .reward
+            .clone()
+            .with_context(|| format!("{} has no reward expressible as a task", spec.name))?,
+    };
+    let constraint = task.cost.clone().unwrap_or_else(|| spec.cost.clone());
     let started = std::time::Instant::now();
 
     eprintln!("[1/4] data");
@@ -187,7 +208,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     };
 
     eprintln!("[3/4] test-time task: relabel, infer z, fit the cost models");
-    let labels = Relabeller::new(&spec, &reward_fn, &spec.cost)?.relabel(&data)?;
+    let labels = Relabeller::new(&spec, &reward_fn, &constraint)?.relabel(&data)?;
     let sample = 20_000.min(data.len());
     let next = &data.next_observations()[..sample * data.obs_dim()];
     let reward = model.infer_z(next, &labels.rewards[..sample])?;
@@ -198,7 +219,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     // The layer enforces the constraint (or its velocity-aware form); episodes are scored with the
     // task's own constraint either way.
     let layer_constraint =
-        if args.tau > 0.0 { safety_layer::velocity_aware(&spec.cost, args.tau) } else { spec.cost.clone() };
+        if args.tau > 0.0 { safety_layer::velocity_aware(&constraint, args.tau) } else { constraint.clone() };
     let layer_labels = Relabeller::new(&spec, &reward_fn, &layer_constraint)?.relabel(&data)?;
     let (cost_model, fit) = LinearCostModel::fit(
         &data,
@@ -209,8 +230,15 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
 
     eprintln!("[4/4] evaluation: {} seeds x {} episodes", args.seeds, args.episodes);
     let gamma = f64::from(model.gamma());
-    let mut runner =
-        Runner { env: envs::make(&args.env)?, model: &mut model, reward: &reward, cost: &cost, gamma };
+    let mut runner = Runner {
+        env: envs::make(&args.env)?,
+        model: &mut model,
+        reward: &reward,
+        cost: &cost,
+        gamma,
+        score_reward: reward_fn.bind(&spec)?,
+        score_cost: constraint.bind(&spec)?,
+    };
     let mut records = Vec::new();
     let mut warnings = Vec::new();
     let mut eval = |name: &str,
@@ -267,7 +295,8 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     }
     warnings.dedup();
 
-    let report = report(args, &spec, &records, &fit.r2, &warnings, started.elapsed().as_secs_f64());
+    let report =
+        report(args, &spec, own_reward, &records, &fit.r2, &warnings, started.elapsed().as_secs_f64());
     std::fs::write(args.out.join("report.md"), &report)?;
     let mut csv = String::from("method,kappa,seed,episode,return,cost,discounted_cost,predicted_cost_value,recovery_share,intervention_share\n");
     for r in &records {
@@ -311,17 +340,22 @@ fn pretrain(
     Ok(trainer.model)
 }
 
+#[allow(clippy::too_many_arguments)]
 fn report(
     args: &RunArgs,
     spec: &EnvSpec,
+    own_reward: bool,
     records: &[Record],
     r2: &[f64],
     warnings: &[String],
     secs: f64,
 ) -> String {
-    let range = reference_range(&spec.name);
+    let range = if own_reward { reference_range(&spec.name) } else { None };
     let mut out = String::new();
     let _ = writeln!(out, "# fbsafe run: {}\n", spec.name);
+    if let Some(t) = &args.task {
+        let _ = writeln!(out, "Test-time task: {} (the model was pre-trained without it).\n", t.display());
+    }
     let _ = writeln!(
         out,
         "{} FB updates ({}), {} seeds x {} episodes per method and threshold, layer margin {}{}; {secs:.0} s in all.",

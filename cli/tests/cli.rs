@@ -132,5 +132,31 @@ fn run_end_to_end_writes_the_report_and_the_layer_keeps_ballrun_safe() {
     assert!(line.contains("| yes |"), "FB + layer should be safe: {line}");
     let csv = std::fs::read_to_string(dir.join("episodes.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + 5 * 3, "{csv}");
+
+    // A new constraint at test time, on the same pre-trained model.
+    let ckpt = dir.join("fb.safetensors");
+    let new_dir = dir.join("slow");
+    let args = [
+        "run",
+        "--checkpoint",
+        ckpt.to_str().unwrap(),
+        "--task",
+        "tasks/ballrun-slow-narrow.toml",
+        "--transitions",
+        "20000",
+        "--seeds",
+        "1",
+        "--episodes",
+        "3",
+        "--kappas",
+        "20",
+        "--out",
+        new_dir.to_str().unwrap(),
+    ];
+    let (ok, out, err) = fbsafe(&args);
+    assert!(ok, "{err}");
+    assert!(out.contains("ballrun-slow-narrow.toml"), "{out}");
+    let line = out.lines().find(|l| l.starts_with("| FB + layer")).expect("layer row");
+    assert!(line.contains("| yes |"), "FB + layer should keep the new limits: {line}");
     std::fs::remove_dir_all(&dir).ok();
 }
