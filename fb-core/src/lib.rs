@@ -68,8 +68,9 @@
 //! values far off (Q0 8-14 against 99). CarRun: return 639 against random 24 and a dataset mean
 //! of 50.
 //!
-//! One update at the CPU preset (`fbsafe bench fb`): 94.7 ms against PyTorch's 83.6 ms on one
-//! thread (0.88x), VC-FB 395 ms against 317 ms (0.80x); the 2x target is not met.
+//! One update (`fbsafe bench fb --sizes cpu,paper`, PyTorch in the same run): CPU preset 0.71x
+//! PyTorch's speed on one thread and 0.62x on two, paper size 0.95x and 0.68x; VC-FB 0.80x on
+//! one thread (a busier run). The 2x target is not met.
 //! `--example profile_update` shows where the time goes (F 63 %, the actor 27 %, B 7 %, the
 //! N x N matrices 4 %).
 //!
