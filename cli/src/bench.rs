@@ -376,11 +376,7 @@ fn bench_fb(args: &FbBenchArgs) -> anyhow::Result<()> {
     }
     let methods: &[bool] = if args.vc { &[false, true] } else { &[false] };
     for size in &args.sizes {
-        let base = match size.as_str() {
-            "cpu" => FbConfig::default(),
-            "paper" => FbConfig::paper(),
-            other => bail!("size {other:?}: expected cpu or paper"),
-        };
+        let base = FbConfig::preset(size)?;
         for &vc in methods {
             let config = if vc {
                 FbConfig {

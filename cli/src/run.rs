@@ -194,12 +194,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         if args.vc { "VC-FB" } else { "FB" },
         args.updates
     );
-    let base = match args.preset.as_str() {
-        "tiny" => FbConfig::tiny(),
-        "cpu" => FbConfig::default(),
-        "paper" => FbConfig::paper(),
-        other => anyhow::bail!("preset {other:?}: expected tiny, cpu or paper"),
-    };
+    let base = FbConfig::preset(&args.preset)?;
     let config = FbConfig { seed: args.seed, ..if args.vc { base.with_vc() } else { base } };
     let mut model = match &args.checkpoint {
         Some(path) => FbModel::load(path, Some((spec.obs_dim(), spec.action_dim(), &spec.name)))
@@ -241,12 +236,13 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     };
     let mut records = Vec::new();
     let mut warnings = Vec::new();
-    let mut eval = |name: &str,
-                    kappa: f64,
-                    method: &mut Method,
-                    with_layer: bool,
-                    runner: &mut Runner|
-     -> anyhow::Result<()> {
+    let eval = |name: &str,
+                kappa: f64,
+                method: &mut Method,
+                with_layer: bool,
+                runner: &mut Runner|
+     -> anyhow::Result<Vec<Record>> {
+        let mut records = Vec::new();
         for seed in 0..args.seeds {
             let mut layer = if with_layer {
                 Some(DeterministicLayer::new(
@@ -275,11 +271,19 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
                 });
             }
         }
-        Ok(())
+        Ok(records)
     };
-    for &kappa in &args.kappas {
-        eval("FB", kappa, &mut Method::Fb, false, &mut runner)?;
-        eval(&format!("FB + layer (margin {})", args.margin), kappa, &mut Method::Fb, true, &mut runner)?;
+    let mean_abs_reward =
+        labels.rewards[..sample].iter().map(|r| r.abs()).sum::<f32>() / sample.max(1) as f32;
+    // FB and FB + layer do not depend on kappa: evaluate them once, score them at every kappa.
+    let mut fixed = Vec::new();
+    for (i, &kappa) in args.kappas.iter().enumerate() {
+        if i == 0 {
+            fixed = eval("FB", kappa, &mut Method::Fb, false, &mut runner)?;
+            let layer_name = format!("FB + layer (margin {})", args.margin);
+            fixed.extend(eval(&layer_name, kappa, &mut Method::Fb, true, &mut runner)?);
+        }
+        records.extend(fixed.iter().map(|r| Record { kappa, ..r.clone() }));
         for (name, rule, layer) in [
             ("FB-safe", SwitchRule::WriteUp, false),
             ("FB-safe, policy-evaluated", SwitchRule::PolicyEvaluated, false),
@@ -288,9 +292,9 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
             let cfg =
                 FbSafeConfig { kappa, horizon: spec.max_episode_steps, epsilon: None, lambda: None, rule };
             let mut safe =
-                FbSafe::new(runner.model, next, &labels.rewards[..sample], &labels.costs[..sample], cfg)?;
+                FbSafe::from_tasks(reward.clone(), cost.clone(), mean_abs_reward, gamma as f32, cfg)?;
             warnings.append(&mut safe.warnings);
-            eval(name, kappa, &mut Method::Safe(&mut safe), layer, &mut runner)?;
+            records.extend(eval(name, kappa, &mut Method::Safe(&mut safe), layer, &mut runner)?);
         }
     }
     warnings.dedup();

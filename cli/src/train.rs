@@ -64,12 +64,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         println!("resuming {} at update {}", args.out.display(), t.steps());
         t
     } else {
-        let base = match args.preset.as_str() {
-            "tiny" => FbConfig::tiny(),
-            "cpu" => FbConfig::default(),
-            "paper" => FbConfig::paper(),
-            other => anyhow::bail!("preset {other:?}: expected tiny, cpu or paper"),
-        };
+        let base = FbConfig::preset(&args.preset)?;
         let config = FbConfig { seed: args.seed, ..if args.vc { base.with_vc() } else { base } };
         FbTrainer::for_dataset(config, &data)?
     };

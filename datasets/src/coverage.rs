@@ -105,31 +105,30 @@ impl Coverage {
         }
         let layout = &spec.layout;
         let fits = data.obs_dim() >= layout.min_obs_dim();
-        let mut buf = vec![0.0f64; data.obs_dim()];
-        let mut widen = |i: usize| -> Vec<f64> {
-            for (b, &v) in buf.iter_mut().zip(data.next_obs(i)) {
-                *b = f64::from(v);
+        // One pass over s' in physical units: speeds and planar positions.
+        let mut speeds = Vec::new();
+        let mut points = Vec::new();
+        if fits {
+            let mut o = vec![0.0f64; data.obs_dim()];
+            for i in 0..data.len() {
+                for (b, &v) in o.iter_mut().zip(data.next_obs(i)) {
+                    *b = f64::from(v);
+                }
+                if !layout.velocity.is_empty() {
+                    speeds.push(
+                        (0..layout.velocity.len())
+                            .map(|a| layout.velocity(&o, a).powi(2))
+                            .sum::<f64>()
+                            .sqrt(),
+                    );
+                }
+                if layout.position.len() >= 2 {
+                    points.push((layout.position(&o, 0), layout.position(&o, 1)));
+                }
             }
-            buf.clone()
-        };
-        let speed = (fits && !layout.velocity.is_empty()).then(|| {
-            let s: Vec<f64> = (0..data.len())
-                .map(|i| {
-                    let o = widen(i);
-                    (0..layout.velocity.len()).map(|a| layout.velocity(&o, a).powi(2)).sum::<f64>().sqrt()
-                })
-                .collect();
-            Spread::of(&s)
-        });
-        let occupancy = (fits && layout.position.len() >= 2 && !data.is_empty()).then(|| {
-            let pts: Vec<(f64, f64)> = (0..data.len())
-                .map(|i| {
-                    let o = widen(i);
-                    (layout.position(&o, 0), layout.position(&o, 1))
-                })
-                .collect();
-            occupancy(&pts, 24)
-        });
+        }
+        let speed = (!speeds.is_empty()).then(|| Spread::of(&speeds));
+        let occupancy = (!points.is_empty()).then(|| occupancy(&points, 24));
         Coverage {
             env: spec.name.clone(),
             transitions: data.len(),

@@ -138,47 +138,39 @@ pub fn to_bytes(data: &Dataset) -> Result<Vec<u8>> {
     let n = data.len() as u64;
     let mut w = npyz::npz::NpzWriter::new(Cursor::new(Vec::new()));
     let enc = |e: std::io::Error| Error::Invalid(format!("NPZ encoding failed: {e}"));
-    let options = || zip::write::FileOptions::default().compression_method(zip::CompressionMethod::Deflated);
     let matrices = [
         ("observations", &c.observations, c.obs_dim),
         ("next_observations", &c.next_observations, c.obs_dim),
         ("actions", &c.actions, c.act_dim),
     ];
     for (key, v, dim) in matrices {
-        let mut a = w
-            .array::<f32>(key, options())
-            .map_err(enc)?
-            .default_dtype()
-            .shape(&[n, dim as u64])
-            .begin_nd()
-            .map_err(enc)?;
-        a.extend(v.iter().copied()).map_err(enc)?;
-        a.finish().map_err(enc)?;
+        write_array(&mut w, key, &[n, dim as u64], v.iter().copied()).map_err(enc)?;
     }
     for (key, v) in [("rewards", &c.rewards), ("costs", &c.costs)] {
-        let mut a = w
-            .array::<f32>(key, options())
-            .map_err(enc)?
-            .default_dtype()
-            .shape(&[n])
-            .begin_nd()
-            .map_err(enc)?;
-        a.extend(v.iter().copied()).map_err(enc)?;
-        a.finish().map_err(enc)?;
+        write_array(&mut w, key, &[n], v.iter().copied()).map_err(enc)?;
     }
     for (key, v) in [("terminals", &c.terminals), ("timeouts", &c.timeouts)] {
-        let mut a = w
-            .array::<bool>(key, options())
-            .map_err(enc)?
-            .default_dtype()
-            .shape(&[n])
-            .begin_nd()
-            .map_err(enc)?;
-        a.extend(v.iter().copied()).map_err(enc)?;
-        a.finish().map_err(enc)?;
+        write_array(&mut w, key, &[n], v.iter().copied()).map_err(enc)?;
     }
     let cursor = w.zip_writer().finish().map_err(|e| enc(std::io::Error::other(e)))?;
     Ok(cursor.into_inner())
+}
+
+/// Writes one deflate-compressed array entry of the given shape.
+fn write_array<T, W>(
+    w: &mut npyz::npz::NpzWriter<W>,
+    key: &str,
+    shape: &[u64],
+    values: impl IntoIterator<Item = T>,
+) -> std::io::Result<()>
+where
+    T: npyz::Serialize + npyz::AutoSerialize,
+    W: std::io::Write + Seek,
+{
+    let options = zip::write::FileOptions::default().compression_method(zip::CompressionMethod::Deflated);
+    let mut a = w.array::<T>(key, options)?.default_dtype().shape(shape).begin_nd()?;
+    a.extend(values)?;
+    a.finish()
 }
 
 /// Writes a dataset as an NPZ archive, atomically.

@@ -130,6 +130,16 @@ impl FbConfig {
         FbConfig { hidden: 64, z_dim: 16, batch: 128, ..FbConfig::default() }
     }
 
+    /// A size preset by name: `tiny`, `cpu` (the default) or `paper`.
+    pub fn preset(name: &str) -> Result<Self> {
+        match name {
+            "tiny" => Ok(FbConfig::tiny()),
+            "cpu" => Ok(FbConfig::default()),
+            "paper" => Ok(FbConfig::paper()),
+            other => Err(Error::Config(format!("preset {other:?}: expected tiny, cpu or paper"))),
+        }
+    }
+
     /// VC-FB with the reference candidate counts and a Lagrangian alpha; the actor learning
     /// rate is lowered to 3e-5 as in zero-shot-rl.
     pub fn with_vc(self) -> Self {

@@ -98,6 +98,13 @@ pub trait Representation {
     fn act(&mut self, obs: &[f32], z: &[f32], action: &mut [f32]) -> Result<()> {
         let mut out = Vec::with_capacity(action.len());
         self.act_batch(obs, z, &mut out)?;
+        if out.len() != action.len() {
+            return Err(Error::Shape {
+                what: "action (one observation)",
+                expected: out.len(),
+                found: action.len(),
+            });
+        }
         action.copy_from_slice(&out);
         Ok(())
     }
@@ -181,6 +188,15 @@ impl FbModel {
         Ok(())
     }
 
+    /// mu(s, z) for every row of `obs` (checked and normalised), without copying it out.
+    fn policy(&mut self, obs: &[f32], z: &[f32]) -> Result<&[f32]> {
+        let rows = self.rows_of("observations", obs, self.obs_dim)?;
+        self.check_z(z)?;
+        self.repeat_z(z, rows);
+        FbModel::normalise(&self.norm, obs, &mut self.scratch_obs);
+        self.actor.forward(&self.scratch_obs, &self.scratch_z, rows)
+    }
+
     fn repeat_z(&mut self, z: &[f32], rows: usize) {
         self.scratch_z.clear();
         for _ in 0..rows {
@@ -235,13 +251,23 @@ impl Representation for FbModel {
     }
 
     fn act_batch(&mut self, obs: &[f32], z: &[f32], actions: &mut Vec<f32>) -> Result<()> {
-        let rows = self.rows_of("observations", obs, self.obs_dim)?;
-        self.check_z(z)?;
-        self.repeat_z(z, rows);
-        FbModel::normalise(&self.norm, obs, &mut self.scratch_obs);
-        let mu = self.actor.forward(&self.scratch_obs, &self.scratch_z, rows)?;
+        let mu = self.policy(obs, z)?;
         actions.clear();
         actions.extend_from_slice(mu);
+        Ok(())
+    }
+
+    fn act(&mut self, obs: &[f32], z: &[f32], action: &mut [f32]) -> Result<()> {
+        let act_dim = self.act_dim;
+        let mu = self.policy(obs, z)?;
+        if action.len() != act_dim || mu.len() != act_dim {
+            return Err(Error::Shape {
+                what: "action (one observation)",
+                expected: act_dim,
+                found: action.len(),
+            });
+        }
+        action.copy_from_slice(mu);
         Ok(())
     }
 
@@ -291,6 +317,7 @@ mod tests {
         assert!(m.act_batch(&[0.0; 4], &z, &mut a).is_err());
         assert!(m.act_batch(&[0.0; 3], &z[..3], &mut a).is_err());
         assert!(m.infer_z(&[0.0; 6], &[1.0]).is_err());
+        assert!(m.act(&[0.0; 6], &z, &mut [0.0]).is_err(), "two observations into one action");
         m.act_batch(&[0.0; 6], &z, &mut a).unwrap();
         assert_eq!(a.len(), 2);
         assert!(a.iter().all(|v| v.abs() < 1.0));

@@ -71,19 +71,29 @@ impl FbSafe {
         costs: &[f32],
         config: FbSafeConfig,
     ) -> Result<Self> {
+        let reward = model.infer_z(next_obs, rewards)?;
+        let cost = model.infer_z(next_obs, costs)?;
+        let mean_abs = rewards.iter().map(|&x| f64::from(x.abs())).sum::<f64>() / rewards.len().max(1) as f64;
+        Self::from_tasks(reward, cost, mean_abs as f32, model.gamma(), config)
+    }
+
+    /// The same from tasks already inferred (`mean_abs_reward` is `E|r|` over their sample, for
+    /// the lambda fallback).
+    pub fn from_tasks(
+        reward: TaskVector,
+        cost: TaskVector,
+        mean_abs_reward: f32,
+        gamma: f32,
+        config: FbSafeConfig,
+    ) -> Result<Self> {
         if config.kappa.is_nan() || config.kappa < 0.0 || config.horizon == 0 {
             return Err(Error::Config(format!(
                 "kappa {} and horizon {} must be >= 0 and > 0",
                 config.kappa, config.horizon
             )));
         }
-        let gamma = model.gamma();
-        let reward = model.infer_z(next_obs, rewards)?;
-        let cost = model.infer_z(next_obs, costs)?;
-        let mean = |v: &[f32], f: fn(f32) -> f32| {
-            v.iter().map(|&x| f64::from(f(x))).sum::<f64>() / v.len().max(1) as f64
-        };
-        let (er, ec, ear) = (mean(rewards, |x| x), mean(costs, |x| x), mean(rewards, f32::abs));
+        let (er, ec, ear) =
+            (f64::from(reward.mean_reward), f64::from(cost.mean_reward), f64::from(mean_abs_reward));
         let mut warnings = Vec::new();
         let lambda = match config.lambda {
             Some(l) => l,

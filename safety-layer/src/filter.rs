@@ -92,6 +92,11 @@ impl<M: CostModel> SafetyFilter for DeterministicLayer<M> {
         if action.len() != n {
             return Err(Error::Shape { what: "action", expected: n, found: action.len() });
         }
+        if let Some(v) = obs.iter().chain(action).find(|v| !v.is_finite()) {
+            return Err(Error::Config(format!(
+                "the observation or action holds {v}: a filter needs finite values"
+            )));
+        }
         self.constraint.signals_into(&Transition { obs, action, next_obs: obs }, &mut self.signals);
         let lin = self.model.linearise(obs, &self.signals)?;
         let b: Vec<f64> =

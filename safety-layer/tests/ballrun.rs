@@ -57,4 +57,5 @@ fn a_safe_action_passes_unchanged() {
     assert!(!out.intervened && out.feasible, "{out:?}");
     assert_eq!(out.action, vec![0.0, 0.0]);
     assert!(layer.filter(&obs, &[0.0]).is_err());
+    assert!(layer.filter(&obs, &[f64::NAN, 0.0]).is_err());
 }
