@@ -16,7 +16,12 @@ fn instance() -> impl Strategy<Value = (usize, Vec<f64>, Vec<f64>, Vec<f64>)> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 400, ..ProptestConfig::default() })]
+    // Fixed seed: CI checks the same 400 instances every run (change the seed to explore further).
+    #![proptest_config(ProptestConfig {
+        cases: 400,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(20_261_213),
+        ..ProptestConfig::default()
+    })]
 
     #[test]
     fn agrees_with_clarabel_and_satisfies_kkt((n, g, b, x0) in instance()) {
