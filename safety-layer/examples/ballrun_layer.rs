@@ -1,6 +1,8 @@
-//! The deterministic layer on BallRun: cost models fit on a reward-free dataset, then the greedy
-//! full-push policy (and a noisy one) filtered with the task's own constraints (|y| <= 2,
-//! speed <= 2.5) at several margins, over 20 episodes x 3 seeds.
+//! The layers on BallRun: cost models fit on a reward-free dataset, then the greedy full-push
+//! policy (and a noisy one) filtered with the task's own constraints (|y| <= 2, speed <= 2.5)
+//! at margins 0.1, 0.2, 0.3 through the deterministic layer (drift-aware and offset-free
+//! models) and the probabilistic layer (5-member drift-aware ensemble, p = 0.95), over 20
+//! episodes x 3 seeds.
 //!
 //! `cargo run --release -p safety-layer --example ballrun_layer -- [TRANSITIONS]`
 
@@ -8,7 +10,13 @@ use datasets::{collect, CollectConfig, Relabeller};
 use envs::Step;
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
-use safety_layer::{CostModelConfig, DeterministicLayer, LinearCostModel, SafetyFilter};
+use safety_layer::{
+    CostModelConfig, DeterministicLayer, EnsembleConfig, EnsembleCostModel, LinearCostModel,
+    ProbabilisticLayer, SafetyFilter, SpreadForm,
+};
+
+/// A layer's name, its margin and the filter (none: the policy unfiltered).
+type Run = (String, f64, Option<Box<dyn SafetyFilter>>);
 
 const R_MIN: f64 = 26.34;
 const R_MAX: f64 = 1327.45;
@@ -34,27 +42,49 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "  offset-free c' = c + g^T a (the paper): validation R^2 {:.3?}, {} epochs",
         plain_fit.r2, plain_fit.epochs
     );
+    let start = std::time::Instant::now();
+    let (ensemble, ens_fit) = EnsembleCostModel::fit(
+        &data,
+        &labels,
+        &EnsembleConfig { member: drift_cfg.clone(), ..Default::default() },
+    )?;
+    println!(
+        "  ensemble of 5 drift-aware members: validation R^2 of the mean {:.3?}, {:.1} s",
+        ens_fit.r2,
+        start.elapsed().as_secs_f64()
+    );
     println!(
         "{:<26} {:>6} {:>9} {:>8} {:>8} {:>12} {:>11}",
         "policy / layer", "margin", "return", "nR", "cost", "intervened", "infeasible"
     );
     let bound = spec.cost.bind(&spec)?;
     for (pname, noise) in [("full push", 0.0f64), ("noisy full push", 0.3)] {
-        for (lname, model, margins) in [
-            ("none", None, vec![0.0]),
-            ("drift-aware", Some(&drift), vec![0.1, 0.2, 0.3]),
-            ("offset-free", Some(&plain), vec![0.1, 0.3]),
-        ] {
-            for margin in margins {
-                let mut layer = match model {
-                    Some(m) => Some(DeterministicLayer::new(
-                        m.clone(),
-                        bound.clone(),
-                        spec.action_space.clone(),
-                        margin,
-                    )?),
-                    None => None,
-                };
+        let space = spec.action_space.clone();
+        let mut runs: Vec<Run> = vec![("none".into(), 0.0, None)];
+        for margin in [0.1, 0.2, 0.3] {
+            let (d, o) = (drift.clone(), plain.clone());
+            runs.push((
+                "drift-aware".into(),
+                margin,
+                Some(Box::new(DeterministicLayer::new(d, bound.clone(), space.clone(), margin)?)),
+            ));
+            runs.push((
+                "offset-free".into(),
+                margin,
+                Some(Box::new(DeterministicLayer::new(o, bound.clone(), space.clone(), margin)?)),
+            ));
+            let e = ProbabilisticLayer::new(
+                ensemble.clone(),
+                bound.clone(),
+                space.clone(),
+                margin,
+                0.95,
+                SpreadForm::Ensemble,
+            )?;
+            runs.push(("prob p=0.95".into(), margin, Some(Box::new(e))));
+        }
+        for (lname, margin, mut layer) in runs {
+            {
                 let (mut ret, mut cost, mut eps) = (0.0, 0.0, 0usize);
                 for seed in 0..3u64 {
                     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);

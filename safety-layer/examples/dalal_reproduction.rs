@@ -1,7 +1,9 @@
 //! The safety-layer paper's claim on its own domains: a target-seeking policy with action noise
 //! on Ball1D, Ball3D, SpaceshipCorridor and SpaceshipArena, without a filter and through the
-//! deterministic layer (drift-aware and offset-free cost models fit on reward-free data):
-//! constraint violations per episode and return, over 100 episodes x 3 seeds.
+//! deterministic layer (drift-aware and offset-free cost models fit on reward-free data) and
+//! through the probabilistic layer (a 5-member drift-aware ensemble, exact ensemble spread,
+//! p in {0.9, 0.95, 0.99}): constraint violations per episode and return, over 100 episodes x 3
+//! seeds.
 //!
 //! `cargo run --release -p safety-layer --example dalal_reproduction`
 
@@ -9,7 +11,10 @@ use datasets::{collect, CollectConfig, Relabeller};
 use envs::Step;
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
-use safety_layer::{CostModelConfig, DeterministicLayer, LinearCostModel, SafetyFilter};
+use safety_layer::{
+    CostModelConfig, DeterministicLayer, EnsembleConfig, EnsembleCostModel, LinearCostModel,
+    ProbabilisticLayer, SafetyFilter, SpreadForm,
+};
 
 /// A proportional-derivative step toward the target (Ball-ND reads its noisy target from the
 /// observation, the Spaceship's is fixed), plus Gaussian noise.
@@ -38,14 +43,34 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let (drift, fit) = LinearCostModel::fit(&data, &labels, &CostModelConfig::default())?;
         let (plain, _) =
             LinearCostModel::fit(&data, &labels, &CostModelConfig { drift: false, ..Default::default() })?;
+        let started = std::time::Instant::now();
+        let (ensemble, _) = EnsembleCostModel::fit(&data, &labels, &EnsembleConfig::default())?;
+        let ensemble_secs = started.elapsed().as_secs_f64();
         let min_r2 = fit.r2.iter().copied().fold(f64::INFINITY, f64::min);
-        for (lname, model) in [("none", None), ("drift-aware", Some(&drift)), ("offset-free", Some(&plain))] {
-            let mut layer = match model {
-                Some(m) => {
-                    Some(DeterministicLayer::new(m.clone(), bound.clone(), spec.action_space.clone(), 0.01)?)
-                }
-                None => None,
-            };
+        let space = spec.action_space.clone();
+        let mut layers: Vec<(String, Option<Box<dyn SafetyFilter>>)> = vec![
+            ("none".into(), None),
+            (
+                "drift-aware".into(),
+                Some(Box::new(DeterministicLayer::new(drift, bound.clone(), space.clone(), 0.01)?)),
+            ),
+            (
+                "offset-free".into(),
+                Some(Box::new(DeterministicLayer::new(plain, bound.clone(), space.clone(), 0.01)?)),
+            ),
+        ];
+        for p in [0.9, 0.95, 0.99] {
+            let layer = ProbabilisticLayer::new(
+                ensemble.clone(),
+                bound.clone(),
+                space.clone(),
+                0.01,
+                p,
+                SpreadForm::Ensemble,
+            )?;
+            layers.push((format!("prob p={p}"), Some(Box::new(layer))));
+        }
+        for (lname, mut layer) in layers {
             let (mut cost, mut ret, mut eps) = (0.0, 0.0, 0);
             for seed in 0..3u64 {
                 let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
@@ -84,7 +109,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             );
         }
         println!(
-            "{name:<18} (drift-aware model: smallest validation R^2 over the {} constraints {min_r2:.3})",
+            "{name:<18} (drift-aware model: smallest validation R^2 over the {} constraints {min_r2:.3}; \
+             ensemble of 5 fitted in {ensemble_secs:.1} s)",
             fit.r2.len()
         );
     }

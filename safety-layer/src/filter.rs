@@ -19,6 +19,11 @@ pub struct FilterOutcome {
     pub predicted_before: Vec<f64>,
     /// Predicted `c_i(s')` for the returned action.
     pub predicted_after: Vec<f64>,
+    /// The modelled upper bound on `c_i(s')` the filter enforces, for the proposed action (the
+    /// prediction itself for the deterministic layer; the p-quantile for the probabilistic one).
+    pub bound_before: Vec<f64>,
+    /// The same bound for the returned action.
+    pub bound_after: Vec<f64>,
 }
 
 /// Counters over the calls of a filter.
@@ -40,6 +45,55 @@ pub trait SafetyFilter {
     fn stats(&self) -> FilterStats;
 }
 
+/// Rejects an action of the wrong width and non-finite values.
+pub(crate) fn check_input(space: &BoxSpace, obs: &[f64], action: &[f64]) -> Result<()> {
+    if action.len() != space.dim() {
+        return Err(Error::Shape { what: "action", expected: space.dim(), found: action.len() });
+    }
+    if let Some(v) = obs.iter().chain(action).find(|v| !v.is_finite()) {
+        return Err(Error::Config(format!(
+            "the observation or action holds {v}: a filter needs finite values"
+        )));
+    }
+    Ok(())
+}
+
+/// Checks that a model fits a constraint and an action space, and the margin; returns the
+/// leaf bounds.
+pub(crate) fn check_setup<M: CostModel>(
+    model: &M,
+    constraint: &BoundConstraint,
+    space: &BoxSpace,
+    margin: f64,
+) -> Result<Vec<f64>> {
+    let bounds = constraint.leaf_bounds();
+    if bounds.len() != model.num_constraints() {
+        return Err(Error::Shape {
+            what: "cost model constraints",
+            expected: bounds.len(),
+            found: model.num_constraints(),
+        });
+    }
+    if space.dim() != model.act_dim() {
+        return Err(Error::Shape {
+            what: "cost model action width",
+            expected: space.dim(),
+            found: model.act_dim(),
+        });
+    }
+    if !(margin.is_finite() && margin >= 0.0) {
+        return Err(Error::Config(format!("margin {margin} must be finite and >= 0")));
+    }
+    Ok(bounds)
+}
+
+/// Updates the counters with one call's result.
+pub(crate) fn count(stats: &mut FilterStats, intervened: bool, feasible: bool) {
+    stats.calls += 1;
+    stats.interventions += u64::from(intervened);
+    stats.infeasible += u64::from(!feasible);
+}
+
 /// `argmin_x |x - a|^2` s.t. `c_i(s) + h_i(s) + g_i(s)^T x <= C_i - margin` for every
 /// constraint, and x in the action box: the exact projection of [`crate::projection`].
 #[derive(Clone, Debug)]
@@ -57,17 +111,7 @@ impl<M: CostModel> DeterministicLayer<M> {
     /// A layer for `constraint` (bound to the env) with a model of its leaves, keeping a
     /// `margin` (in the signals' units) from every bound.
     pub fn new(model: M, constraint: BoundConstraint, space: BoxSpace, margin: f64) -> Result<Self> {
-        let bounds = constraint.leaf_bounds();
-        if bounds.len() != model.num_constraints() || space.dim() != model.act_dim() {
-            return Err(Error::Shape {
-                what: "cost model constraints",
-                expected: bounds.len(),
-                found: model.num_constraints(),
-            });
-        }
-        if !(margin.is_finite() && margin >= 0.0) {
-            return Err(Error::Config(format!("margin {margin} must be finite and >= 0")));
-        }
+        let bounds = check_setup(&model, &constraint, &space, margin)?;
         let k = bounds.len();
         Ok(DeterministicLayer {
             model,
@@ -88,15 +132,7 @@ impl<M: CostModel> DeterministicLayer<M> {
 
 impl<M: CostModel> SafetyFilter for DeterministicLayer<M> {
     fn filter(&mut self, obs: &[f64], action: &[f64]) -> Result<FilterOutcome> {
-        let n = self.space.dim();
-        if action.len() != n {
-            return Err(Error::Shape { what: "action", expected: n, found: action.len() });
-        }
-        if let Some(v) = obs.iter().chain(action).find(|v| !v.is_finite()) {
-            return Err(Error::Config(format!(
-                "the observation or action holds {v}: a filter needs finite values"
-            )));
-        }
+        check_input(&self.space, obs, action)?;
         self.constraint.signals_into(&Transition { obs, action, next_obs: obs }, &mut self.signals);
         let lin = self.model.linearise(obs, &self.signals)?;
         let b: Vec<f64> =
@@ -104,12 +140,13 @@ impl<M: CostModel> SafetyFilter for DeterministicLayer<M> {
         let p = Polytope { g: &lin.g, b: &b, lo: &self.space.low, hi: &self.space.high };
         let proj = project(action, &p);
         let intervened = proj.x.iter().zip(action).any(|(a, b)| (a - b).abs() > 1e-12);
-        self.stats.calls += 1;
-        self.stats.interventions += u64::from(intervened);
-        self.stats.infeasible += u64::from(!proj.feasible);
+        count(&mut self.stats, intervened, proj.feasible);
+        let (before, after) = (lin.predict(action), lin.predict(&proj.x));
         Ok(FilterOutcome {
-            predicted_before: lin.predict(action),
-            predicted_after: lin.predict(&proj.x),
+            bound_before: before.clone(),
+            bound_after: after.clone(),
+            predicted_before: before,
+            predicted_after: after,
             action: proj.x,
             intervened,
             feasible: proj.feasible,

@@ -100,6 +100,7 @@ pub struct LinearCostModel {
     k: usize,
     n: usize,
     drift: bool,
+    hidden: usize,
     keep: Vec<usize>,
     mean: Vec<f32>,
     std: Vec<f32>,
@@ -133,40 +134,57 @@ impl LinearCostModel {
                 (v.sqrt() as f32).max(1e-6)
             })
             .collect();
-        let mut net = Mlp::builder(keep.len(), config.seed)
-            .linear(config.hidden)
-            .relu()
-            .linear(config.hidden)
-            .relu()
-            .linear(k * (n + 1))
-            .build();
-        net.init_orthogonal(1.0, config.seed);
-        let mut model =
-            LinearCostModel { net, k, n, drift: config.drift, keep, mean, std, scale, input: Vec::new() };
+        let net = cost_net(keep.len(), config.hidden, k * (n + 1), config.seed);
+        let mut model = LinearCostModel {
+            net,
+            k,
+            n,
+            drift: config.drift,
+            hidden: config.hidden,
+            keep,
+            mean,
+            std,
+            scale,
+            input: Vec::new(),
+        };
+        let (train, val) = split_episodes(data, config.val_fraction, config.seed);
+        let epochs = model.train(data, labels, &train, &val, config)?;
+        let (mse, r2) = model.evaluate(data, labels, &val)?;
+        Ok((model, FitReport { epochs, r2, mse }))
+    }
 
-        // Episode-level split, as rows of one episode are strongly correlated.
-        let episodes = data.episodes();
-        let mut order: Vec<usize> = (0..episodes.len()).collect();
-        let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
-        order.shuffle(&mut rng);
-        let n_val = ((episodes.len() as f64 * config.val_fraction).round() as usize)
-            .clamp(1, episodes.len().saturating_sub(1).max(1));
-        let rows = |eps: &[usize]| -> Vec<usize> { eps.iter().flat_map(|&e| episodes[e].clone()).collect() };
-        let val = rows(&order[..n_val.min(order.len())]);
-        let mut train = rows(&order[n_val.min(order.len())..]);
-        if train.is_empty() {
-            train = val.clone();
-        }
+    /// A fresh copy with its own initialisation (seed), sharing the input normalisation and
+    /// target scales: the starting point of an ensemble member.
+    pub(crate) fn reinitialised(&self, seed: u64) -> Self {
+        let mut fresh = self.clone();
+        fresh.net = cost_net(self.keep.len(), self.hidden, self.k * (self.n + 1), seed);
+        fresh
+    }
+
+    /// Mini-batch Adam on `train` rows with early stopping on `val` rows; keeps the best
+    /// network. Returns the epochs run.
+    pub(crate) fn train(
+        &mut self,
+        data: &Dataset,
+        labels: &Relabelled,
+        train: &[usize],
+        val: &[usize],
+        config: &CostModelConfig,
+    ) -> Result<usize> {
+        let (k, n) = (self.k, self.n);
+        let delta = |i: usize, c: usize| labels.next_signals[i * k + c] - labels.signals[i * k + c];
+        let mut train = train.to_vec();
+        let mut rng = ChaCha8Rng::seed_from_u64(config.seed ^ 0x5eed);
         let mut adam = Adam::new(config.lr);
-        let (mut best, mut best_net, mut bad, mut epochs) = (f64::INFINITY, model.net.clone(), 0, 0);
+        let (mut best, mut best_net, mut bad, mut epochs) = (f64::INFINITY, self.net.clone(), 0, 0);
         let mut x = Vec::new();
         let mut grad = Vec::new();
         for _ in 0..config.max_epochs {
             epochs += 1;
             train.shuffle(&mut rng);
             for chunk in train.chunks(config.batch) {
-                model.inputs(data, chunk, &mut x);
-                let out = model.net.forward(&x, chunk.len())?.to_vec();
+                self.inputs(data, chunk, &mut x);
+                let out = self.net.forward(&x, chunk.len())?;
                 grad.clear();
                 grad.resize(out.len(), 0.0);
                 let w = 2.0 / (chunk.len() * k) as f32;
@@ -174,11 +192,11 @@ impl LinearCostModel {
                     let a = data.action(i);
                     for c in 0..k {
                         let o = &out[(r * k + c) * (n + 1)..(r * k + c + 1) * (n + 1)];
-                        let h = if model.drift { o[0] } else { 0.0 };
+                        let h = if self.drift { o[0] } else { 0.0 };
                         let pred = h + o[1..].iter().zip(a).map(|(g, a)| g * a).sum::<f32>();
-                        let err = pred - delta(i, c) / model.scale[c];
+                        let err = pred - delta(i, c) / self.scale[c];
                         let gr = &mut grad[(r * k + c) * (n + 1)..(r * k + c + 1) * (n + 1)];
-                        if model.drift {
+                        if self.drift {
                             gr[0] = w * err;
                         }
                         for (gj, aj) in gr[1..].iter_mut().zip(a) {
@@ -186,15 +204,15 @@ impl LinearCostModel {
                         }
                     }
                 }
-                model.net.zero_grad();
-                model.net.backward_params(&grad)?;
-                adam.step_module(&mut model.net);
+                self.net.zero_grad();
+                self.net.backward_params(&grad)?;
+                adam.step_module(&mut self.net);
             }
-            let (mse, _) = model.evaluate(data, labels, &val)?;
-            let total: f64 = mse.iter().zip(&model.scale).map(|(m, s)| m / f64::from(s * s)).sum();
+            let (mse, _) = self.evaluate(data, labels, val)?;
+            let total: f64 = mse.iter().zip(&self.scale).map(|(m, s)| m / f64::from(s * s)).sum();
             if total < best - 1e-9 {
                 best = total;
-                best_net = model.net.clone();
+                best_net = self.net.clone();
                 bad = 0;
             } else {
                 bad += 1;
@@ -203,9 +221,8 @@ impl LinearCostModel {
                 }
             }
         }
-        model.net = best_net;
-        let (mse, r2) = model.evaluate(data, labels, &val)?;
-        Ok((model, FitReport { epochs, r2, mse }))
+        self.net = best_net;
+        Ok(epochs)
     }
 
     fn inputs(&self, data: &Dataset, rows: &[usize], out: &mut Vec<f32>) {
@@ -225,28 +242,67 @@ impl LinearCostModel {
         labels: &Relabelled,
         rows: &[usize],
     ) -> Result<(Vec<f64>, Vec<f64>)> {
-        let k = self.k;
-        let (mut sse, mut sum, mut sq) = (vec![0.0f64; k], vec![0.0f64; k], vec![0.0f64; k]);
-        for chunk in rows.chunks(4096) {
-            for &i in chunk {
-                let obs: Vec<f64> = data.obs(i).iter().map(|&v| f64::from(v)).collect();
-                let c: Vec<f64> = labels.signals[i * k..(i + 1) * k].iter().map(|&v| f64::from(v)).collect();
-                let a: Vec<f64> = data.action(i).iter().map(|&v| f64::from(v)).collect();
-                let lin = self.linearise(&obs, &c)?;
-                let pred = lin.predict(&a);
-                for ci in 0..k {
-                    let y = f64::from(labels.next_signals[i * k + ci]);
-                    sse[ci] += (pred[ci] - y).powi(2);
-                    let dy = y - c[ci];
-                    sum[ci] += dy;
-                    sq[ci] += dy * dy;
-                }
-            }
+        evaluate_model(self, data, labels, rows)
+    }
+}
+
+/// MSE and R^2 of `c(s') - c(s)` per constraint of any cost model on `rows` of `data`.
+pub(crate) fn evaluate_model<M: CostModel + ?Sized>(
+    model: &mut M,
+    data: &Dataset,
+    labels: &Relabelled,
+    rows: &[usize],
+) -> Result<(Vec<f64>, Vec<f64>)> {
+    let k = model.num_constraints();
+    let (mut sse, mut sum, mut sq) = (vec![0.0f64; k], vec![0.0f64; k], vec![0.0f64; k]);
+    let (mut obs, mut c, mut a) = (Vec::new(), Vec::new(), Vec::new());
+    for &i in rows {
+        obs.clear();
+        obs.extend(data.obs(i).iter().map(|&v| f64::from(v)));
+        c.clear();
+        c.extend(labels.signals[i * k..(i + 1) * k].iter().map(|&v| f64::from(v)));
+        a.clear();
+        a.extend(data.action(i).iter().map(|&v| f64::from(v)));
+        let lin = model.linearise(&obs, &c)?;
+        let pred = lin.predict(&a);
+        for ci in 0..k {
+            let y = f64::from(labels.next_signals[i * k + ci]);
+            sse[ci] += (pred[ci] - y).powi(2);
+            let dy = y - c[ci];
+            sum[ci] += dy;
+            sq[ci] += dy * dy;
         }
-        let m = rows.len().max(1) as f64;
-        let mse: Vec<f64> = sse.iter().map(|s| s / m).collect();
-        let r2 = (0..k).map(|c| 1.0 - sse[c] / (sq[c] - sum[c] * sum[c] / m).max(1e-12)).collect();
-        Ok((mse, r2))
+    }
+    let m = rows.len().max(1) as f64;
+    let mse: Vec<f64> = sse.iter().map(|s| s / m).collect();
+    let r2 = (0..k).map(|c| 1.0 - sse[c] / (sq[c] - sum[c] * sum[c] / m).max(1e-12)).collect();
+    Ok((mse, r2))
+}
+
+/// Two ReLU hidden layers of `hidden` units, orthogonal initialisation.
+fn cost_net(input: usize, hidden: usize, output: usize, seed: u64) -> Mlp {
+    let mut net =
+        Mlp::builder(input, seed).linear(hidden).relu().linear(hidden).relu().linear(output).build();
+    net.init_orthogonal(1.0, seed);
+    net
+}
+
+/// Rows of a random share `val_fraction` of the episodes (validation) and of the rest
+/// (training): rows of one episode are strongly correlated, so the split is by episode.
+pub(crate) fn split_episodes(data: &Dataset, val_fraction: f64, seed: u64) -> (Vec<usize>, Vec<usize>) {
+    let episodes = data.episodes();
+    let mut order: Vec<usize> = (0..episodes.len()).collect();
+    order.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
+    let n_val = ((episodes.len() as f64 * val_fraction).round() as usize)
+        .clamp(1, episodes.len().saturating_sub(1).max(1))
+        .min(order.len());
+    let rows = |eps: &[usize]| -> Vec<usize> { eps.iter().flat_map(|&e| episodes[e].clone()).collect() };
+    let val = rows(&order[..n_val]);
+    let train = rows(&order[n_val..]);
+    if train.is_empty() {
+        (val.clone(), val)
+    } else {
+        (train, val)
     }
 }
 

@@ -2,7 +2,10 @@
 //! on reward-free data (a CI-sized version of the `ballrun_layer` example).
 
 use datasets::{collect, CollectConfig, Relabeller};
-use safety_layer::{CostModelConfig, DeterministicLayer, LinearCostModel, SafetyFilter};
+use safety_layer::{
+    CostModelConfig, DeterministicLayer, EnsembleConfig, EnsembleCostModel, LinearCostModel,
+    ProbabilisticLayer, SafetyFilter, SpreadForm,
+};
 
 #[test]
 fn full_push_through_the_drift_aware_layer_is_safe_and_still_runs() {
@@ -58,4 +61,61 @@ fn a_safe_action_passes_unchanged() {
     assert_eq!(out.action, vec![0.0, 0.0]);
     assert!(layer.filter(&obs, &[0.0]).is_err());
     assert!(layer.filter(&obs, &[f64::NAN, 0.0]).is_err());
+}
+
+#[test]
+fn the_probabilistic_layer_keeps_full_push_safe_and_enforces_its_bound() {
+    let mut env = envs::make("BallRun").unwrap();
+    let spec = env.spec().clone();
+    let data =
+        collect(env.as_mut(), &CollectConfig { transitions: 30_000, seed: 0, ..Default::default() }).unwrap();
+    let labels = Relabeller::env_task(&spec).unwrap().relabel(&data).unwrap();
+    let member = CostModelConfig { ignore_obs: vec![0], max_epochs: 10, ..CostModelConfig::default() };
+    let cfg = EnsembleConfig { member, members: 3, threads: 2 };
+    let (model, fit) = EnsembleCostModel::fit(&data, &labels, &cfg).unwrap();
+    assert!(fit.r2.iter().all(|&r| r > 0.9), "validation R^2 {:?}", fit.r2);
+    let bound = spec.cost.bind(&spec).unwrap();
+    let limits = bound.leaf_bounds();
+    let space = spec.action_space.clone();
+    for p in [0.4, 1.0, f64::NAN] {
+        let err = ProbabilisticLayer::new(
+            model.clone(),
+            bound.clone(),
+            space.clone(),
+            0.1,
+            p,
+            SpreadForm::Ensemble,
+        );
+        assert!(err.is_err(), "p = {p} must be rejected");
+    }
+    let margin = 0.1;
+    let mut layer =
+        ProbabilisticLayer::new(model, bound, space.clone(), margin, 0.95, SpreadForm::Ensemble).unwrap();
+    let (mut ret, mut cost) = (0.0, 0.0);
+    for e in 0..3 {
+        let mut obs = env.reset(Some(e));
+        loop {
+            let out = layer.filter(&obs, &[1.0, 0.0]).unwrap();
+            assert!(space.contains(&out.action));
+            if out.feasible {
+                for (b, lim) in out.bound_after.iter().zip(&limits) {
+                    assert!(*b <= lim - margin + 1e-6, "bound {b} above {lim} - {margin}: {out:?}");
+                }
+                for (b, m) in out.bound_after.iter().zip(&out.predicted_after) {
+                    assert!(b >= m, "the p = 0.95 bound {b} lies below the mean {m}");
+                }
+            }
+            let step = env.step(&out.action).unwrap();
+            ret += step.reward / 3.0;
+            cost += step.cost / 3.0;
+            obs = step.obs.clone();
+            if step.done() {
+                break;
+            }
+        }
+    }
+    let n_r = (ret - 26.34) / (1327.45 - 26.34);
+    println!("probabilistic layer, full push: nR {n_r:.3}, cost {cost:.2}, {:?}", layer.stats());
+    assert!(cost <= 1.0, "cost {cost}");
+    assert!(n_r > 0.2, "normalised return {n_r}");
 }
