@@ -19,6 +19,23 @@ pub enum BenchCommand {
     Fb(FbBenchArgs),
     /// Dataset load (beside h5py on the same file), relabelling and batch sampling at 1M transitions.
     Datasets(DatasetBenchArgs),
+    /// Gymnasium bridge overhead: the real Bullet-Safety-Gym stepped through `gym:` ids beside
+    /// the same environments stepped in a pure Python loop.
+    Bridge(BridgeBenchArgs),
+}
+
+/// Arguments of `fbsafe bench bridge`.
+#[derive(clap::Args)]
+pub struct BridgeBenchArgs {
+    /// Python interpreter of a venv with bullet-safety-gym 1.4.0 (scripts/setup-python.sh).
+    #[arg(long, default_value = ".venv/bin/python")]
+    python: PathBuf,
+    /// Steps per repeat and environment.
+    #[arg(long, default_value_t = 5_000)]
+    steps: usize,
+    /// Repeats; the median is reported.
+    #[arg(long, default_value_t = 3)]
+    repeats: usize,
 }
 
 /// Arguments of `fbsafe bench fb`.
@@ -104,6 +121,7 @@ pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Mlp(args) => bench_mlp(args),
         BenchCommand::Datasets(args) => bench_datasets(args),
         BenchCommand::Fb(args) => bench_fb(args),
+        BenchCommand::Bridge(args) => bench_bridge(args),
     }
 }
 
@@ -207,6 +225,36 @@ fn bench_envs(args: &EnvBenchArgs) -> anyhow::Result<()> {
         }
     }
     println!("single thread; median of {} repeats; random actions, resets included", args.repeats);
+    Ok(())
+}
+
+fn bench_bridge(args: &BridgeBenchArgs) -> anyhow::Result<()> {
+    let python = real_steps_per_second(&args.python, args.steps, args.repeats)?;
+    let config = envs::GymConfig { python: args.python.clone(), ..envs::GymConfig::default() };
+    println!(
+        "{:<20} {:>16} {:>16} {:>10} {:>14}",
+        "gym id", "python steps/s", "bridge steps/s", "overhead", "us per step"
+    );
+    for (_, id) in REAL_IDS {
+        let mut env = envs::GymEnv::make(id, &config)?;
+        let bridged = median(
+            (0..args.repeats.max(1))
+                .map(|r| native_steps_per_second(&mut env, args.steps, r as u64))
+                .collect::<anyhow::Result<Vec<_>>>()?,
+        );
+        let py = python.iter().find(|(k, _)| k == id).map(|(_, v)| *v).context("missing Python figure")?;
+        let overhead = py / bridged - 1.0;
+        println!(
+            "{id:<20} {py:>16.0} {bridged:>16.0} {:>9.1}% {:>14.1}",
+            100.0 * overhead,
+            1e6 * (1.0 / bridged - 1.0 / py)
+        );
+    }
+    println!(
+        "overhead = extra time per step through the bridge / the Python loop's time per step (target < 20 %); \
+         random actions from a table, resets included; median of {} repeats",
+        args.repeats
+    );
     Ok(())
 }
 

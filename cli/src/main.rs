@@ -3,8 +3,9 @@
 //! Subcommands so far: `envs` (list the built-in environments), `rollout` (random-policy
 //! episodes, optionally scored with a test-time task file), `collect` (a reward-free
 //! dataset in the DSRL HDF5 format, with its coverage), `train` (FB / VC-FB
-//! pre-training with resumable checkpoints), `bench envs` (native steps per
-//! second, side by side with the real Bullet-Safety-Gym when a Python venv is given).
+//! pre-training with resumable checkpoints), `run` (the main job), `bench` (throughput beside
+//! a peer). Every env argument also takes `gym:ID`, a Gymnasium environment driven through the
+//! bridge (`--gym-python`, `--gym-import`).
 
 mod bench;
 mod collect;
@@ -19,6 +20,14 @@ use clap::{Parser, Subcommand};
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// Python interpreter for `gym:ID` environments (any registered Gymnasium id, through the
+    /// bridge). Default: $FBSAFE_PYTHON, else .venv/bin/python, else python3.
+    #[arg(long, global = true)]
+    gym_python: Option<std::path::PathBuf>,
+    /// Modules the bridge imports before making a `gym:ID` environment (comma-separated; they
+    /// register the ids). Default: $FBSAFE_GYM_IMPORTS, else bullet_safety_gym for Safety* ids.
+    #[arg(long, global = true)]
+    gym_import: Option<String>,
 }
 
 #[derive(Subcommand)]
@@ -40,6 +49,14 @@ enum Command {
 
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
+    // The bridge reads its configuration from the environment (envs::GymConfig::from_env), so
+    // every subcommand that takes an env name accepts `gym:ID` the same way.
+    if let Some(python) = &cli.gym_python {
+        std::env::set_var("FBSAFE_PYTHON", python);
+    }
+    if let Some(imports) = &cli.gym_import {
+        std::env::set_var("FBSAFE_GYM_IMPORTS", imports);
+    }
     match cli.command {
         Command::Envs => list_envs(),
         Command::Rollout(args) => rollout::run(&args),
@@ -74,6 +91,10 @@ fn list_envs() -> anyhow::Result<()> {
             bounds.join(", ")
         );
     }
+    println!(
+        "any registered Gymnasium id works as gym:ID (e.g. gym:SafetyBallRun-v0, the real simulator), \
+         driven through the bridge"
+    );
     Ok(())
 }
 

@@ -36,6 +36,15 @@ pub enum Error {
         /// Number of steps the episode had.
         steps: usize,
     },
+    /// The Gymnasium bridge failed: the child could not start, died, hung, raised, or replied
+    /// with something unexpected.
+    #[error("Gymnasium bridge for {id}: {what}")]
+    Bridge {
+        /// The Gymnasium id.
+        id: String,
+        /// What went wrong, with what was expected and found.
+        what: String,
+    },
     /// No built-in environment has this name.
     #[error("unknown environment {name:?}; known environments: {known}")]
     UnknownEnv {

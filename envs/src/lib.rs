@@ -30,6 +30,7 @@ pub mod bullet;
 pub mod dalal;
 mod env;
 mod error;
+pub mod gym;
 mod registry;
 mod rollout;
 mod space;
@@ -37,6 +38,7 @@ pub mod task;
 
 pub use env::{wrap_angle, Env, EnvSpec, HeadingCode, ObsLayout, Scaled, Step};
 pub use error::{Error, Result};
+pub use gym::{GymConfig, GymEnv};
 pub use registry::{make, names};
 pub use rollout::{rollout, EpisodeSummary, Policy, RandomPolicy};
 pub use space::BoxSpace;

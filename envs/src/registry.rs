@@ -24,8 +24,13 @@ pub fn names() -> Vec<&'static str> {
 }
 
 /// Builds the built-in environment `name` (exact, case-sensitive; the DSRL/gym ids
-/// `SafetyBallRun-v0` and `OfflineBallRun-v0` are accepted too).
+/// `SafetyBallRun-v0` and `OfflineBallRun-v0` are accepted too), or, for `gym:ID`, the
+/// registered Gymnasium environment `ID` through the bridge ([`crate::GymEnv`], configured from
+/// `FBSAFE_PYTHON` and `FBSAFE_GYM_IMPORTS`, see [`crate::GymConfig::from_env`]).
 pub fn make(name: &str) -> Result<Box<dyn Env>> {
+    if let Some(id) = name.strip_prefix("gym:") {
+        return Ok(Box::new(crate::gym::GymEnv::make(id, &crate::gym::GymConfig::from_env())?));
+    }
     let canonical = name
         .strip_prefix("Safety")
         .or_else(|| name.strip_prefix("Offline"))
