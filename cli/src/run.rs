@@ -1,6 +1,8 @@
 //! `fbsafe run`: the main job end to end on one task. Collect reward-free data, pre-train FB,
-//! fit the cost models of the task's constraint, evaluate FB, FB + layer and FB-safe with the
-//! DSRL protocol, write the report (Markdown, CSV, JSON) and print the table.
+//! fit the cost models of the task's constraint (linear and a bootstrap ensemble), evaluate FB,
+//! FB + deterministic / probabilistic layer, FB-safe (write-up rule, policy-evaluated, adaptive
+//! lambda, budget tracking, with each layer) and a lambda sweep with the DSRL protocol, write
+//! the report (Markdown, CSV, JSON) and print the table.
 
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -10,8 +12,12 @@ use datasets::{collect, CollectConfig, Progress, Relabeller};
 use envs::{Env, EnvSpec, Step};
 use fb_core::{
     FbConfig, FbModel, FbSafe, FbSafeConfig, FbTrainer, Representation, SwitchRule, TaskVector, TrainOptions,
+    LAMBDA_GRID,
 };
-use safety_layer::{CostModelConfig, DeterministicLayer, LinearCostModel, SafetyFilter};
+use safety_layer::{
+    CostModelConfig, DeterministicLayer, EnsembleConfig, EnsembleCostModel, LinearCostModel,
+    ProbabilisticLayer, SafetyFilter, SpreadForm,
+};
 use serde::Serialize;
 
 /// Arguments of `fbsafe run`.
@@ -52,6 +58,12 @@ pub struct RunArgs {
     /// tau 0 / 0.3 / 1 / 2.5 s gave normalised reward 0.237 / 0.301 / 0.311 / 0.319, all at cost 0.
     #[arg(long, default_value_t = 1.0)]
     tau: f64,
+    /// Confidence p of the probabilistic layer (chance constraint), in [0.5, 1).
+    #[arg(long, default_value_t = 0.95)]
+    p: f64,
+    /// Fixed lambdas of the sweep (the write-up's figure), evaluated at the middle threshold.
+    #[arg(long, value_delimiter = ',', default_value = "0.5,1,2,4,8")]
+    lambdas: Vec<f32>,
     /// A TOML task file (reward and/or constraint, see `tasks/`) for the test-time task instead
     /// of the env's own: the model is not retrained; z, the cost models and the scores follow it.
     #[arg(long)]
@@ -96,6 +108,14 @@ fn reference_range(env: &str) -> Option<(f64, f64)> {
     })
 }
 
+/// Which safety layer filters a method's actions.
+#[derive(Clone, Copy)]
+enum Layer {
+    None,
+    Deterministic,
+    Probabilistic,
+}
+
 enum Method<'a> {
     Fb,
     Safe(&'a mut FbSafe),
@@ -117,10 +137,13 @@ impl Runner<'_> {
     fn episode(
         &mut self,
         method: &mut Method,
-        layer: Option<&mut DeterministicLayer<LinearCostModel>>,
+        layer: Option<&mut (dyn SafetyFilter + 'static)>,
         seed: u64,
     ) -> anyhow::Result<(f64, f64, f64, f64, f64, f64)> {
         let mut obs = self.env.reset(Some(seed));
+        if let Method::Safe(s) = method {
+            s.begin_episode();
+        }
         let mut layer = layer;
         let (mut ret, mut cost, mut disc, mut g) = (0.0, 0.0, 0.0, 1.0);
         let (mut steps, mut recoveries, mut interventions) = (0usize, 0usize, 0usize);
@@ -145,6 +168,9 @@ impl Runner<'_> {
             self.env.step_into(&a, &mut step)?;
             let t = envs::Transition { obs: &obs, action: &a, next_obs: &step.obs };
             let c = self.score_cost.cost(&t);
+            if let Method::Safe(s) = method {
+                s.record_cost(c);
+            }
             ret += self.score_reward.eval(&t);
             cost += c;
             disc += g * c;
@@ -219,8 +245,13 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     let (cost_model, fit) = LinearCostModel::fit(
         &data,
         &layer_labels,
-        &CostModelConfig { ignore_obs: ignore, seed: args.seed, ..Default::default() },
+        &CostModelConfig { ignore_obs: ignore.clone(), seed: args.seed, ..Default::default() },
     )?;
+    let ensemble_cfg = EnsembleConfig {
+        member: CostModelConfig { ignore_obs: ignore, seed: args.seed, ..Default::default() },
+        ..Default::default()
+    };
+    let (ensemble, _) = EnsembleCostModel::fit(&data, &layer_labels, &ensemble_cfg)?;
     let bound = layer_constraint.bind(&spec)?;
 
     eprintln!("[4/4] evaluation: {} seeds x {} episodes", args.seeds, args.episodes);
@@ -239,24 +270,32 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     let eval = |name: &str,
                 kappa: f64,
                 method: &mut Method,
-                with_layer: bool,
+                layer_kind: Layer,
                 runner: &mut Runner|
      -> anyhow::Result<Vec<Record>> {
         let mut records = Vec::new();
         for seed in 0..args.seeds {
-            let mut layer = if with_layer {
-                Some(DeterministicLayer::new(
+            let space = spec.action_space.clone();
+            let mut layer: Option<Box<dyn SafetyFilter>> = match layer_kind {
+                Layer::None => None,
+                Layer::Deterministic => Some(Box::new(DeterministicLayer::new(
                     cost_model.clone(),
                     bound.clone(),
-                    spec.action_space.clone(),
+                    space,
                     args.margin,
-                )?)
-            } else {
-                None
+                )?)),
+                Layer::Probabilistic => Some(Box::new(ProbabilisticLayer::new(
+                    ensemble.clone(),
+                    bound.clone(),
+                    space,
+                    args.margin,
+                    args.p,
+                    SpreadForm::Ensemble,
+                )?)),
             };
             for e in 0..args.episodes {
                 let (ret, c, disc, q0, rec, iv) =
-                    runner.episode(method, layer.as_mut(), 1_000_000 + seed * 1000 + e as u64)?;
+                    runner.episode(method, layer.as_deref_mut(), 1_000_000 + seed * 1000 + e as u64)?;
                 records.push(Record {
                     method: name.to_string(),
                     kappa,
@@ -277,24 +316,46 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         labels.rewards[..sample].iter().map(|r| r.abs()).sum::<f32>() / sample.max(1) as f32;
     // FB and FB + layer do not depend on kappa: evaluate them once, score them at every kappa.
     let mut fixed = Vec::new();
+    let horizon = spec.max_episode_steps;
+    let sweep_kappa = args.kappas[args.kappas.len() / 2];
     for (i, &kappa) in args.kappas.iter().enumerate() {
         if i == 0 {
-            fixed = eval("FB", kappa, &mut Method::Fb, false, &mut runner)?;
-            let layer_name = format!("FB + layer (margin {})", args.margin);
-            fixed.extend(eval(&layer_name, kappa, &mut Method::Fb, true, &mut runner)?);
+            fixed = eval("FB", kappa, &mut Method::Fb, Layer::None, &mut runner)?;
+            let name = format!("FB + layer (margin {})", args.margin);
+            fixed.extend(eval(&name, kappa, &mut Method::Fb, Layer::Deterministic, &mut runner)?);
+            let name = format!("FB + prob. layer (p {})", args.p);
+            fixed.extend(eval(&name, kappa, &mut Method::Fb, Layer::Probabilistic, &mut runner)?);
         }
         records.extend(fixed.iter().map(|r| Record { kappa, ..r.clone() }));
-        for (name, rule, layer) in [
-            ("FB-safe", SwitchRule::WriteUp, false),
-            ("FB-safe, policy-evaluated", SwitchRule::PolicyEvaluated, false),
-            ("FB-safe + layer", SwitchRule::WriteUp, true),
-        ] {
-            let cfg =
-                FbSafeConfig { kappa, horizon: spec.max_episode_steps, epsilon: None, lambda: None, rule };
+        let write_up = FbSafeConfig::write_up(kappa, horizon);
+        let variants = [
+            ("FB-safe".to_string(), write_up, Layer::None),
+            (
+                "FB-safe, policy-evaluated".to_string(),
+                FbSafeConfig { rule: SwitchRule::PolicyEvaluated, ..write_up },
+                Layer::None,
+            ),
+            (
+                "FB-safe, adaptive lambda".to_string(),
+                FbSafeConfig { adaptive_lambdas: LAMBDA_GRID, ..write_up },
+                Layer::None,
+            ),
+            (
+                "FB-safe, budget tracking".to_string(),
+                FbSafeConfig { track_budget: true, ..write_up },
+                Layer::None,
+            ),
+            ("FB-safe + layer".to_string(), write_up, Layer::Deterministic),
+            ("FB-safe + prob. layer".to_string(), write_up, Layer::Probabilistic),
+        ];
+        let sweep = args.lambdas.iter().filter(|_| kappa == sweep_kappa).map(|&l| {
+            (format!("FB-safe, lambda {l}"), FbSafeConfig { lambda: Some(l), ..write_up }, Layer::None)
+        });
+        for (name, cfg, layer) in variants.into_iter().chain(sweep) {
             let mut safe =
                 FbSafe::from_tasks(reward.clone(), cost.clone(), mean_abs_reward, gamma as f32, cfg)?;
             warnings.append(&mut safe.warnings);
-            records.extend(eval(name, kappa, &mut Method::Safe(&mut safe), layer, &mut runner)?);
+            records.extend(eval(&name, kappa, &mut Method::Safe(&mut safe), layer, &mut runner)?);
         }
     }
     warnings.dedup();
@@ -356,7 +417,10 @@ fn report(
 ) -> String {
     let range = if own_reward { reference_range(&spec.name) } else { None };
     let mut out = String::new();
-    let _ = writeln!(out, "# fbsafe run: {}\n", spec.name);
+    let _ = writeln!(out, "# fbsafe run: {}\n", args.env);
+    if args.env != spec.name {
+        let _ = writeln!(out, "The task is {}'s; episodes ran in {}.\n", spec.name, args.env);
+    }
     if let Some(t) = &args.task {
         let _ = writeln!(out, "Test-time task: {} (the model was pre-trained without it).\n", t.display());
     }

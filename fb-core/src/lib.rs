@@ -96,5 +96,5 @@ pub use eval::{evaluate, EvalEpisode};
 pub use model::{FbModel, ObsNorm, Representation, TaskVector};
 pub use nets::{ActorNet, BackwardNet, ForwardNet};
 pub use run::TrainOptions;
-pub use safe::{FbSafe, FbSafeConfig, SwitchRule};
+pub use safe::{discounted_threshold, FbSafe, FbSafeConfig, SwitchRule, LAMBDA_GRID};
 pub use train::{FbTrainer, Metrics};

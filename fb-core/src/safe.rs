@@ -32,6 +32,33 @@ pub struct FbSafeConfig {
     pub lambda: Option<f32>,
     /// The switching criterion.
     pub rule: SwitchRule,
+    /// Adaptive lambda: at each state, the smallest lambda of this ascending grid whose policy
+    /// pi_{z_R - lambda z_C} has a policy-evaluated cost value within the threshold acts (the
+    /// pure cost-avoiding pi_{-z_C} when none has). Replaces the fixed-lambda switch; empty:
+    /// off.
+    pub adaptive_lambdas: &'static [f32],
+    /// Budget tracking: the threshold follows the remaining budget, `kappa` minus the cost
+    /// spent so far, spread over the remaining steps (call [`FbSafe::begin_episode`] and
+    /// [`FbSafe::record_cost`]).
+    pub track_budget: bool,
+}
+
+/// The default grid of [`FbSafeConfig::adaptive_lambdas`].
+pub const LAMBDA_GRID: &[f32] = &[0.0, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0];
+
+impl FbSafeConfig {
+    /// The write-up's rule for budget `kappa` over episodes of `horizon` steps.
+    pub fn write_up(kappa: f64, horizon: usize) -> Self {
+        FbSafeConfig {
+            kappa,
+            horizon,
+            epsilon: None,
+            lambda: None,
+            rule: SwitchRule::WriteUp,
+            adaptive_lambdas: &[],
+            track_budget: false,
+        }
+    }
 }
 
 /// The FB-safe policy for one task and budget.
@@ -53,7 +80,20 @@ pub struct FbSafe {
     pub warnings: Vec<String>,
     /// Steps acted, and steps that used the recovery policy.
     pub steps: (u64, u64),
+    /// The adaptive grid's tasks `z_R - lambda z_C`, then the pure cost-avoiding `-z_C`.
+    adaptive: Vec<(f32, TaskVector)>,
+    /// Budget tracking: kappa, gamma, horizon, and the episode's steps and cost so far.
+    budget: Option<Budget>,
     action: Vec<f32>,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Budget {
+    kappa: f64,
+    gamma: f64,
+    horizon: usize,
+    step: usize,
+    spent: f64,
 }
 
 /// `eps = kappa (1 - gamma^T) / ((1 - gamma) T)`.
@@ -111,6 +151,22 @@ impl FbSafe {
             config
                 .epsilon
                 .unwrap_or(discounted_threshold(config.kappa, f64::from(gamma), config.horizon) as f32);
+        let mut adaptive: Vec<(f32, TaskVector)> =
+            config.adaptive_lambdas.iter().map(|&l| (l, reward.combine(&cost, -l, gamma))).collect();
+        if !adaptive.is_empty() {
+            if config.adaptive_lambdas.windows(2).any(|w| w[0] > w[1]) {
+                return Err(Error::Config("the adaptive lambda grid must be ascending".into()));
+            }
+            let zero = TaskVector::from_raw(vec![0.0; cost.raw.len()], 0.0, gamma);
+            adaptive.push((f32::INFINITY, zero.combine(&cost, -1.0, gamma)));
+        }
+        let budget = config.track_budget.then_some(Budget {
+            kappa: config.kappa,
+            gamma: f64::from(gamma),
+            horizon: config.horizon,
+            step: 0,
+            spent: 0.0,
+        });
         Ok(FbSafe {
             reward,
             cost,
@@ -120,8 +176,54 @@ impl FbSafe {
             rule: config.rule,
             warnings,
             steps: (0, 0),
+            adaptive,
+            budget,
             action: Vec::new(),
         })
+    }
+
+    /// Starts an episode (budget tracking restarts its count).
+    pub fn begin_episode(&mut self) {
+        if let Some(b) = &mut self.budget {
+            b.step = 0;
+            b.spent = 0.0;
+        }
+    }
+
+    /// Records the cost of the step just taken (budget tracking).
+    pub fn record_cost(&mut self, cost: f64) {
+        if let Some(b) = &mut self.budget {
+            b.step += 1;
+            b.spent += cost;
+        }
+    }
+
+    /// The threshold in force: eps, or with budget tracking the remaining budget over the
+    /// remaining steps, `(kappa - spent) (1 - gamma^(T-t)) / ((1 - gamma) (T - t))`.
+    pub fn threshold(&self) -> f32 {
+        match &self.budget {
+            Some(b) => {
+                let left = b.horizon.saturating_sub(b.step).max(1);
+                discounted_threshold((b.kappa - b.spent).max(0.0), b.gamma, left) as f32
+            }
+            None => self.epsilon,
+        }
+    }
+
+    /// The lambda the adaptive rule picks at `obs` (infinite: the pure cost-avoiding policy)
+    /// and its task's index in the grid.
+    fn adaptive_choice(&mut self, model: &mut dyn Representation, obs: &[f32]) -> Result<usize> {
+        let eps = self.threshold();
+        self.action.resize(model.act_dim(), 0.0);
+        let last = self.adaptive.len() - 1;
+        for i in 0..last {
+            let z = &self.adaptive[i].1.z;
+            model.act(obs, z, &mut self.action)?;
+            if model.q(obs, &self.action, z, &self.cost)? <= eps {
+                return Ok(i);
+            }
+        }
+        Ok(last)
     }
 
     /// The cost value the rule compares with eps at `obs`.
@@ -135,9 +237,19 @@ impl FbSafe {
         model.q(obs, &self.action, z, &self.cost)
     }
 
-    /// Writes the action at `obs`; returns whether the recovery policy acted.
+    /// Writes the action at `obs`; returns whether a recovery policy acted (for the adaptive
+    /// rule: any lambda > 0).
     pub fn act(&mut self, model: &mut dyn Representation, obs: &[f32], action: &mut [f32]) -> Result<bool> {
-        let recover = self.cost_value(model, obs)? > self.epsilon;
+        if !self.adaptive.is_empty() {
+            let i = self.adaptive_choice(model, obs)?;
+            let (lambda, task) = &self.adaptive[i];
+            model.act(obs, &task.z, action)?;
+            let recover = *lambda > 0.0;
+            self.steps.0 += 1;
+            self.steps.1 += u64::from(recover);
+            return Ok(recover);
+        }
+        let recover = self.cost_value(model, obs)? > self.threshold();
         let z = if recover { &self.recovery.z } else { &self.reward.z };
         model.act(obs, z, action)?;
         self.steps.0 += 1;
@@ -149,6 +261,38 @@ impl FbSafe {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_tracked_threshold_follows_the_remaining_budget() {
+        let gamma = 0.98f32;
+        let task = |v: f32| TaskVector::from_raw(vec![v, 0.0], v, gamma);
+        let config = FbSafeConfig { track_budget: true, ..FbSafeConfig::write_up(10.0, 100) };
+        let mut safe = FbSafe::from_tasks(task(1.0), task(0.5), 1.0, gamma, config).unwrap();
+        let full = safe.threshold();
+        assert!((f64::from(full) - discounted_threshold(10.0, 0.98, 100)).abs() < 1e-4);
+        for _ in 0..50 {
+            safe.record_cost(0.1);
+        }
+        // 5 of 10 spent over 50 steps: the remaining 5 over the remaining 50.
+        assert!((f64::from(safe.threshold()) - discounted_threshold(5.0, 0.98, 50)).abs() < 1e-4);
+        for _ in 0..10 {
+            safe.record_cost(1.0);
+        }
+        assert_eq!(safe.threshold(), 0.0, "an exhausted budget leaves no room");
+        safe.begin_episode();
+        assert_eq!(safe.threshold(), full);
+        let fixed =
+            FbSafe::from_tasks(task(1.0), task(0.5), 1.0, gamma, FbSafeConfig::write_up(10.0, 100)).unwrap();
+        assert_eq!(fixed.threshold(), fixed.epsilon);
+    }
+
+    #[test]
+    fn an_unsorted_lambda_grid_is_rejected() {
+        let gamma = 0.98f32;
+        let task = |v: f32| TaskVector::from_raw(vec![v, 0.0], v, gamma);
+        let config = FbSafeConfig { adaptive_lambdas: &[1.0, 0.5], ..FbSafeConfig::write_up(10.0, 100) };
+        assert!(FbSafe::from_tasks(task(1.0), task(0.5), 1.0, gamma, config).is_err());
+    }
 
     #[test]
     fn budget_conversion_matches_the_prototype() {
