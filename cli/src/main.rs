@@ -9,6 +9,7 @@
 
 mod bench;
 mod collect;
+mod config;
 mod rollout;
 mod run;
 mod train;
@@ -16,7 +17,15 @@ mod train;
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
-#[command(name = "fbsafe", version, about = "Zero-shot safe reinforcement learning")]
+#[command(
+    name = "fbsafe",
+    version,
+    about = "Zero-shot safe reinforcement learning",
+    args_override_self = true,
+    after_help = "run, collect, train and rollout also take --config FILE: a TOML file whose keys are the \
+                  subcommand's flags (updates = 4000, kappas = [10, 20, 40], vc = true); flags on the command \
+                  line override it."
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -40,7 +49,8 @@ enum Command {
     Collect(collect::CollectArgs),
     /// The main job: collect, pre-train FB, fit cost models, evaluate FB / FB + layer / FB-safe, report.
     Run(run::RunArgs),
-    /// Pre-train FB or VC-FB reward-free on a dataset, with resumable checkpoints.
+    /// Pre-train FB or VC-FB reward-free on a dataset, with resumable checkpoints (alias: pretrain).
+    #[command(alias = "pretrain")]
     Train(train::TrainArgs),
     /// Throughput benchmarks that print ratios against a peer measured in the same run.
     #[command(subcommand)]
@@ -48,7 +58,7 @@ enum Command {
 }
 
 fn main() -> anyhow::Result<()> {
-    let cli = Cli::parse();
+    let cli = Cli::parse_from(config::expand(std::env::args_os().collect())?);
     // The bridge reads its configuration from the environment (envs::GymConfig::from_env), so
     // every subcommand that takes an env name accepts `gym:ID` the same way.
     if let Some(python) = &cli.gym_python {
