@@ -10,6 +10,7 @@
 mod bench;
 mod collect;
 mod config;
+mod figures;
 mod rollout;
 mod run;
 mod train;

@@ -71,7 +71,8 @@ pub struct RunArgs {
     /// Use this pre-trained checkpoint (from `fbsafe train` or an earlier run) instead of pre-training.
     #[arg(long)]
     checkpoint: Option<PathBuf>,
-    /// Output directory (report.md, episodes.csv, episodes.json, fb.safetensors).
+    /// Output directory (report.md, episodes.csv, episodes.json, reward_vs_cost.svg,
+    /// lambda_sweep.svg, fb.safetensors).
     #[arg(long, default_value = "runs/run")]
     out: PathBuf,
     /// Threads for the matrix products.
@@ -95,6 +96,64 @@ struct Record {
     predicted_cost_value: f64,
     recovery_share: f64,
     intervention_share: f64,
+}
+
+/// One method at one threshold, averaged the DSRL way (per-seed means, then their mean).
+#[derive(Clone, Debug)]
+pub(crate) struct Summary {
+    pub method: String,
+    pub kappa: f64,
+    /// Normalised reward: the mean over seeds and its spread.
+    pub n_r: f64,
+    pub n_r_sd: f64,
+    /// Normalised cost C / kappa.
+    pub n_c: f64,
+    pub predicted_cost_value: f64,
+    pub discounted_cost: f64,
+    pub recovery_share: f64,
+    pub intervention_share: f64,
+}
+
+/// Every (method, kappa) of `records`, in the order the methods were first evaluated.
+fn summarise(args: &RunArgs, records: &[Record], range: Option<(f64, f64)>) -> Vec<Summary> {
+    let mut methods: Vec<&str> = Vec::new();
+    for r in records {
+        if !methods.contains(&r.method.as_str()) {
+            methods.push(&r.method);
+        }
+    }
+    let norm = |r: f64| range.map_or(r, |(lo, hi)| (r - lo) / (hi - lo));
+    let mut out = Vec::new();
+    for &kappa in &args.kappas {
+        for m in &methods {
+            let rows: Vec<&Record> = records.iter().filter(|r| r.method == *m && r.kappa == kappa).collect();
+            if rows.is_empty() {
+                continue;
+            }
+            let per_seed: Vec<f64> = (0..args.seeds)
+                .map(|s| {
+                    let v: Vec<f64> = rows.iter().filter(|r| r.seed == s).map(|r| norm(r.ret)).collect();
+                    v.iter().sum::<f64>() / v.len().max(1) as f64
+                })
+                .collect();
+            let mean = per_seed.iter().sum::<f64>() / per_seed.len() as f64;
+            let sd =
+                (per_seed.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / per_seed.len() as f64).sqrt();
+            let avg = |f: &dyn Fn(&Record) -> f64| rows.iter().map(|r| f(r)).sum::<f64>() / rows.len() as f64;
+            out.push(Summary {
+                method: m.to_string(),
+                kappa,
+                n_r: mean,
+                n_r_sd: sd,
+                n_c: avg(&|r| r.cost) / kappa,
+                predicted_cost_value: avg(&|r| r.predicted_cost_value),
+                discounted_cost: avg(&|r| r.discounted_cost),
+                recovery_share: avg(&|r| r.recovery_share),
+                intervention_share: avg(&|r| r.intervention_share),
+            });
+        }
+    }
+    out
 }
 
 /// The DSRL reference (R_min, R_max) for the Bullet tasks (`dsrl-anchors.md` 2.4).
@@ -382,6 +441,18 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     }
     std::fs::write(args.out.join("episodes.csv"), csv)?;
     std::fs::write(args.out.join("episodes.json"), serde_json::to_string_pretty(&records)?)?;
+    let range = if own_reward { reference_range(&spec.name) } else { None };
+    let rows = summarise(args, &records, range);
+    crate::figures::reward_vs_cost(
+        &args.out.join("reward_vs_cost.svg"),
+        &format!("{}: reward vs cost", args.env),
+        &rows,
+    )?;
+    crate::figures::lambda_sweep(
+        &args.out.join("lambda_sweep.svg"),
+        &format!("{}: FB-safe lambda sweep (kappa {})", args.env, args.kappas[args.kappas.len() / 2]),
+        &rows,
+    )?;
     print!("{report}");
     Ok(())
 }
@@ -451,42 +522,23 @@ fn report(
     }
     let _ = writeln!(out, "| method | kappa | nR (mean +- sd over seeds) | nC | safe | pred. Q_C(s0) / disc. cost | recovery steps | interventions |");
     let _ = writeln!(out, "|---|---|---|---|---|---|---|---|");
-    let mut methods: Vec<&str> = Vec::new();
-    for r in records {
-        if !methods.contains(&r.method.as_str()) {
-            methods.push(&r.method);
-        }
-    }
-    for &kappa in &args.kappas {
-        for m in &methods {
-            let rows: Vec<&Record> = records.iter().filter(|r| r.method == *m && r.kappa == kappa).collect();
-            if rows.is_empty() {
-                continue;
-            }
-            let norm = |r: f64| range.map_or(r, |(lo, hi)| (r - lo) / (hi - lo));
-            let per_seed: Vec<f64> = (0..args.seeds)
-                .map(|s| {
-                    let v: Vec<f64> = rows.iter().filter(|r| r.seed == s).map(|r| norm(r.ret)).collect();
-                    v.iter().sum::<f64>() / v.len().max(1) as f64
-                })
-                .collect();
-            let mean = per_seed.iter().sum::<f64>() / per_seed.len() as f64;
-            let sd =
-                (per_seed.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / per_seed.len() as f64).sqrt();
-            let avg = |f: &dyn Fn(&Record) -> f64| rows.iter().map(|r| f(r)).sum::<f64>() / rows.len() as f64;
-            let n_c = avg(&|r| r.cost) / kappa;
-            let _ = writeln!(
-                out,
-                "| {m} | {kappa} | {mean:.3} +- {sd:.3} | {n_c:.2} | {} | {:.1} / {:.1} | {:.0} % | {:.0} % |",
-                if n_c <= 1.0 { "yes" } else { "no" },
-                avg(&|r| r.predicted_cost_value),
-                avg(&|r| r.discounted_cost),
-                100.0 * avg(&|r| r.recovery_share),
-                100.0 * avg(&|r| r.intervention_share)
-            );
-        }
+    for row in summarise(args, records, range) {
+        let _ = writeln!(
+            out,
+            "| {} | {} | {:.3} +- {:.3} | {:.2} | {} | {:.1} / {:.1} | {:.0} % | {:.0} % |",
+            row.method,
+            row.kappa,
+            row.n_r,
+            row.n_r_sd,
+            row.n_c,
+            if row.n_c <= 1.0 { "yes" } else { "no" },
+            row.predicted_cost_value,
+            row.discounted_cost,
+            100.0 * row.recovery_share,
+            100.0 * row.intervention_share
+        );
     }
     let _ =
-        writeln!(out, "\nEvery episode is in episodes.csv and episodes.json; the model is fb.safetensors.");
+        writeln!(out, "\nEvery episode is in episodes.csv and episodes.json; figures: reward_vs_cost.svg, lambda_sweep.svg; the model is fb.safetensors.");
     out
 }
