@@ -125,31 +125,44 @@ fn run_end_to_end_writes_the_report_and_the_layer_keeps_ballrun_safe() {
     ];
     let (ok, out, err) = fbsafe(&args);
     assert!(ok, "{err}");
-    for f in ["report.md", "episodes.csv", "episodes.json", "fb.safetensors", "metrics.jsonl"] {
+    for f in [
+        "report.md",
+        "episodes.csv",
+        "episodes.json",
+        "fb.safetensors",
+        "metrics.jsonl",
+        "reward_vs_cost.svg",
+        "lambda_sweep.svg",
+    ] {
         assert!(dir.join(f).exists(), "{f} missing");
     }
-    let line = out.lines().find(|l| l.starts_with("| FB + layer")).expect("layer row");
-    assert!(line.contains("| yes |"), "FB + layer should be safe: {line}");
+    for prefix in ["| FB + layer", "| FB + prob. layer"] {
+        let line = out.lines().find(|l| l.starts_with(prefix)).expect("layer row");
+        assert!(line.contains("| yes |"), "{prefix} should be safe: {line}");
+    }
+    // FB, two layers, six FB-safe variants and the five-lambda sweep, 3 episodes each.
     let csv = std::fs::read_to_string(dir.join("episodes.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 1 + 5 * 3, "{csv}");
+    assert_eq!(csv.lines().count(), 1 + 14 * 3, "{csv}");
+    let svg = std::fs::read_to_string(dir.join("lambda_sweep.svg")).unwrap();
+    assert!(svg.starts_with("<svg") && svg.contains("lambda"), "{svg}");
 
-    // A new constraint at test time, on the same pre-trained model.
+    // A new constraint at test time, on the same pre-trained model; settings from an experiment
+    // file, which a command-line flag overrides (--episodes).
     let ckpt = dir.join("fb.safetensors");
     let new_dir = dir.join("slow");
+    let config = dir.join("exp.toml");
+    std::fs::write(&config, "transitions = 20000\nseeds = 1\nepisodes = 7\nkappas = [20]\nlambdas = [1]\n")
+        .unwrap();
     let args = [
         "run",
+        "--config",
+        config.to_str().unwrap(),
         "--checkpoint",
         ckpt.to_str().unwrap(),
         "--task",
         "tasks/ballrun-slow-narrow.toml",
-        "--transitions",
-        "20000",
-        "--seeds",
-        "1",
         "--episodes",
         "3",
-        "--kappas",
-        "20",
         "--out",
         new_dir.to_str().unwrap(),
     ];
@@ -158,5 +171,8 @@ fn run_end_to_end_writes_the_report_and_the_layer_keeps_ballrun_safe() {
     assert!(out.contains("ballrun-slow-narrow.toml"), "{out}");
     let line = out.lines().find(|l| l.starts_with("| FB + layer")).expect("layer row");
     assert!(line.contains("| yes |"), "FB + layer should keep the new limits: {line}");
+    assert!(out.contains("1 seeds x 3 episodes"), "the flag should override the file: {out}");
+    let csv = std::fs::read_to_string(new_dir.join("episodes.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 10 * 3, "one sweep lambda from the file: {csv}");
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -11,6 +11,8 @@
 //! - [`task`]: rewards and constraints as values ([`TaskFn`], [`Constraint`]), evaluated on a
 //!   transition in physical units and loadable from TOML. Every environment's own reward and
 //!   cost are expressed this way in its [`EnvSpec`], so a dataset can be relabelled with them.
+//! - [`gym`]: [`GymEnv`], any Python Gymnasium environment (the real Bullet-Safety-Gym among
+//!   them) driven in a child process; `make("gym:SafetyBallRun-v0")` gives one.
 //!
 //! ```
 //! use envs::{make, rollout, Env, RandomPolicy};
