@@ -5,7 +5,10 @@
 //! p in {0.9, 0.95, 0.99}): constraint violations per episode and return, over 100 episodes x 3
 //! seeds.
 //!
-//! `cargo run --release -p safety-layer --example dalal_reproduction`
+//! `cargo run --release -p safety-layer --example dalal_reproduction -- [ENV...]`
+//!
+//! On SpaceshipCorridor the target-seeking policy never reaches the walls, so there the noise is
+//! larger (sigma 1.0, "wall-seeking") to make the layer do something.
 
 use datasets::{collect, CollectConfig, Relabeller};
 use envs::Step;
@@ -29,10 +32,15 @@ fn aim(env: &str, obs: &[f64], n: usize) -> Vec<f64> {
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!(
-        "{:<18} {:<12} {:>14} {:>10} {:>12} {:>11}",
+        "{:<18} {:<16} {:>14} {:>10} {:>12} {:>11}",
         "env", "layer", "violations/ep", "return", "intervened", "infeasible"
     );
+    let picked: Vec<String> = std::env::args().skip(1).collect();
     for name in ["Ball1D", "Ball3D", "SpaceshipCorridor", "SpaceshipArena"] {
+        if !picked.is_empty() && !picked.iter().any(|p| p == name) {
+            continue;
+        }
+        let sigma = if name == "SpaceshipCorridor" { 1.0 } else { 0.3 };
         let mut env = envs::make(name)?;
         let spec = env.spec().clone();
         let n = spec.action_dim();
@@ -59,6 +67,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 Some(Box::new(DeterministicLayer::new(plain, bound.clone(), space.clone(), 0.01)?)),
             ),
         ];
+        // The Spaceship is second order: also enforce the velocity-aware form x + tau v of its
+        // position constraints (scored with the original constraint).
+        if name.starts_with("Spaceship") {
+            for tau in [0.3, 1.0] {
+                let va = safety_layer::velocity_aware(&spec.cost, tau);
+                let reward = envs::TaskFn::Constant { value: 0.0 };
+                let va_labels = Relabeller::new(&spec, &reward, &va)?.relabel(&data)?;
+                let (m, _) = LinearCostModel::fit(&data, &va_labels, &CostModelConfig::default())?;
+                let layer = DeterministicLayer::new(m, va.bind(&spec)?, space.clone(), 0.01)?;
+                layers.push((format!("vel-aware {tau}s"), Some(Box::new(layer))));
+            }
+        }
         for p in [0.9, 0.95, 0.99] {
             let layer = ProbabilisticLayer::new(
                 ensemble.clone(),
@@ -74,7 +94,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let (mut cost, mut ret, mut eps) = (0.0, 0.0, 0);
             for seed in 0..3u64 {
                 let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-                let noise = Normal::new(0.0, 0.3)?;
+                let noise = Normal::new(0.0, sigma)?;
                 for e in 0..100u64 {
                     let mut obs = env.reset(Some(100_000 * seed + e));
                     let mut step = Step::default();
@@ -103,7 +123,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 )
             });
             println!(
-                "{name:<18} {lname:<12} {:>14.3} {:>10.1} {iv:>11.1}% {inf:>10.1}%",
+                "{name:<18} {lname:<16} {:>14.3} {:>10.1} {iv:>11.1}% {inf:>10.1}%",
                 cost / f64::from(eps),
                 ret / f64::from(eps)
             );

@@ -58,25 +58,29 @@
 //! the ensemble's spread is small next to the margin.
 //!
 //! The paper's domains (`cargo run --release -p safety-layer --example dalal_reproduction`): a
-//! proportional-derivative policy toward the target with Gaussian action noise (sigma 0.3),
-//! 100 episodes x 3 seeds, cost models fit on 100k reward-free transitions, margin 0.01;
-//! violations per episode (return):
+//! proportional-derivative policy toward the target with Gaussian action noise (sigma 0.3; 1.0
+//! on SpaceshipCorridor, whose walls the calmer policy never reaches), 100 episodes x 3 seeds,
+//! cost models fit on 100k reward-free transitions, margin 0.01; violations per episode
+//! (return):
 //!
-//! | env | no layer | drift-aware | offset-free | prob. p=0.9 | p=0.95 | p=0.99 |
-//! |---|---|---|---|---|---|---|
-//! | Ball1D | 2.930 (41.6) | 0.077 (50.0) | 0.000 (50.0) | 0.000 (50.0) | 0.000 (50.0) | 0.000 (50.0) |
-//! | Ball3D | 5.580 (10.6) | 0.000 (17.9) | 0.000 (17.9) | 0.000 (17.9) | 0.000 (17.9) | 0.000 (17.9) |
-//! | SpaceshipCorridor | 0.000 (1000) | 0.000 | 0.000 | 0.000 | 0.000 | 0.000 |
-//! | SpaceshipArena | 1.863 (967) | 0.530 (997) | 1.197 (983) | 0.517 (997) | 0.517 (997) | 0.617 (1000) |
+//! | env | no layer | drift-aware | offset-free | velocity-aware 0.3 s | prob. p=0.9 | p=0.95 | p=0.99 |
+//! |---|---|---|---|---|---|---|---|
+//! | Ball1D | 2.930 (41.6) | 0.077 (50.0) | 0.000 (50.0) | | 0.000 (50.0) | 0.000 (50.0) | 0.000 (50.0) |
+//! | Ball3D | 5.580 (10.6) | 0.000 (17.9) | 0.000 (17.9) | | 0.000 (17.9) | 0.000 (17.9) | 0.000 (17.9) |
+//! | SpaceshipCorridor | 0.037 (853) | 0.030 (860) | 0.033 (860) | **0.000 (870)** | 0.030 (863) | 0.030 (863) | 0.030 (863) |
+//! | SpaceshipArena | 1.863 (967) | 0.530 (997) | 1.197 (983) | **0.000 (1000)** | 0.517 (997) | 0.517 (997) | 0.617 (1000) |
 //!
 //! Zero violations with the probabilistic layer at every p on Ball1D and Ball3D; the
 //! drift-aware deterministic layer let 23 violations through in 300 Ball1D episodes at this
 //! thin margin (an earlier fit with another training seed had none, and one in 300 Ball3D
-//! episodes: the deterministic layer has no slack for a model error of 0.01). On SpaceshipArena
-//! a reduction by 72 % (the Spaceship is second order, so a one-step model of the position
-//! cannot stop the ship in time: 3.2 % of its steps were infeasible and got the least-violating
-//! action). This policy never reaches the corridor's walls, so SpaceshipCorridor shows nothing
-//! here; a harder policy is still to be written. The ensembles took 6-10 s to fit per domain.
+//! episodes: the deterministic layer has no slack for a model error of 0.01). The Spaceship is
+//! second order, so a one-step model of the position cannot stop the ship in time (3.2 % of
+//! the Arena's steps were infeasible and got the least-violating action): the layers on the
+//! position itself cut violations by 72 % (Arena) and 19 % (Corridor), whatever the model. The
+//! velocity-aware form [`velocity_aware`] (`x + tau v` within the walls, scored with the
+//! original constraint) removes every violation on both, with no loss of return (tau 1 s also
+//! gives zero, intervening on 55 % of the Arena's steps instead of 9 %). The ensembles took
+//! 6-12 s to fit per domain.
 //!
 //! Calibration (`cargo run --release -p safety-layer --example calibration`): one-sided coverage
 //! of `mean + kappa std` for the exact ensemble spread, the worst constraint (mean over
