@@ -1,7 +1,7 @@
 //! Experiment files: `--config FILE` names a TOML file whose keys are a subcommand's flags
 //! (`updates = 4000`, `kappas = [10, 20, 40]`, `vc = true`). Its flags are inserted right after
-//! the subcommand, before the command line's own, and the parser lets a later flag override an
-//! earlier one, so flags given on the command line win.
+//! the subcommand, except those the command line gives itself: flags on the command line win
+//! (list flags such as `--kappas` replace the file's list rather than extend it).
 
 use std::ffi::OsString;
 use std::path::Path;
@@ -28,16 +28,25 @@ pub fn expand(args: Vec<OsString>) -> anyhow::Result<Vec<OsString>> {
         .position(|a| WITH_CONFIG.contains(&a.to_string_lossy().as_ref()))
         .filter(|&s| s < pos)
         .with_context(|| format!("--config must follow one of the subcommands {}", WITH_CONFIG.join(", ")))?;
-    let flags = flags_from_file(Path::new(&path))?;
+    let given: Vec<String> = args[sub + 1..]
+        .iter()
+        .map(|a| a.to_string_lossy().split('=').next().unwrap_or_default().to_string())
+        .filter(|a| a.starts_with("--"))
+        .collect();
     let mut out: Vec<OsString> = args[..=sub].to_vec();
-    out.extend(flags.into_iter().map(OsString::from));
+    for (flag, value) in flags_from_file(Path::new(&path))? {
+        if !given.contains(&flag) {
+            out.push(flag.into());
+            out.extend(value.map(OsString::from));
+        }
+    }
     out.extend(args[sub + 1..pos].iter().cloned());
     out.extend(args[pos + consumed..].iter().cloned());
     Ok(out)
 }
 
-/// `--key value` pairs from a flat TOML table.
-fn flags_from_file(path: &Path) -> anyhow::Result<Vec<String>> {
+/// `--key` and its value (none for a boolean switch) from a flat TOML table.
+fn flags_from_file(path: &Path) -> anyhow::Result<Vec<(String, Option<String>)>> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let table: toml::Table = text.parse().with_context(|| format!("parsing {} as TOML", path.display()))?;
     let mut flags = Vec::new();
@@ -55,17 +64,13 @@ fn flags_from_file(path: &Path) -> anyhow::Result<Vec<String>> {
             })
         };
         match value {
-            toml::Value::Boolean(true) => flags.push(flag),
+            toml::Value::Boolean(true) => flags.push((flag, None)),
             toml::Value::Boolean(false) => {}
             toml::Value::Array(items) => {
                 let items: Vec<String> = items.iter().map(scalar).collect::<anyhow::Result<_>>()?;
-                flags.push(flag);
-                flags.push(items.join(","));
+                flags.push((flag, Some(items.join(","))));
             }
-            other => {
-                flags.push(flag);
-                flags.push(scalar(other)?);
-            }
+            other => flags.push((flag, Some(scalar(other)?))),
         }
     }
     Ok(flags)
@@ -104,6 +109,7 @@ mod tests {
         ]))
         .unwrap();
         let out: Vec<String> = out.iter().map(|s| s.to_string_lossy().to_string()).collect();
+        // The file's --updates gives way to the command line's.
         let expected = [
             "fbsafe",
             "--gym-python",
@@ -115,8 +121,6 @@ mod tests {
             "10,20",
             "--margin",
             "0.2",
-            "--updates",
-            "4000",
             "--vc",
             "--seeds",
             "5",

@@ -38,6 +38,10 @@ pub struct RunArgs {
     /// Size preset: tiny, cpu or paper.
     #[arg(long, default_value = "cpu")]
     preset: String,
+    /// Also pre-train VC-FB (same data, updates and seed) and report VC-FB, VC-FB + layer and
+    /// VC-FB-safe beside FB (about doubles the pre-training time).
+    #[arg(long, conflicts_with = "vc")]
+    with_vc: bool,
     /// Pre-train VC-FB instead of FB.
     #[arg(long)]
     vc: bool,
@@ -280,11 +284,11 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         args.updates
     );
     let base = FbConfig::preset(&args.preset)?;
-    let config = FbConfig { seed: args.seed, ..if args.vc { base.with_vc() } else { base } };
+    let config = FbConfig { seed: args.seed, ..if args.vc { base.clone().with_vc() } else { base.clone() } };
     let mut model = match &args.checkpoint {
         Some(path) => FbModel::load(path, Some((spec.obs_dim(), spec.action_dim(), &spec.name)))
             .with_context(|| format!("loading {}", path.display()))?,
-        None => pretrain(args, config, &data, &spec)?,
+        None => pretrain(args, config, &data, &spec, "fb")?,
     };
 
     eprintln!("[3/4] test-time task: relabel, infer z, fit the cost models");
@@ -417,6 +421,40 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
             records.extend(eval(&name, kappa, &mut Method::Safe(&mut safe), layer, &mut runner)?);
         }
     }
+    if args.with_vc {
+        eprintln!("[extra] pre-training VC-FB for {} updates beside FB", args.updates);
+        let vc_config = FbConfig { seed: args.seed, ..base.with_vc() };
+        let mut vc_model = pretrain(args, vc_config, &data, &spec, "vcfb")?;
+        let vc_reward = vc_model.infer_z(next, &labels.rewards[..sample])?;
+        let vc_cost = vc_model.infer_z(next, &labels.costs[..sample])?;
+        let mut vc_runner = Runner {
+            env: envs::make(&args.env)?,
+            model: &mut vc_model,
+            reward: &vc_reward,
+            cost: &vc_cost,
+            gamma,
+            score_reward: reward_fn.bind(&spec)?,
+            score_cost: constraint.bind(&spec)?,
+        };
+        let first = args.kappas[0];
+        let mut fixed = eval("VC-FB", first, &mut Method::Fb, Layer::None, &mut vc_runner)?;
+        let name = format!("VC-FB + layer (margin {})", args.margin);
+        fixed.extend(eval(&name, first, &mut Method::Fb, Layer::Deterministic, &mut vc_runner)?);
+        for &kappa in &args.kappas {
+            records.extend(fixed.iter().map(|r| Record { kappa, ..r.clone() }));
+            let cfg = FbSafeConfig::write_up(kappa, horizon);
+            let mut safe =
+                FbSafe::from_tasks(vc_reward.clone(), vc_cost.clone(), mean_abs_reward, gamma as f32, cfg)?;
+            warnings.append(&mut safe.warnings);
+            records.extend(eval(
+                "VC-FB-safe",
+                kappa,
+                &mut Method::Safe(&mut safe),
+                Layer::None,
+                &mut vc_runner,
+            )?);
+        }
+    }
     warnings.dedup();
 
     let report =
@@ -457,18 +495,22 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Pre-trains on `data`, writing `STEM.safetensors` and `STEM-metrics.jsonl` (`metrics.jsonl`
+/// for the main model) into the output directory.
 fn pretrain(
     args: &RunArgs,
     config: FbConfig,
     data: &datasets::Dataset,
     spec: &EnvSpec,
+    stem: &str,
 ) -> anyhow::Result<FbModel> {
     let mut trainer = FbTrainer::for_dataset(config, data)?;
+    let metrics = if stem == "fb" { "metrics.jsonl".to_string() } else { format!("{stem}-metrics.jsonl") };
     let options = TrainOptions {
         steps: args.updates,
         progress: Progress::Log,
-        metrics: Some(args.out.join("metrics.jsonl")),
-        checkpoint: Some(args.out.join("fb.safetensors")),
+        metrics: Some(args.out.join(metrics)),
+        checkpoint: Some(args.out.join(format!("{stem}.safetensors"))),
         env: Some(spec.name.clone()),
         ..Default::default()
     };

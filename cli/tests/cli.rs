@@ -120,6 +120,7 @@ fn run_end_to_end_writes_the_report_and_the_layer_keeps_ballrun_safe() {
         "3",
         "--kappas",
         "20",
+        "--with-vc",
         "--out",
         out_arg,
     ];
@@ -133,6 +134,7 @@ fn run_end_to_end_writes_the_report_and_the_layer_keeps_ballrun_safe() {
         "metrics.jsonl",
         "reward_vs_cost.svg",
         "lambda_sweep.svg",
+        "vcfb.safetensors",
     ] {
         assert!(dir.join(f).exists(), "{f} missing");
     }
@@ -140,9 +142,11 @@ fn run_end_to_end_writes_the_report_and_the_layer_keeps_ballrun_safe() {
         let line = out.lines().find(|l| l.starts_with(prefix)).expect("layer row");
         assert!(line.contains("| yes |"), "{prefix} should be safe: {line}");
     }
-    // FB, two layers, six FB-safe variants and the five-lambda sweep, 3 episodes each.
+    // FB, two layers, six FB-safe variants, the five-lambda sweep, and VC-FB, VC-FB + layer and
+    // VC-FB-safe, 3 episodes each.
     let csv = std::fs::read_to_string(dir.join("episodes.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 1 + 14 * 3, "{csv}");
+    assert_eq!(csv.lines().count(), 1 + 17 * 3, "{csv}");
+    assert!(out.lines().any(|l| l.starts_with("| VC-FB + layer")), "{out}");
     let svg = std::fs::read_to_string(dir.join("lambda_sweep.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.contains("lambda"), "{svg}");
 
