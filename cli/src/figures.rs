@@ -25,6 +25,25 @@ fn plot_err(e: impl std::fmt::Display) -> anyhow::Error {
     anyhow::anyhow!("drawing a figure: {e}")
 }
 
+/// Draws the legend and writes the file.
+fn finish<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    root: &DrawingArea<DB, plotters::coord::Shift>,
+    path: &Path,
+) -> anyhow::Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.3))
+        .draw()
+        .map_err(plot_err)?;
+    root.present().map_err(plot_err).with_context(|| format!("writing {}", path.display()))
+}
+
 /// Normalised reward against normalised cost, one colour per method, one marker per threshold
 /// (the write-up's main figure); the safe region is left of nC = 1.
 pub fn reward_vs_cost(path: &Path, title: &str, rows: &[Summary]) -> anyhow::Result<()> {
@@ -66,14 +85,7 @@ pub fn reward_vs_cost(path: &Path, title: &str, rows: &[Summary]) -> anyhow::Res
             .label(*m)
             .legend(move |(x, y)| Circle::new((x + 8, y), 5, color.filled()));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK.mix(0.3))
-        .draw()
-        .map_err(plot_err)?;
-    root.present().map_err(plot_err).with_context(|| format!("writing {}", path.display()))
+    finish(&mut chart, &root, path)
 }
 
 /// The lambda sweep: normalised reward and cost of the write-up's rule against a fixed lambda.
@@ -121,12 +133,5 @@ pub fn lambda_sweep(path: &Path, title: &str, rows: &[Summary]) -> anyhow::Resul
             .label(label)
             .legend(move |(x, y)| Circle::new((x + 8, y), 5, color.filled()));
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK.mix(0.3))
-        .draw()
-        .map_err(plot_err)?;
-    root.present().map_err(plot_err).with_context(|| format!("writing {}", path.display()))
+    finish(&mut chart, &root, path)
 }

@@ -11,6 +11,7 @@ use datasets::{Dataset, Relabelled};
 
 use crate::ensemble::{SpreadForm, UncertainCostModel};
 use crate::error::{Error, Result};
+use crate::model::Row;
 use crate::probabilistic::normal_quantile;
 
 /// The smallest spread used to normalise a residual (a zero spread with a positive residual is
@@ -43,19 +44,15 @@ impl Residuals {
         }
         let (mut residual, mut std) =
             (Vec::with_capacity(data.len() * k), Vec::with_capacity(data.len() * k));
-        let (mut obs, mut c, mut a) = (Vec::new(), Vec::new(), Vec::new());
+        let mut row = Row::default();
         for i in 0..data.len() {
-            obs.clear();
-            obs.extend(data.obs(i).iter().map(|&v| f64::from(v)));
-            c.clear();
-            c.extend(labels.signals[i * k..(i + 1) * k].iter().map(|&v| f64::from(v)));
-            a.clear();
-            a.extend(data.action(i).iter().map(|&v| f64::from(v)));
-            let lin = model.linearise_uncertain(&obs, &c)?;
-            let mean = lin.mean.predict(&a);
+            row.read(data, labels, i, k);
+            let a = &row.a;
+            let lin = model.linearise_uncertain(&row.obs, &row.c)?;
+            let mean = lin.mean.predict(a);
             for (ci, m) in mean.iter().enumerate() {
                 residual.push(f64::from(labels.next_signals[i * k + ci]) - m);
-                std.push(lin.spread(ci, form).at(&a));
+                std.push(lin.spread(ci, form).at(a));
             }
         }
         Ok(Residuals { k, residual, std })

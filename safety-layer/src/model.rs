@@ -246,6 +246,27 @@ impl LinearCostModel {
     }
 }
 
+/// One dataset row in f64: observation, constraint signals at s, action (buffers reused).
+#[derive(Default)]
+pub(crate) struct Row {
+    pub obs: Vec<f64>,
+    pub c: Vec<f64>,
+    pub a: Vec<f64>,
+}
+
+impl Row {
+    /// Reads row `i` of `data` and its `k` signals from `labels`.
+    pub fn read(&mut self, data: &Dataset, labels: &Relabelled, i: usize, k: usize) {
+        let widen = |dst: &mut Vec<f64>, src: &[f32]| {
+            dst.clear();
+            dst.extend(src.iter().map(|&v| f64::from(v)));
+        };
+        widen(&mut self.obs, data.obs(i));
+        widen(&mut self.c, &labels.signals[i * k..(i + 1) * k]);
+        widen(&mut self.a, data.action(i));
+    }
+}
+
 /// MSE and R^2 of `c(s') - c(s)` per constraint of any cost model on `rows` of `data`.
 pub(crate) fn evaluate_model<M: CostModel + ?Sized>(
     model: &mut M,
@@ -255,16 +276,12 @@ pub(crate) fn evaluate_model<M: CostModel + ?Sized>(
 ) -> Result<(Vec<f64>, Vec<f64>)> {
     let k = model.num_constraints();
     let (mut sse, mut sum, mut sq) = (vec![0.0f64; k], vec![0.0f64; k], vec![0.0f64; k]);
-    let (mut obs, mut c, mut a) = (Vec::new(), Vec::new(), Vec::new());
+    let mut row = Row::default();
     for &i in rows {
-        obs.clear();
-        obs.extend(data.obs(i).iter().map(|&v| f64::from(v)));
-        c.clear();
-        c.extend(labels.signals[i * k..(i + 1) * k].iter().map(|&v| f64::from(v)));
-        a.clear();
-        a.extend(data.action(i).iter().map(|&v| f64::from(v)));
-        let lin = model.linearise(&obs, &c)?;
-        let pred = lin.predict(&a);
+        row.read(data, labels, i, k);
+        let (c, a) = (&row.c, &row.a);
+        let lin = model.linearise(&row.obs, c)?;
+        let pred = lin.predict(a);
         for ci in 0..k {
             let y = f64::from(labels.next_signals[i * k + ci]);
             sse[ci] += (pred[ci] - y).powi(2);
