@@ -68,6 +68,24 @@ impl Checkpoint {
         self.metadata.get(key).map(String::as_str)
     }
 
+    /// Every metadata entry.
+    pub fn metadata(&self) -> &HashMap<String, String> {
+        &self.metadata
+    }
+
+    /// Stores a tensor of the given shape (its length must be the shape's product).
+    pub fn add_tensor(&mut self, name: &str, shape: &[usize], values: Vec<f32>) -> Result<()> {
+        let len: usize = shape.iter().product();
+        if len != values.len() {
+            return Err(Error::Checkpoint(format!(
+                "{name}: shape {shape:?} holds {len} values, {} given",
+                values.len()
+            )));
+        }
+        self.tensors.push((name.to_string(), shape.to_vec(), values));
+        Ok(())
+    }
+
     /// Names of the stored tensors.
     pub fn names(&self) -> Vec<&str> {
         self.tensors.iter().map(|(n, _, _)| n.as_str()).collect()

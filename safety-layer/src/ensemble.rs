@@ -232,6 +232,25 @@ impl EnsembleCostModel {
         Ok((model, FitReport { epochs, r2, mse }))
     }
 
+    /// An ensemble of already fitted members (at least 2, all of one shape), e.g. loaded from a file.
+    pub fn from_members(members: Vec<LinearCostModel>) -> Result<Self> {
+        if members.len() < 2 {
+            return Err(Error::Config(format!(
+                "an ensemble needs at least 2 members, got {}",
+                members.len()
+            )));
+        }
+        let shape = |m: &LinearCostModel| (m.num_constraints(), m.act_dim());
+        if let Some(odd) = members.iter().find(|m| shape(m) != shape(&members[0])) {
+            return Err(Error::Config(format!(
+                "ensemble members disagree: (constraints, action width) {:?} and {:?}",
+                shape(&members[0]),
+                shape(odd)
+            )));
+        }
+        Ok(EnsembleCostModel { members, out: UncertainLinearisation::default() })
+    }
+
     /// The members.
     pub fn members(&self) -> &[LinearCostModel] {
         &self.members

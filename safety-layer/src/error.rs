@@ -16,6 +16,9 @@ pub enum Error {
     /// A setting is out of range.
     #[error("invalid setting: {0}")]
     Config(String),
+    /// A cost-model file is malformed or of another kind.
+    #[error("cost-model file {0}")]
+    File(String),
     /// An error of the `nn` core.
     #[error(transparent)]
     Nn(#[from] nn::Error),

@@ -141,6 +141,7 @@ pub mod chance;
 pub mod constraints;
 mod ensemble;
 mod error;
+mod file;
 mod filter;
 mod model;
 mod probabilistic;
@@ -151,6 +152,7 @@ pub use ensemble::{
     EnsembleConfig, EnsembleCostModel, Spread, SpreadForm, UncertainCostModel, UncertainLinearisation,
 };
 pub use error::{Error, Result};
+pub use file::CostModelFile;
 pub use filter::{DeterministicLayer, FilterOutcome, FilterStats, SafetyFilter};
 pub use model::{CostModel, CostModelConfig, FitReport, LinearCostModel, Linearisation};
 pub use probabilistic::{normal_quantile, ProbabilisticLayer};

@@ -153,6 +153,66 @@ impl LinearCostModel {
         Ok((model, FitReport { epochs, r2, mse }))
     }
 
+    /// Writes the network, normalisation, scales and shapes under `prefix` (see [`crate::CostModelFile`]).
+    pub(crate) fn store(&self, prefix: &str, ckpt: &mut nn::Checkpoint) {
+        ckpt.add_module(prefix, &self.net);
+        for (name, v) in [("input_mean", &self.mean), ("input_std", &self.std), ("target_scale", &self.scale)]
+        {
+            ckpt.add_tensor(&format!("{prefix}.{name}"), &[v.len()], v.clone())
+                .expect("a vector's shape is its length");
+        }
+        ckpt.set_meta(&format!("{prefix}.constraints"), self.k);
+        ckpt.set_meta(&format!("{prefix}.act_dim"), self.n);
+        ckpt.set_meta(&format!("{prefix}.hidden"), self.hidden);
+        ckpt.set_meta(&format!("{prefix}.drift"), self.drift);
+        let keep: Vec<String> = self.keep.iter().map(usize::to_string).collect();
+        ckpt.set_meta(&format!("{prefix}.keep_obs"), keep.join(","));
+    }
+
+    /// Reads a model written by [`LinearCostModel::store`] under `prefix`.
+    pub(crate) fn restore(prefix: &str, ckpt: &nn::Checkpoint) -> Result<Self> {
+        let meta = |key: &str| -> Result<&str> {
+            ckpt.meta(&format!("{prefix}.{key}"))
+                .ok_or_else(|| Error::File(format!("metadata {prefix}.{key} is missing")))
+        };
+        let count = |key: &str| -> Result<usize> {
+            let v = meta(key)?;
+            v.parse().map_err(|_| Error::File(format!("metadata {prefix}.{key} = {v:?} is not a count")))
+        };
+        let (k, n, hidden) = (count("constraints")?, count("act_dim")?, count("hidden")?);
+        let drift = match meta("drift")? {
+            "true" => true,
+            "false" => false,
+            other => {
+                return Err(Error::File(format!(
+                    "metadata {prefix}.drift = {other:?}, expected true or false"
+                )))
+            }
+        };
+        let keep_text = meta("keep_obs")?;
+        let keep = keep_text
+            .split(',')
+            .filter(|s| !s.is_empty())
+            .map(|s| s.parse())
+            .collect::<std::result::Result<Vec<usize>, _>>()
+            .map_err(|_| {
+                Error::File(format!("metadata {prefix}.keep_obs = {keep_text:?} is not a list of indices"))
+            })?;
+        let vector = |name: &str, len: usize| -> Result<Vec<f32>> {
+            let key = format!("{prefix}.{name}");
+            match ckpt.tensor(&key) {
+                Some((_, v)) if v.len() == len => Ok(v.to_vec()),
+                Some((_, v)) => Err(Error::File(format!("{key} has {} values, expected {len}", v.len()))),
+                None => Err(Error::File(format!("tensor {key} is missing"))),
+            }
+        };
+        let (mean, std, scale) =
+            (vector("input_mean", keep.len())?, vector("input_std", keep.len())?, vector("target_scale", k)?);
+        let mut net = cost_net(keep.len(), hidden, k * (n + 1), 0);
+        ckpt.restore_module(prefix, &mut net)?;
+        Ok(LinearCostModel { net, k, n, drift, hidden, keep, mean, std, scale, input: Vec::new() })
+    }
+
     /// A fresh copy with its own initialisation (seed), sharing the input normalisation and
     /// target scales: the starting point of an ensemble member.
     pub(crate) fn reinitialised(&self, seed: u64) -> Self {
