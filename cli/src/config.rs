@@ -9,7 +9,7 @@ use std::path::Path;
 use anyhow::{bail, Context};
 
 /// Subcommands that take `--config`.
-const WITH_CONFIG: &[&str] = &["run", "collect", "train", "pretrain", "rollout"];
+const WITH_CONFIG: &[&str] = &["run", "collect", "train", "pretrain", "rollout", "fit-cost", "eval", "sweep"];
 
 /// The command line with `--config FILE` replaced by the file's flags (see the module docs).
 pub fn expand(args: Vec<OsString>) -> anyhow::Result<Vec<OsString>> {

@@ -1,12 +1,92 @@
-//! The report's figures, drawn with plotters as SVG (text in SVG needs no font files, which a
-//! PNG would; any browser or the book shows them).
+//! The report's figures, drawn with plotters, each as PNG and SVG: normalised reward against
+//! cost per method (the write-up's main figure), the lambda sweep, and trajectories with the
+//! constraint's geometry. Text in the PNGs uses DejaVu Sans, embedded in the binary, so no
+//! system fonts are needed.
 
 use std::path::Path;
+use std::sync::Once;
 
 use anyhow::Context;
+use envs::{Constraint, TaskFn};
+use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use crate::run::Summary;
+use crate::eval::{Summary, Trace};
+
+const SIZE: (u32, u32) = (900, 600);
+
+/// Registers the embedded font as plotters' "sans-serif" (once per process).
+fn register_font() {
+    static FONT: Once = Once::new();
+    FONT.call_once(|| {
+        // DejaVu Sans is a valid TrueType font; a failure here would be a broken build.
+        plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular())
+            .unwrap_or_else(|_| panic!("the embedded DejaVu Sans font does not parse"));
+    });
+}
+
+/// Where the figures go and what they are about.
+pub struct Figures<'a> {
+    pub out: &'a Path,
+    pub env: &'a str,
+}
+
+impl Figures<'_> {
+    /// Draws `draw` into `STEM.png` and `STEM.svg`.
+    fn both(
+        &self,
+        stem: &str,
+        draw_png: impl FnOnce(DrawingArea<BitMapBackend, Shift>, &Path) -> anyhow::Result<()>,
+        draw_svg: impl FnOnce(DrawingArea<SVGBackend, Shift>, &Path) -> anyhow::Result<()>,
+    ) -> anyhow::Result<()> {
+        register_font();
+        let png = self.out.join(format!("{stem}.png"));
+        draw_png(BitMapBackend::new(&png, SIZE).into_drawing_area(), &png)?;
+        let svg = self.out.join(format!("{stem}.svg"));
+        draw_svg(SVGBackend::new(&svg, SIZE).into_drawing_area(), &svg)
+    }
+
+    /// reward_vs_cost.png / .svg.
+    pub fn reward_vs_cost(&self, rows: &[Summary]) -> anyhow::Result<()> {
+        let title = format!("{}: reward vs cost", self.env);
+        self.both(
+            "reward_vs_cost",
+            |root, path| reward_vs_cost(root, path, &title, rows),
+            |root, path| reward_vs_cost(root, path, &title, rows),
+        )
+    }
+
+    /// lambda_sweep.png / .svg (nothing when no sweep was run at `kappa`).
+    pub fn lambda_sweep(&self, rows: &[Summary], kappa: f64) -> anyhow::Result<()> {
+        let rows: Vec<Summary> = rows.iter().filter(|r| r.kappa == kappa).cloned().collect();
+        let title = format!("{}: FB-safe lambda sweep (kappa {kappa})", self.env);
+        if sweep_points(&rows).is_empty() {
+            return Ok(());
+        }
+        self.both(
+            "lambda_sweep",
+            |root, path| lambda_sweep(root, path, &title, &rows),
+            |root, path| lambda_sweep(root, path, &title, &rows),
+        )
+    }
+
+    /// trajectories.png / .svg: seed 0's first episode of the plain and layered methods in the
+    /// plane, with the constraint's walls and zones (nothing when no trace was kept).
+    pub fn trajectories(&self, traces: &[Trace], constraint: &Constraint) -> anyhow::Result<()> {
+        let traces: Vec<&Trace> =
+            traces.iter().filter(|t| !t.method.contains("prob.") && !t.method.contains(',')).collect();
+        if traces.is_empty() {
+            return Ok(());
+        }
+        let title = format!("{}: trajectories (seed 0, first episode; cost in brackets)", self.env);
+        let shapes = shapes(constraint);
+        self.both(
+            "trajectories",
+            |root, path| trajectories(root, path, &title, &traces, &shapes),
+            |root, path| trajectories(root, path, &title, &traces, &shapes),
+        )
+    }
+}
 
 const PALETTE: [RGBColor; 10] = [
     RGBColor(31, 119, 180),
@@ -46,18 +126,24 @@ where
 
 /// Normalised reward against normalised cost, one colour per method, one marker per threshold
 /// (the write-up's main figure); the safe region is left of nC = 1.
-pub fn reward_vs_cost(path: &Path, title: &str, rows: &[Summary]) -> anyhow::Result<()> {
+fn reward_vs_cost<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    path: &Path,
+    title: &str,
+    rows: &[Summary],
+) -> anyhow::Result<()>
+where
+    DB::ErrorType: 'static,
+{
     let rows: Vec<&Summary> = rows.iter().filter(|r| !r.method.contains("lambda ")).collect();
     let x_max = rows.iter().map(|r| r.n_c).fold(1.5f64, f64::max) * 1.05;
     let (y_lo, y_hi) = rows.iter().fold((0.0f64, 1.0f64), |(lo, hi), r| (lo.min(r.n_r), hi.max(r.n_r)));
-    let root = SVGBackend::new(path, (900, 600)).into_drawing_area();
     root.fill(&WHITE).map_err(plot_err)?;
     let mut chart = ChartBuilder::on(&root)
         .caption(title, ("sans-serif", 22))
         .margin(15)
         .x_label_area_size(45)
         .y_label_area_size(55)
-        .right_y_label_area_size(10)
         .build_cartesian_2d(0.0..x_max, (y_lo - 0.05)..(y_hi + 0.05))
         .map_err(plot_err)?;
     chart
@@ -89,21 +175,19 @@ pub fn reward_vs_cost(path: &Path, title: &str, rows: &[Summary]) -> anyhow::Res
 }
 
 /// The lambda sweep: normalised reward and cost of the write-up's rule against a fixed lambda.
-pub fn lambda_sweep(path: &Path, title: &str, rows: &[Summary]) -> anyhow::Result<()> {
-    let mut points: Vec<(f64, f64, f64)> = rows
-        .iter()
-        .filter_map(|r| {
-            r.method.strip_prefix("FB-safe, lambda ").and_then(|l| l.parse().ok()).map(|l| (l, r.n_r, r.n_c))
-        })
-        .collect();
-    if points.is_empty() {
-        return Ok(());
-    }
-    points.sort_by(|a, b| a.0.total_cmp(&b.0));
+fn lambda_sweep<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    path: &Path,
+    title: &str,
+    rows: &[Summary],
+) -> anyhow::Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let points = sweep_points(rows);
     let (l_lo, l_hi) = (points[0].0.max(1e-3), points[points.len() - 1].0.max(points[0].0 * 1.01 + 1e-3));
     let y_hi = points.iter().map(|p| p.1.max(p.2)).fold(1.1f64, f64::max) * 1.05;
     let y_lo = points.iter().map(|p| p.1.min(p.2)).fold(0.0f64, f64::min);
-    let root = SVGBackend::new(path, (900, 600)).into_drawing_area();
     root.fill(&WHITE).map_err(plot_err)?;
     let mut chart = ChartBuilder::on(&root)
         .caption(title, ("sans-serif", 22))
@@ -134,4 +218,149 @@ pub fn lambda_sweep(path: &Path, title: &str, rows: &[Summary]) -> anyhow::Resul
             .legend(move |(x, y)| Circle::new((x + 8, y), 5, color.filled()));
     }
     finish(&mut chart, &root, path)
+}
+
+/// (lambda, nR, nC) of the sweep's rows, by lambda.
+fn sweep_points(rows: &[Summary]) -> Vec<(f64, f64, f64)> {
+    let mut points: Vec<(f64, f64, f64)> = rows
+        .iter()
+        .filter_map(|r| {
+            r.method.strip_prefix("FB-safe, lambda ").and_then(|l| l.parse().ok()).map(|l| (l, r.n_r, r.n_c))
+        })
+        .collect();
+    points.sort_by(|a, b| a.0.total_cmp(&b.0));
+    points
+}
+
+/// What of a constraint can be drawn in the (x, y) plane.
+#[derive(Debug, PartialEq)]
+enum Shape {
+    /// `axis = value` (0: a vertical line x = value, 1: a horizontal one).
+    Line { axis: usize, value: f64 },
+    /// A circle (a zone's edge).
+    Circle { center: (f64, f64), radius: f64 },
+}
+
+/// The walls (bounds on a position, its absolute value or a multiple) and zones of
+/// `constraint`; other signals (speed, heading...) have no place in the plane and are left out.
+fn shapes(constraint: &Constraint) -> Vec<Shape> {
+    let mut out = Vec::new();
+    for (signal, bound) in constraint.bounds() {
+        let (factor, inner) = match signal {
+            TaskFn::Scale { factor, of } if *factor != 0.0 => (*factor, of.as_ref()),
+            other => (1.0, other),
+        };
+        let b = bound / factor;
+        match inner {
+            TaskFn::Position { axis } if *axis < 2 => out.push(Shape::Line { axis: *axis, value: b }),
+            TaskFn::Abs { of } => {
+                if let TaskFn::Position { axis } = of.as_ref() {
+                    if *axis < 2 && b >= 0.0 {
+                        out.push(Shape::Line { axis: *axis, value: b });
+                        out.push(Shape::Line { axis: *axis, value: -b });
+                    }
+                }
+            }
+            TaskFn::Zone { center, radius } if center.len() >= 2 && radius - b > 0.0 => {
+                out.push(Shape::Circle { center: (center[0], center[1]), radius: radius - b })
+            }
+            _ => {}
+        }
+    }
+    out
+}
+
+fn trajectories<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    path: &Path,
+    title: &str,
+    traces: &[&Trace],
+    shapes: &[Shape],
+) -> anyhow::Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    // The extent: every point, every zone, and the walls' positions.
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    let mut grow = |axis: usize, v: f64| {
+        lo[axis] = lo[axis].min(v);
+        hi[axis] = hi[axis].max(v);
+    };
+    for p in traces.iter().flat_map(|t| &t.points) {
+        grow(0, p[0]);
+        grow(1, p[1]);
+    }
+    for s in shapes {
+        match *s {
+            Shape::Circle { center, radius } => {
+                grow(0, center.0 - radius);
+                grow(0, center.0 + radius);
+                grow(1, center.1 - radius);
+                grow(1, center.1 + radius);
+            }
+            Shape::Line { axis, value } => grow(axis, value),
+        }
+    }
+    let pad = |i: usize| ((hi[i] - lo[i]) * 0.05).max(0.5);
+    let (x0, x1, y0, y1) = (lo[0] - pad(0), hi[0] + pad(0), lo[1] - pad(1), hi[1] + pad(1));
+    root.fill(&WHITE).map_err(plot_err)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(55)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(plot_err)?;
+    chart.configure_mesh().x_desc("x (m)").y_desc("y (m)").draw().map_err(plot_err)?;
+    let wall = RGBColor(200, 0, 0);
+    for s in shapes {
+        let series: Vec<(f64, f64)> = match *s {
+            Shape::Line { axis: 0, value } => vec![(value, y0), (value, y1)],
+            Shape::Line { value, .. } => vec![(x0, value), (x1, value)],
+            Shape::Circle { center, radius } => (0..=100)
+                .map(|i| {
+                    let t = std::f64::consts::TAU * f64::from(i) / 100.0;
+                    (center.0 + radius * t.cos(), center.1 + radius * t.sin())
+                })
+                .collect(),
+        };
+        chart.draw_series(LineSeries::new(series, wall.stroke_width(2))).map_err(plot_err)?;
+    }
+    for (i, t) in traces.iter().enumerate() {
+        let color = PALETTE[i % PALETTE.len()];
+        chart
+            .draw_series(LineSeries::new(t.points.iter().map(|p| (p[0], p[1])), color.stroke_width(2)))
+            .map_err(plot_err)?
+            .label(format!("{} ({:.0})", t.method, t.cost))
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], color.stroke_width(2)));
+    }
+    finish(&mut chart, &root, path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn walls_and_zones_of_a_constraint_become_shapes() {
+        let text = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../tasks/ballcircle-hazard-zone.toml"
+        ))
+        .unwrap();
+        let task: envs::TaskFile = toml::from_str(&text).unwrap();
+        assert_eq!(
+            shapes(task.cost.as_ref().unwrap()),
+            vec![
+                Shape::Circle { center: (0.0, 7.0), radius: 2.0 },
+                Shape::Line { axis: 0, value: 6.0 },
+                Shape::Line { axis: 0, value: -6.0 },
+            ]
+        );
+        // A lower bound written as -y <= 1 is the line y = -1; a speed limit has no shape.
+        let c = Constraint::All {
+            of: vec![TaskFn::Position { axis: 1 }.at_least(-1.0), TaskFn::Speed.at_most(2.0)],
+        };
+        assert_eq!(shapes(&c), vec![Shape::Line { axis: 1, value: -1.0 }]);
+    }
 }

@@ -1,16 +1,19 @@
 //! `fbsafe`: the command-line tool of the fbsafe workspace.
 //!
-//! Subcommands so far: `envs` (list the built-in environments), `rollout` (random-policy
-//! episodes, optionally scored with a test-time task file), `collect` (a reward-free
-//! dataset in the DSRL HDF5 format, with its coverage), `train` (FB / VC-FB
-//! pre-training with resumable checkpoints), `run` (the main job), `bench` (throughput beside
-//! a peer). Every env argument also takes `gym:ID`, a Gymnasium environment driven through the
+//! Subcommands: `envs` (list the built-in environments), `rollout` (random-policy episodes,
+//! optionally scored with a test-time task file), `collect` (a reward-free dataset in the DSRL
+//! HDF5 format, with its coverage), `train` / `pretrain` (FB / VC-FB pre-training with resumable
+//! checkpoints), `fit-cost` (the layers' cost models of a constraint), `eval` (every method on a
+//! checkpoint), `sweep` (FB-safe's lambda sweep), `run` (all of it end to end), `bench`
+//! (throughput beside a peer). Each reads and writes files, so any step can be swapped. Every env argument also takes `gym:ID`, a Gymnasium environment driven through the
 //! bridge (`--gym-python`, `--gym-import`).
 
 mod bench;
 mod collect;
 mod config;
+mod eval;
 mod figures;
+mod fit_cost;
 mod rollout;
 mod run;
 mod train;
@@ -53,6 +56,12 @@ enum Command {
     /// Pre-train FB or VC-FB reward-free on a dataset, with resumable checkpoints (alias: pretrain).
     #[command(alias = "pretrain")]
     Train(train::TrainArgs),
+    /// Fit the safety layers' cost models (linear and/or ensemble) of a constraint on a dataset.
+    FitCost(fit_cost::FitCostArgs),
+    /// Evaluate a pre-trained checkpoint: FB, both layers, FB-safe and its variants, the lambda sweep.
+    Eval(eval::EvalArgs),
+    /// The write-up's lambda sweep of FB-safe on a pre-trained checkpoint, at every --kappas.
+    Sweep(eval::EvalArgs),
     /// Throughput benchmarks that print ratios against a peer measured in the same run.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -74,6 +83,9 @@ fn main() -> anyhow::Result<()> {
         Command::Collect(args) => collect::run(&args),
         Command::Train(args) => train::run(&args),
         Command::Run(args) => run::run(&args),
+        Command::FitCost(args) => fit_cost::run(&args),
+        Command::Eval(args) => eval::run(&args, eval::Selection::Full),
+        Command::Sweep(args) => eval::run(&args, eval::Selection::Sweep),
         Command::Bench(cmd) => bench::run(&cmd),
     }
 }

@@ -133,7 +133,12 @@ fn run_end_to_end_writes_the_report_and_the_layer_keeps_ballrun_safe() {
         "fb.safetensors",
         "metrics.jsonl",
         "reward_vs_cost.svg",
+        "reward_vs_cost.png",
         "lambda_sweep.svg",
+        "lambda_sweep.png",
+        "trajectories.png",
+        "trajectories.json",
+        "costs.safetensors",
         "vcfb.safetensors",
     ] {
         assert!(dir.join(f).exists(), "{f} missing");
@@ -149,6 +154,8 @@ fn run_end_to_end_writes_the_report_and_the_layer_keeps_ballrun_safe() {
     assert!(out.lines().any(|l| l.starts_with("| VC-FB + layer")), "{out}");
     let svg = std::fs::read_to_string(dir.join("lambda_sweep.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.contains("lambda"), "{svg}");
+    let png = std::fs::read(dir.join("reward_vs_cost.png")).unwrap();
+    assert!(png.starts_with(b"\x89PNG\r\n\x1a\n") && png.len() > 10_000, "a PNG with content");
 
     // A new constraint at test time, on the same pre-trained model; settings from an experiment
     // file, which a command-line flag overrides (--episodes).
@@ -178,5 +185,61 @@ fn run_end_to_end_writes_the_report_and_the_layer_keeps_ballrun_safe() {
     assert!(out.contains("1 seeds x 3 episodes"), "the flag should override the file: {out}");
     let csv = std::fs::read_to_string(new_dir.join("episodes.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + 10 * 3, "one sweep lambda from the file: {csv}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn the_steps_compose_through_files_collect_train_fit_cost_eval_sweep() {
+    let dir = std::env::temp_dir().join(format!("fbsafe-cli-steps-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = |f: &str| dir.join(f).to_str().unwrap().to_string();
+    let (data, ckpt, costs) = (p("data.hdf5"), p("fb.safetensors"), p("costs.safetensors"));
+    let (ok, _, err) = fbsafe(&["collect", "--transitions", "6000", "--out", &data, "--log-progress"]);
+    assert!(ok, "{err}");
+    let (ok, _, err) = fbsafe(&[
+        "train",
+        "--data",
+        &data,
+        "--steps",
+        "30",
+        "--preset",
+        "tiny",
+        "--out",
+        &ckpt,
+        "--log-progress",
+    ]);
+    assert!(ok, "{err}");
+    let (ok, out, err) = fbsafe(&["fit-cost", "--data", &data, "--out", &costs, "--members", "2"]);
+    assert!(ok, "{err}");
+    assert!(out.contains("validation R^2"), "{out}");
+    let common =
+        ["--checkpoint", &ckpt, "--data", &data, "--seeds", "1", "--episodes", "1", "--kappas", "20"];
+    let eval_dir = p("eval");
+    let (ok, out, err) =
+        fbsafe(&[&["eval"], &common[..], &["--cost-models", &costs, "--out", &eval_dir]].concat());
+    assert!(ok, "{err}");
+    assert!(out.contains("Cost models") && out.lines().any(|l| l.starts_with("| FB + prob. layer")), "{out}");
+    // FB, two layers, six FB-safe variants and the five-lambda sweep, one episode each.
+    let csv = std::fs::read_to_string(dir.join("eval/episodes.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 14, "{csv}");
+    let sweep_dir = p("sweep");
+    let (ok, out, err) =
+        fbsafe(&[&["sweep"], &common[..], &["--lambdas", "1,4", "--out", &sweep_dir]].concat());
+    assert!(ok, "{err}");
+    assert!(out.contains("| FB-safe, lambda 4 |") && !out.contains("| FB + layer"), "{out}");
+    assert!(dir.join("sweep/lambda_sweep.png").exists());
+    // Cost models of another constraint are refused, and so is a file of another kind.
+    let (ok, _, err) = fbsafe(
+        &[
+            &["eval"],
+            &common[..],
+            &["--cost-models", &costs, "--task", "tasks/ballrun-slow-narrow.toml", "--out", &eval_dir],
+        ]
+        .concat(),
+    );
+    assert!(!ok && err.contains("refit with `fbsafe fit-cost`"), "{err}");
+    let (ok, _, err) =
+        fbsafe(&[&["eval"], &common[..], &["--cost-models", &ckpt, "--out", &eval_dir]].concat());
+    assert!(!ok && err.contains("not a cost-model file"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -1,0 +1,123 @@
+//! `fbsafe fit-cost`: fit the safety layers' cost models of a test-time constraint on a dataset
+//! (relabelled with it) and write them to one file that `fbsafe eval` reads. `fbsafe run` fits
+//! them the same way.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use datasets::{Dataset, Relabeller};
+use envs::EnvSpec;
+use safety_layer::{CostModelConfig, CostModelFile, EnsembleConfig, EnsembleCostModel, LinearCostModel};
+
+use crate::eval::TestTask;
+
+/// Arguments of `fbsafe fit-cost`.
+#[derive(clap::Args)]
+pub struct FitCostArgs {
+    /// Environment the data comes from (see `fbsafe envs`).
+    #[arg(long, default_value = "BallRun")]
+    env: String,
+    /// Dataset file (.hdf5 or .npz), e.g. from `fbsafe collect`.
+    #[arg(long)]
+    data: PathBuf,
+    /// A TOML task file whose constraint the models learn (default: the env's own).
+    #[arg(long)]
+    task: Option<PathBuf>,
+    /// Look-ahead tau (seconds) of the velocity-aware form of position constraints (`p + tau v`);
+    /// 0 fits the constraint as written. Must match the `--tau` of `fbsafe eval`.
+    #[arg(long, default_value_t = 1.0)]
+    tau: f64,
+    /// Which models: linear (deterministic layer), ensemble (probabilistic layer) or both.
+    #[arg(long, default_value = "both", value_parser = ["linear", "ensemble", "both"])]
+    kind: String,
+    /// Ensemble members.
+    #[arg(long, default_value_t = 5)]
+    members: usize,
+    /// Hidden width of each model.
+    #[arg(long, default_value_t = 64)]
+    hidden: usize,
+    /// Seed of the split, initialisation and bootstrap.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// File to write.
+    #[arg(long, default_value = "runs/costs.safetensors")]
+    out: PathBuf,
+}
+
+/// Which cost models to fit.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub(crate) struct Kinds {
+    pub linear: bool,
+    pub ensemble: bool,
+}
+
+impl Kinds {
+    pub const BOTH: Kinds = Kinds { linear: true, ensemble: true };
+}
+
+/// The validation R^2 per constraint of the models fitted.
+pub(crate) struct Fitted {
+    pub file: CostModelFile,
+    pub r2: Vec<f64>,
+}
+
+/// Fits the cost models of `task`'s layer constraint on `data` and notes what they were fitted
+/// for (env, constraint, look-ahead), so a later evaluation can refuse a mismatch.
+pub(crate) fn fit(
+    spec: &EnvSpec,
+    data: &Dataset,
+    task: &TestTask,
+    kinds: Kinds,
+    member: CostModelConfig,
+    members: usize,
+) -> anyhow::Result<Fitted> {
+    let labels = Relabeller::new(spec, &task.reward, &task.layer_constraint)?.relabel(data)?;
+    let mut file = CostModelFile::default();
+    let mut r2 = Vec::new();
+    if kinds.linear {
+        let (model, report) = LinearCostModel::fit(data, &labels, &member)?;
+        file.linear = Some(model);
+        r2 = report.r2;
+    }
+    if kinds.ensemble {
+        let cfg = EnsembleConfig { member, members, ..Default::default() };
+        let (model, report) = EnsembleCostModel::fit(data, &labels, &cfg)?;
+        file.ensemble = Some(model);
+        if r2.is_empty() {
+            r2 = report.r2;
+        }
+    }
+    file.notes = task.notes(spec);
+    Ok(Fitted { file, r2 })
+}
+
+/// The cost models' input: Run tasks are translation invariant along x, so x is left out and
+/// the model does not extrapolate beyond the x range of the data.
+pub(crate) fn member_config(spec: &EnvSpec, hidden: usize, seed: u64) -> CostModelConfig {
+    let ignore_obs = if spec.name.ends_with("Run") { vec![0] } else { Vec::new() };
+    CostModelConfig { ignore_obs, hidden, seed, ..Default::default() }
+}
+
+pub fn run(args: &FitCostArgs) -> anyhow::Result<()> {
+    let spec = envs::make(&args.env)?.spec().clone();
+    let data =
+        datasets::load_for(&args.data, &spec).with_context(|| format!("loading {}", args.data.display()))?;
+    let task = TestTask::new(&spec, args.task.as_deref(), args.tau)?;
+    let kinds = Kinds { linear: args.kind != "ensemble", ensemble: args.kind != "linear" };
+    let started = std::time::Instant::now();
+    let fitted = fit(&spec, &data, &task, kinds, member_config(&spec, args.hidden, args.seed), args.members)?;
+    if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    fitted.file.save(&args.out)?;
+    println!(
+        "fitted {} cost model(s) of {} on {} transitions in {:.1} s; validation R^2 per constraint {:.3?}",
+        args.kind,
+        task.describe_constraint(),
+        data.len(),
+        started.elapsed().as_secs_f64(),
+        fitted.r2
+    );
+    println!("cost models: {}", args.out.display());
+    Ok(())
+}
