@@ -58,8 +58,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let t = envs::Transition { obs: &obs, action: &safe, next_obs: &step.obs };
         ret += score.eval(&t);
         cost += limits.cost(&t);
+        let done = step.done();
         obs = step.obs;
-        if step.done() {
+        if done {
             break;
         }
     }
