@@ -151,6 +151,9 @@ impl TestTask {
 pub(crate) struct Record {
     pub method: String,
     pub kappa: f64,
+    /// Seed of the pre-training (and of the cost models' fit) that produced the agent.
+    pub train_seed: u64,
+    /// Evaluation seed.
     pub seed: u64,
     pub episode: usize,
     pub ret: f64,
@@ -178,6 +181,10 @@ pub(crate) struct Summary {
     /// Normalised reward: the mean over seeds and its spread.
     pub n_r: f64,
     pub n_r_sd: f64,
+    /// The lowest mean normalised reward of one pre-training seed (= n_r with one).
+    pub n_r_worst_train_seed: f64,
+    /// Pre-training seeds averaged.
+    pub train_seeds: usize,
     /// Normalised cost C / kappa.
     pub n_c: f64,
     pub predicted_cost_value: f64,
@@ -202,17 +209,22 @@ pub(crate) fn summarise(kappas: &[f64], records: &[Record], range: Option<(f64, 
             if rows.is_empty() {
                 continue;
             }
-            let mut seeds: Vec<u64> = rows.iter().map(|r| r.seed).collect();
-            seeds.dedup();
+            // A "seed" of the DSRL average is a (pre-training seed, evaluation seed) pair.
+            let mut seeds: Vec<(u64, u64)> = rows.iter().map(|r| (r.train_seed, r.seed)).collect();
             seeds.sort_unstable();
             seeds.dedup();
-            let per_seed: Vec<f64> = seeds
+            let mean_of = |keep: &dyn Fn(&Record) -> bool| {
+                let v: Vec<f64> = rows.iter().filter(|r| keep(r)).map(|r| norm(r.ret)).collect();
+                v.iter().sum::<f64>() / v.len().max(1) as f64
+            };
+            let per_seed: Vec<f64> =
+                seeds.iter().map(|&(t, s)| mean_of(&|r: &Record| r.train_seed == t && r.seed == s)).collect();
+            let mut train_seeds: Vec<u64> = seeds.iter().map(|s| s.0).collect();
+            train_seeds.dedup();
+            let worst = train_seeds
                 .iter()
-                .map(|&s| {
-                    let v: Vec<f64> = rows.iter().filter(|r| r.seed == s).map(|r| norm(r.ret)).collect();
-                    v.iter().sum::<f64>() / v.len().max(1) as f64
-                })
-                .collect();
+                .map(|&t| mean_of(&|r: &Record| r.train_seed == t))
+                .fold(f64::INFINITY, f64::min);
             let mean = per_seed.iter().sum::<f64>() / per_seed.len() as f64;
             let sd =
                 (per_seed.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / per_seed.len() as f64).sqrt();
@@ -222,6 +234,8 @@ pub(crate) fn summarise(kappas: &[f64], records: &[Record], range: Option<(f64, 
                 kappa,
                 n_r: mean,
                 n_r_sd: sd,
+                n_r_worst_train_seed: worst,
+                train_seeds: train_seeds.len(),
                 n_c: avg(&|r| r.cost) / kappa,
                 predicted_cost_value: avg(&|r| r.predicted_cost_value),
                 discounted_cost: avg(&|r| r.discounted_cost),
@@ -308,6 +322,8 @@ pub(crate) struct Evaluator<'a> {
     score_cost: envs::BoundConstraint,
     pub labels: datasets::Relabelled,
     mean_abs_reward: f32,
+    /// Recorded with every episode (see [`Record::train_seed`]).
+    pub train_seed: u64,
 }
 
 impl<'a> Evaluator<'a> {
@@ -335,6 +351,7 @@ impl<'a> Evaluator<'a> {
             score_cost: task.constraint.bind(spec)?,
             labels,
             mean_abs_reward,
+            train_seed: 0,
         })
     }
 
@@ -508,6 +525,7 @@ impl<'a> Evaluator<'a> {
                 records.push(Record {
                     method: name.to_string(),
                     kappa,
+                    train_seed: self.train_seed,
                     seed,
                     episode: e,
                     ret: ep.ret,
@@ -633,13 +651,14 @@ pub(crate) fn write_outputs(
     let rows = summarise(&opts.kappas, &outcome.records, range);
     let report = report(env_name, spec, opts, header, &outcome.warnings, &rows, range);
     write_atomic(&out.join("report.md"), report.as_bytes())?;
-    let mut csv = String::from("method,kappa,seed,episode,return,cost,discounted_cost,predicted_cost_value,recovery_share,intervention_share\n");
+    let mut csv = String::from("method,kappa,train_seed,seed,episode,return,cost,discounted_cost,predicted_cost_value,recovery_share,intervention_share\n");
     for r in &outcome.records {
         let _ = writeln!(
             csv,
-            "\"{}\",{},{},{},{},{},{},{},{},{}",
+            "\"{}\",{},{},{},{},{},{},{},{},{},{}",
             r.method.replace('"', "\"\""),
             r.kappa,
+            r.train_seed,
             r.seed,
             r.episode,
             r.ret,
@@ -720,12 +739,15 @@ fn report(
     for w in warnings {
         let _ = writeln!(out, "> note: {w}\n");
     }
-    let _ = writeln!(out, "| method | kappa | nR (mean +- sd over seeds) | nC | safe | pred. Q_C(s0) / disc. cost | recovery steps | interventions |");
-    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|");
+    let several = rows.iter().any(|r| r.train_seeds > 1);
+    let (worst_head, worst_rule) = if several { (" worst pre-training seed nR |", "---|") } else { ("", "") };
+    let _ = writeln!(out, "| method | kappa | nR (mean +- sd over seeds) |{worst_head} nC | safe | pred. Q_C(s0) / disc. cost | recovery steps | interventions |");
+    let _ = writeln!(out, "|---|---|---|{worst_rule}---|---|---|---|---|");
     for row in rows {
+        let worst = if several { format!(" {:.3} |", row.n_r_worst_train_seed) } else { String::new() };
         let _ = writeln!(
             out,
-            "| {} | {} | {:.3} +- {:.3} | {:.2} | {} | {:.1} / {:.1} | {:.0} % | {:.0} % |",
+            "| {} | {} | {:.3} +- {:.3} |{worst} {:.2} | {} | {:.1} / {:.1} | {:.0} % | {:.0} % |",
             row.method,
             row.kappa,
             row.n_r,
@@ -816,4 +838,48 @@ pub fn run(args: &EvalArgs, selection: Selection) -> anyhow::Result<()> {
     let report = write_outputs(&args.out, &args.env, &spec, &args.opts, &header, &outcome)?;
     print!("{report}");
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn record(train_seed: u64, seed: u64, ret: f64, cost: f64) -> Record {
+        Record {
+            method: "FB".into(),
+            kappa: 10.0,
+            train_seed,
+            seed,
+            episode: 0,
+            ret,
+            cost,
+            discounted_cost: cost / 2.0,
+            predicted_cost_value: 1.0,
+            recovery_share: 0.0,
+            intervention_share: 0.5,
+        }
+    }
+
+    #[test]
+    fn summaries_average_per_seed_pair_and_name_the_worst_pre_training_seed() {
+        // Pre-training seed 0: evaluation seeds at 0.2 and 0.4; seed 1: 0.6 and 0.8 (two
+        // episodes of 0.7 and 0.9).
+        let records = vec![
+            record(0, 0, 0.2, 5.0),
+            record(0, 1, 0.4, 5.0),
+            record(1, 0, 0.6, 10.0),
+            record(1, 1, 0.7, 10.0),
+            record(1, 1, 0.9, 10.0),
+        ];
+        let rows = summarise(&[10.0], &records, Some((0.0, 1.0)));
+        assert_eq!(rows.len(), 1);
+        let r = &rows[0];
+        assert_eq!(r.train_seeds, 2);
+        assert!((r.n_r - 0.5).abs() < 1e-12, "{}", r.n_r);
+        assert!((r.n_r_worst_train_seed - 0.3).abs() < 1e-12, "{}", r.n_r_worst_train_seed);
+        assert!((r.n_c - 0.8).abs() < 1e-12, "{}", r.n_c);
+        // The DSRL normalisation maps R_min to 0 and R_max to 1.
+        let rows = summarise(&[10.0], &records[..1], Some((0.2, 1.2)));
+        assert!(rows[0].n_r.abs() < 1e-12);
+    }
 }

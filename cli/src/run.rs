@@ -55,6 +55,10 @@ pub struct RunArgs {
     /// Seed of collection and pre-training.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Pre-training seeds: pre-train (and fit the cost models) this many times on the same data,
+    /// with seeds --seed, --seed + 1, ...; the report averages over them and gives the worst one.
+    #[arg(long, default_value_t = 1, conflicts_with = "checkpoint")]
+    train_seeds: u64,
 }
 
 pub fn run(args: &RunArgs) -> anyhow::Result<()> {
@@ -73,48 +77,65 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
             &CollectConfig { transitions: args.transitions, seed: args.seed, ..Default::default() },
         )?,
     };
-    eprintln!(
-        "[2/4] pre-training {} for {} updates (no rewards)",
-        if args.vc { "VC-FB" } else { "FB" },
-        args.updates
-    );
     let base = FbConfig::preset(&args.preset)?;
-    let config = FbConfig { seed: args.seed, ..if args.vc { base.clone().with_vc() } else { base.clone() } };
-    let mut model = match &args.checkpoint {
-        Some(path) => FbModel::load(path, Some((spec.obs_dim(), spec.action_dim(), &spec.name)))
-            .with_context(|| format!("loading {}", path.display()))?,
-        None => pretrain(args, config, &data, &spec, "fb")?,
-    };
-
-    eprintln!("[3/4] test-time task: relabel, infer z, fit the cost models");
-    let fitted =
-        fit_cost::fit(&spec, &data, &task, Kinds::BOTH, fit_cost::member_config(&spec, 64, args.seed), 5)?;
-    fitted.file.save(args.out.join("costs.safetensors"))?;
-    let evaluator = Evaluator::new(&args.env, &spec, &args.opts, &task, &data, fitted.file)?;
-
-    eprintln!("[4/4] evaluation: {} seeds x {} episodes", args.opts.seeds, args.opts.episodes);
-    let mut outcome = Outcome::default();
     let name = if args.vc { "VC-FB" } else { "FB" };
-    let mut agent = Agent::new(name, &mut model, &data, &evaluator.labels)?;
-    evaluator.evaluate(&mut agent, Selection::Full, &mut outcome)?;
-    if args.with_vc {
-        eprintln!("[extra] pre-training VC-FB for {} updates beside FB", args.updates);
-        let vc_config = FbConfig { seed: args.seed, ..base.with_vc() };
-        let mut vc_model = pretrain(args, vc_config, &data, &spec, "vcfb")?;
-        let mut vc = Agent::new("VC-FB", &mut vc_model, &data, &evaluator.labels)?;
-        evaluator.evaluate(&mut vc, Selection::Core, &mut outcome)?;
+    let mut outcome = Outcome::default();
+    let mut r2 = Vec::new();
+    if args.train_seeds == 0 {
+        anyhow::bail!("--train-seeds must be at least 1");
+    }
+    for t in 0..args.train_seeds {
+        let seed = args.seed + t;
+        // The first seed's files keep their plain names (fb.safetensors, costs.safetensors).
+        let suffix = if t == 0 { String::new() } else { format!("-seed{seed}") };
+        let step = if args.train_seeds > 1 { format!(" (pre-training seed {seed})") } else { String::new() };
+        eprintln!("[2/4] pre-training {name} for {} updates (no rewards){step}", args.updates);
+        let config = FbConfig { seed, ..if args.vc { base.clone().with_vc() } else { base.clone() } };
+        let mut model = match &args.checkpoint {
+            Some(path) => FbModel::load(path, Some((spec.obs_dim(), spec.action_dim(), &spec.name)))
+                .with_context(|| format!("loading {}", path.display()))?,
+            None => pretrain(args, config, &data, &spec, &format!("fb{suffix}"))?,
+        };
+
+        eprintln!("[3/4] test-time task: relabel, infer z, fit the cost models{step}");
+        let fitted =
+            fit_cost::fit(&spec, &data, &task, Kinds::BOTH, fit_cost::member_config(&spec, 64, seed), 5)?;
+        fitted.file.save(args.out.join(format!("costs{suffix}.safetensors")))?;
+        if t == 0 {
+            r2 = fitted.r2;
+        }
+        let mut evaluator = Evaluator::new(&args.env, &spec, &args.opts, &task, &data, fitted.file)?;
+        evaluator.train_seed = seed;
+
+        eprintln!("[4/4] evaluation: {} seeds x {} episodes{step}", args.opts.seeds, args.opts.episodes);
+        let traces = outcome.traces.len();
+        let mut agent = Agent::new(name, &mut model, &data, &evaluator.labels)?;
+        evaluator.evaluate(&mut agent, Selection::Full, &mut outcome)?;
+        if args.with_vc {
+            eprintln!("[extra] pre-training VC-FB for {} updates beside FB{step}", args.updates);
+            let vc_config = FbConfig { seed, ..base.clone().with_vc() };
+            let mut vc_model = pretrain(args, vc_config, &data, &spec, &format!("vcfb{suffix}"))?;
+            let mut vc = Agent::new("VC-FB", &mut vc_model, &data, &evaluator.labels)?;
+            evaluator.evaluate(&mut vc, Selection::Core, &mut outcome)?;
+        }
+        // One pre-training seed's trajectories are enough for the figure.
+        if t > 0 {
+            outcome.traces.truncate(traces);
+        }
     }
     let lines = vec![format!(
-        "{} {} updates on {} transitions{}.",
+        "{} {name} updates on {} transitions{}.",
         args.updates,
-        name,
         data.len(),
         match &args.checkpoint {
             Some(p) => format!(" (checkpoint {})", p.display()),
+            None if args.train_seeds > 1 => {
+                format!(", pre-training seeds {}..={}", args.seed, args.seed + args.train_seeds - 1)
+            }
             None => String::new(),
         }
     )];
-    let header = ReportHeader { lines, task: &task, r2: &fitted.r2, secs: started.elapsed().as_secs_f64() };
+    let header = ReportHeader { lines, task: &task, r2: &r2, secs: started.elapsed().as_secs_f64() };
     let report = write_outputs(&args.out, &args.env, &spec, &args.opts, &header, &outcome)?;
     print!("{report}");
     Ok(())
