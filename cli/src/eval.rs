@@ -49,6 +49,11 @@ pub struct EvalOptions {
     /// Fixed lambdas of the sweep (the write-up's figure), evaluated at the middle threshold.
     #[arg(long, value_delimiter = ',', default_value = "0.5,1,2,4,8")]
     pub lambdas: Vec<f32>,
+    /// Evaluate only the methods whose names start with one of these, separated by a comma
+    /// without a space ("FB + layer,FB-safe, lambda": a comma and a space belong to a name);
+    /// default: all of them.
+    #[arg(long, value_delimiter = ',')]
+    pub methods: Vec<String>,
     /// A TOML task file (reward and/or constraint, see `tasks/`) for the test-time task instead
     /// of the env's own: the model is not retrained; z, the cost models and the scores follow it.
     #[arg(long)]
@@ -378,6 +383,11 @@ impl<'a> Evaluator<'a> {
         })
     }
 
+    fn wanted(&self, name: &str) -> bool {
+        let prefixes = method_prefixes(&self.opts.methods);
+        prefixes.is_empty() || prefixes.iter().any(|m| name.starts_with(m.as_str()))
+    }
+
     fn available(&self, layer: Layer) -> bool {
         match layer {
             Layer::None => true,
@@ -421,6 +431,9 @@ impl<'a> Evaluator<'a> {
         };
         let mut fixed_records = Vec::new();
         for (name, layer) in &fixed {
+            if !self.wanted(name) {
+                continue;
+            }
             if !self.available(*layer) {
                 skipped(name, *layer, out);
                 continue;
@@ -470,6 +483,9 @@ impl<'a> Evaluator<'a> {
                 }));
             }
             for (name, cfg, layer) in variants {
+                if !self.wanted(&name) {
+                    continue;
+                }
                 if !self.available(layer) {
                     skipped(&name, layer, out);
                     continue;
@@ -539,6 +555,23 @@ impl<'a> Evaluator<'a> {
         }
         Ok((records, trace))
     }
+}
+
+/// `--methods` split at every comma: a piece that starts with a space continues the previous
+/// name ("FB-safe, lambda 2").
+fn method_prefixes(pieces: &[String]) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    for p in pieces {
+        match out.last_mut() {
+            Some(last) if p.starts_with(' ') => {
+                last.push(',');
+                last.push_str(p);
+            }
+            _ if !p.trim().is_empty() => out.push(p.trim().to_string()),
+            _ => {}
+        }
+    }
+    out
 }
 
 /// What one episode measured.
@@ -858,6 +891,13 @@ mod tests {
             recovery_share: 0.0,
             intervention_share: 0.5,
         }
+    }
+
+    #[test]
+    fn method_filters_keep_the_commas_of_names() {
+        let pieces: Vec<String> = "FB + layer,FB-safe, lambda".split(',').map(String::from).collect();
+        assert_eq!(method_prefixes(&pieces), vec!["FB + layer".to_string(), "FB-safe, lambda".to_string()]);
+        assert!(method_prefixes(&[]).is_empty());
     }
 
     #[test]

@@ -46,7 +46,7 @@ pub struct RunArgs {
     #[arg(long)]
     checkpoint: Option<PathBuf>,
     /// Output directory (report.md, episodes.csv, episodes.json, trajectories.json, the figures
-    /// as PNG and SVG, fb.safetensors, costs.safetensors).
+    /// as PNG and SVG, fb.safetensors, costs.safetensors, and data.hdf5 when it collected).
     #[arg(long, default_value = "runs/run")]
     out: PathBuf,
     /// Threads for the matrix products.
@@ -72,10 +72,16 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     eprintln!("[1/4] data");
     let data = match &args.data {
         Some(p) => datasets::load_for(p, &spec).with_context(|| format!("loading {}", p.display()))?,
-        None => collect(
-            env.as_mut(),
-            &CollectConfig { transitions: args.transitions, seed: args.seed, ..Default::default() },
-        )?,
+        None => {
+            let data = collect(
+                env.as_mut(),
+                &CollectConfig { transitions: args.transitions, seed: args.seed, ..Default::default() },
+            )?;
+            // Kept so `fbsafe eval`, `sweep` and `fit-cost` can reuse this run's files.
+            let path = args.out.join("data.hdf5");
+            datasets::save(&data, &path).with_context(|| format!("writing {}", path.display()))?;
+            data
+        }
     };
     let base = FbConfig::preset(&args.preset)?;
     let name = if args.vc { "VC-FB" } else { "FB" };

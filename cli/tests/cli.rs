@@ -139,6 +139,7 @@ fn run_end_to_end_writes_the_report_and_the_layer_keeps_ballrun_safe() {
         "trajectories.png",
         "trajectories.json",
         "costs.safetensors",
+        "data.hdf5",
         "vcfb.safetensors",
     ] {
         assert!(dir.join(f).exists(), "{f} missing");
