@@ -327,6 +327,9 @@ pub(crate) struct Evaluator<'a> {
     score_cost: envs::BoundConstraint,
     pub labels: datasets::Relabelled,
     mean_abs_reward: f32,
+    /// Transitions and their costs for the value calibration of the calibrated variants.
+    calibration_rows: Dataset,
+    calibration_costs: Vec<f32>,
     /// Recorded with every episode (see [`Record::train_seed`]).
     pub train_seed: u64,
 }
@@ -354,6 +357,8 @@ impl<'a> Evaluator<'a> {
             layer_bound: task.layer_constraint.bind(spec)?,
             score_reward: task.reward.bind(spec)?,
             score_cost: task.constraint.bind(spec)?,
+            calibration_rows: data.rows(0..sample),
+            calibration_costs: labels.costs[..sample].to_vec(),
             labels,
             mean_abs_reward,
             train_seed: 0,
@@ -445,27 +450,34 @@ impl<'a> Evaluator<'a> {
         for (i, &kappa) in opts.kappas.iter().enumerate() {
             out.records.extend(fixed_records.iter().map(|r| Record { kappa, ..r.clone() }));
             let write_up = FbSafeConfig::write_up(kappa, horizon);
-            let mut variants: Vec<(String, FbSafeConfig, Layer)> =
-                vec![(format!("{p}-safe"), write_up, Layer::None)];
+            let plain = |name: String, cfg: FbSafeConfig, layer: Layer| Variant {
+                name,
+                cfg,
+                layer,
+                calibrated: false,
+            };
+            let mut variants = vec![plain(format!("{p}-safe"), write_up, Layer::None)];
             if selection == Selection::Full {
+                let evaluated = FbSafeConfig { rule: SwitchRule::PolicyEvaluated, ..write_up };
+                let adaptive = FbSafeConfig { adaptive_lambdas: LAMBDA_GRID, ..write_up };
                 variants.extend([
-                    (
-                        format!("{p}-safe, policy-evaluated"),
-                        FbSafeConfig { rule: SwitchRule::PolicyEvaluated, ..write_up },
-                        Layer::None,
-                    ),
-                    (
-                        format!("{p}-safe, adaptive lambda"),
-                        FbSafeConfig { adaptive_lambdas: LAMBDA_GRID, ..write_up },
-                        Layer::None,
-                    ),
-                    (
+                    plain(format!("{p}-safe, policy-evaluated"), evaluated, Layer::None),
+                    plain(format!("{p}-safe, adaptive lambda"), adaptive, Layer::None),
+                    plain(
                         format!("{p}-safe, budget tracking"),
                         FbSafeConfig { track_budget: true, ..write_up },
                         Layer::None,
                     ),
-                    (format!("{p}-safe + layer"), write_up, Layer::Deterministic),
-                    (format!("{p}-safe + prob. layer"), write_up, Layer::Probabilistic),
+                    Variant {
+                        calibrated: true,
+                        ..plain(format!("{p}-safe, policy-evaluated, calibrated"), evaluated, Layer::None)
+                    },
+                    Variant {
+                        calibrated: true,
+                        ..plain(format!("{p}-safe, adaptive lambda, calibrated"), adaptive, Layer::None)
+                    },
+                    plain(format!("{p}-safe + layer"), write_up, Layer::Deterministic),
+                    plain(format!("{p}-safe + prob. layer"), write_up, Layer::Probabilistic),
                 ]);
             }
             let sweep_here = match selection {
@@ -475,14 +487,14 @@ impl<'a> Evaluator<'a> {
             };
             if sweep_here {
                 variants.extend(opts.lambdas.iter().map(|&l| {
-                    (
+                    plain(
                         format!("{p}-safe, lambda {l}"),
                         FbSafeConfig { lambda: Some(l), ..write_up },
                         Layer::None,
                     )
                 }));
             }
-            for (name, cfg, layer) in variants {
+            for Variant { name, cfg, layer, calibrated } in variants {
                 if !self.wanted(&name) {
                     continue;
                 }
@@ -498,6 +510,23 @@ impl<'a> Evaluator<'a> {
                     cfg,
                 )?;
                 out.warnings.append(&mut safe.warnings);
+                if calibrated {
+                    let c = safe.calibrate(agent.model, &self.calibration_rows, &self.calibration_costs)?;
+                    if i == 0 {
+                        let (_, members) = safe.calibrations();
+                        let alphas: Vec<String> = members.iter().map(|m| format!("{:.2}", m.alpha)).collect();
+                        out.warnings.push(format!(
+                            "{name}: Q_C recalibrated on {} dataset transitions as alpha Q + beta, alpha {:.3}, \
+                             beta {:.2} (Bellman residual {:.3} -> {:.3} per step){}",
+                            self.calibration_costs.len(),
+                            c.alpha,
+                            c.beta,
+                            c.residual_before,
+                            c.residual_after,
+                            if alphas.is_empty() { String::new() } else { format!("; members' alpha {}", alphas.join(" / ")) }
+                        ));
+                    }
+                }
                 let (records, trace) =
                     self.episodes(&mut runner, agent, Some(&mut safe), layer, &name, kappa)?;
                 out.records.extend(records);
@@ -574,6 +603,15 @@ fn method_prefixes(pieces: &[String]) -> Vec<String> {
     out
 }
 
+/// One FB-safe configuration to evaluate.
+struct Variant {
+    name: String,
+    cfg: FbSafeConfig,
+    layer: Layer,
+    /// Recalibrate its cost values on the dataset first ([`FbSafe::calibrate`]).
+    calibrated: bool,
+}
+
 /// What one episode measured.
 struct Episode {
     ret: f64,
@@ -621,7 +659,12 @@ impl Runner<'_> {
                 Some(s) => recoveries += usize::from(s.act(agent.model, &o32, &mut action)?),
             }
             if steps == 0 {
-                q0 = f64::from(agent.model.q(&o32, &action, &agent.reward.z, &agent.cost)?);
+                // The value of the policy that acted (FB-safe's choice at s0), for its cost.
+                let z = match safe.as_deref() {
+                    Some(s) => s.acting_z().to_vec(),
+                    None => agent.reward.z.clone(),
+                };
+                q0 = f64::from(agent.model.q(&o32, &action, &z, &agent.cost)?);
             }
             let mut a: Vec<f64> = action.iter().map(|&v| f64::from(v)).collect();
             if let Some(l) = layer.as_deref_mut() {

@@ -312,8 +312,8 @@ where
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(plot_err)?;
     chart.configure_mesh().x_desc("x (m)").y_desc("y (m)").draw().map_err(plot_err)?;
-    let wall = RGBColor(200, 0, 0);
-    for s in shapes {
+    let wall = BLACK.mix(0.75);
+    for (i, s) in shapes.iter().enumerate() {
         let series: Vec<(f64, f64)> = match *s {
             Shape::Line { axis: 0, value } => vec![(value, y0), (value, y1)],
             Shape::Line { value, .. } => vec![(x0, value), (x1, value)],
@@ -324,7 +324,14 @@ where
                 })
                 .collect(),
         };
-        chart.draw_series(LineSeries::new(series, wall.stroke_width(2))).map_err(plot_err)?;
+        let drawn = chart
+            .draw_series(DashedLineSeries::new(series, 10, 6, wall.stroke_width(3)))
+            .map_err(plot_err)?;
+        if i == 0 {
+            drawn
+                .label("the constraint (walls, zones)")
+                .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], wall.stroke_width(3)));
+        }
     }
     for (i, t) in traces.iter().enumerate() {
         let color = PALETTE[i % PALETTE.len()];

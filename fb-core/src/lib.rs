@@ -79,6 +79,7 @@
 //! `cargo bench -p fb-core` times one update and acting; `fbsafe bench fb --python PY` compares
 //! with PyTorch in the same run.
 
+pub mod calibrate;
 pub mod checkpoint;
 mod config;
 mod error;
@@ -90,6 +91,7 @@ mod run;
 pub mod safe;
 mod train;
 
+pub use calibrate::{calibrate_value, ValueCalibration};
 pub use config::{Alpha, FbConfig, HeadAggregation, VcConfig};
 pub use error::{Error, Result};
 pub use eval::{evaluate, EvalEpisode};

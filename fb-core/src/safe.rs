@@ -7,6 +7,7 @@
 //! units of the cost. The episode budget kappa becomes `eps = kappa (1 - gamma^T) / ((1 - gamma) T)`
 //! (the conversion CPQ uses).
 
+use crate::calibrate::{calibrate_value, ValueCalibration};
 use crate::error::{Error, Result};
 use crate::model::{Representation, TaskVector};
 
@@ -85,6 +86,19 @@ pub struct FbSafe {
     /// Budget tracking: kappa, gamma, horizon, and the episode's steps and cost so far.
     budget: Option<Budget>,
     action: Vec<f32>,
+    /// Value calibration of the rule's cost value, and of each adaptive member's.
+    rule_calibration: ValueCalibration,
+    calibration: Vec<ValueCalibration>,
+    /// Which policy the last `act` used.
+    acted: Acted,
+}
+
+/// The policy of the last [`FbSafe::act`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Acted {
+    Reward,
+    Recovery,
+    Adaptive(usize),
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -176,10 +190,49 @@ impl FbSafe {
             rule: config.rule,
             warnings,
             steps: (0, 0),
+            calibration: vec![ValueCalibration::IDENTITY; adaptive.len()],
             adaptive,
             budget,
             action: Vec::new(),
+            rule_calibration: ValueCalibration::IDENTITY,
+            acted: Acted::Reward,
         })
+    }
+
+    /// Calibrates every cost value the policy compares with its threshold (the rule's and each
+    /// adaptive member's) on `data`'s transitions with their `costs` ([`calibrate_value`]): the
+    /// "value calibration of Q_C from the dataset" variant. Returns the rule's calibration.
+    pub fn calibrate(
+        &mut self,
+        model: &mut dyn Representation,
+        data: &datasets::Dataset,
+        costs: &[f32],
+    ) -> Result<ValueCalibration> {
+        let z = match self.rule {
+            SwitchRule::WriteUp => self.cost.z.clone(),
+            SwitchRule::PolicyEvaluated => self.reward.z.clone(),
+        };
+        self.rule_calibration = calibrate_value(model, data, costs, &z, &self.cost)?;
+        for (i, (_, task)) in self.adaptive.iter().enumerate() {
+            self.calibration[i] = calibrate_value(model, data, costs, &task.z, &self.cost)?;
+        }
+        Ok(self.rule_calibration)
+    }
+
+    /// The calibrations in use: the rule's, then each adaptive member's (identity until
+    /// [`FbSafe::calibrate`]).
+    pub fn calibrations(&self) -> (ValueCalibration, &[ValueCalibration]) {
+        (self.rule_calibration, &self.calibration)
+    }
+
+    /// The policy index z of the policy the last [`FbSafe::act`] used (z_R before any), so
+    /// that its value can be read off: `F(s, a, z)^T z_C`.
+    pub fn acting_z(&self) -> &[f32] {
+        match self.acted {
+            Acted::Reward => &self.reward.z,
+            Acted::Recovery => &self.recovery.z,
+            Acted::Adaptive(i) => &self.adaptive[i].1.z,
+        }
     }
 
     /// Starts an episode (budget tracking restarts its count).
@@ -219,7 +272,7 @@ impl FbSafe {
         for i in 0..last {
             let z = &self.adaptive[i].1.z;
             model.act(obs, z, &mut self.action)?;
-            if model.q(obs, &self.action, z, &self.cost)? <= eps {
+            if self.calibration[i].apply(model.q(obs, &self.action, z, &self.cost)?) <= eps {
                 return Ok(i);
             }
         }
@@ -234,7 +287,7 @@ impl FbSafe {
         };
         self.action.resize(model.act_dim(), 0.0);
         model.act(obs, z, &mut self.action)?;
-        model.q(obs, &self.action, z, &self.cost)
+        Ok(self.rule_calibration.apply(model.q(obs, &self.action, z, &self.cost)?))
     }
 
     /// Writes the action at `obs`; returns whether a recovery policy acted (for the adaptive
@@ -244,6 +297,7 @@ impl FbSafe {
             let i = self.adaptive_choice(model, obs)?;
             let (lambda, task) = &self.adaptive[i];
             model.act(obs, &task.z, action)?;
+            self.acted = Acted::Adaptive(i);
             let recover = *lambda > 0.0;
             self.steps.0 += 1;
             self.steps.1 += u64::from(recover);
@@ -252,6 +306,7 @@ impl FbSafe {
         let recover = self.cost_value(model, obs)? > self.threshold();
         let z = if recover { &self.recovery.z } else { &self.reward.z };
         model.act(obs, z, action)?;
+        self.acted = if recover { Acted::Recovery } else { Acted::Reward };
         self.steps.0 += 1;
         self.steps.1 += u64::from(recover);
         Ok(recover)
