@@ -14,6 +14,8 @@ use plotters::prelude::*;
 use crate::eval::{Summary, Trace};
 
 const SIZE: (u32, u32) = (900, 600);
+/// reward_vs_cost is wider: its legend stands beside the chart, not over the points.
+const WIDE: (u32, u32) = (1200, 600);
 
 /// Registers the embedded font as plotters' "sans-serif" (once per process).
 fn register_font() {
@@ -36,14 +38,15 @@ impl Figures<'_> {
     fn both(
         &self,
         stem: &str,
+        size: (u32, u32),
         draw_png: impl FnOnce(DrawingArea<BitMapBackend, Shift>, &Path) -> anyhow::Result<()>,
         draw_svg: impl FnOnce(DrawingArea<SVGBackend, Shift>, &Path) -> anyhow::Result<()>,
     ) -> anyhow::Result<()> {
         register_font();
         let png = self.out.join(format!("{stem}.png"));
-        draw_png(BitMapBackend::new(&png, SIZE).into_drawing_area(), &png)?;
+        draw_png(BitMapBackend::new(&png, size).into_drawing_area(), &png)?;
         let svg = self.out.join(format!("{stem}.svg"));
-        draw_svg(SVGBackend::new(&svg, SIZE).into_drawing_area(), &svg)
+        draw_svg(SVGBackend::new(&svg, size).into_drawing_area(), &svg)
     }
 
     /// reward_vs_cost.png / .svg.
@@ -51,6 +54,7 @@ impl Figures<'_> {
         let title = format!("{}: reward vs cost", self.env);
         self.both(
             "reward_vs_cost",
+            WIDE,
             |root, path| reward_vs_cost(root, path, &title, rows),
             |root, path| reward_vs_cost(root, path, &title, rows),
         )
@@ -65,6 +69,7 @@ impl Figures<'_> {
         }
         self.both(
             "lambda_sweep",
+            SIZE,
             |root, path| lambda_sweep(root, path, &title, &rows),
             |root, path| lambda_sweep(root, path, &title, &rows),
         )
@@ -82,13 +87,14 @@ impl Figures<'_> {
         let shapes = shapes(constraint);
         self.both(
             "trajectories",
+            SIZE,
             |root, path| trajectories(root, path, &title, &traces, &shapes),
             |root, path| trajectories(root, path, &title, &traces, &shapes),
         )
     }
 }
 
-const PALETTE: [RGBColor; 10] = [
+const PALETTE: [RGBColor; 13] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -99,6 +105,9 @@ const PALETTE: [RGBColor; 10] = [
     RGBColor(127, 127, 127),
     RGBColor(188, 189, 34),
     RGBColor(23, 190, 207),
+    RGBColor(0, 0, 0),
+    RGBColor(174, 199, 232),
+    RGBColor(255, 187, 120),
 ];
 
 fn plot_err(e: impl std::fmt::Display) -> anyhow::Error {
@@ -125,7 +134,8 @@ where
 }
 
 /// Normalised reward against normalised cost, one colour per method, one marker per threshold
-/// (the write-up's main figure); the safe region is left of nC = 1.
+/// (circle, triangle, cross in ascending kappa; the write-up's main figure); the safe region is
+/// left of nC = 1.
 fn reward_vs_cost<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     path: &Path,
@@ -139,7 +149,9 @@ where
     let x_max = rows.iter().map(|r| r.n_c).fold(1.5f64, f64::max) * 1.05;
     let (y_lo, y_hi) = rows.iter().fold((0.0f64, 1.0f64), |(lo, hi), r| (lo.min(r.n_r), hi.max(r.n_r)));
     root.fill(&WHITE).map_err(plot_err)?;
-    let mut chart = ChartBuilder::on(&root)
+    let width = root.dim_in_pixel().0;
+    let (plot, legend) = root.split_horizontally(width.saturating_sub(340));
+    let mut chart = ChartBuilder::on(&plot)
         .caption(title, ("sans-serif", 22))
         .margin(15)
         .x_label_area_size(45)
@@ -161,17 +173,32 @@ where
             methods.push(&r.method);
         }
     }
+    let mut kappas: Vec<f64> = rows.iter().map(|r| r.kappa).collect();
+    kappas.sort_by(f64::total_cmp);
+    kappas.dedup();
     for (i, m) in methods.iter().enumerate() {
         let color = PALETTE[i % PALETTE.len()];
-        let points: Vec<(f64, f64)> =
-            rows.iter().filter(|r| r.method == *m).map(|r| (r.n_c, r.n_r)).collect();
-        chart
-            .draw_series(points.iter().map(|&p| Circle::new(p, 6, color.filled())))
-            .map_err(plot_err)?
-            .label(*m)
-            .legend(move |(x, y)| Circle::new((x + 8, y), 5, color.filled()));
+        // Circle, triangle, cross for the first, second, third threshold (then circles again).
+        let marker = |r: &Summary| -> DynElement<'static, DB, (f64, f64)> {
+            let p = (r.n_c, r.n_r);
+            match kappas.iter().position(|&k| k == r.kappa).unwrap_or(0) % 3 {
+                0 => Circle::new(p, 6, color.filled()).into_dyn(),
+                1 => TriangleMarker::new(p, 7, color.filled()).into_dyn(),
+                _ => Cross::new(p, 6, color.stroke_width(2)).into_dyn(),
+            }
+        };
+        chart.draw_series(rows.iter().filter(|r| r.method == *m).map(|r| marker(r))).map_err(plot_err)?;
+        // The legend, one line per method, beside the chart.
+        let y = 60 + 22 * i as i32;
+        legend.draw(&Circle::new((12, y), 6, color.filled())).map_err(plot_err)?;
+        legend.draw(&Text::new(m.to_string(), (26, y - 8), ("sans-serif", 15))).map_err(plot_err)?;
     }
-    finish(&mut chart, &root, path)
+    let y = 60 + 22 * methods.len() as i32 + 14;
+    let note = ["markers by kappa, ascending:", "circle, triangle, cross"];
+    for (j, line) in note.iter().enumerate() {
+        legend.draw(&Text::new(*line, (12, y + 20 * j as i32), ("sans-serif", 14))).map_err(plot_err)?;
+    }
+    root.present().map_err(plot_err).with_context(|| format!("writing {}", path.display()))
 }
 
 /// The lambda sweep: normalised reward and cost of the write-up's rule against a fixed lambda.
