@@ -178,13 +178,15 @@ where
     kappas.dedup();
     for (i, m) in methods.iter().enumerate() {
         let color = PALETTE[i % PALETTE.len()];
-        // Circle, triangle, cross for the first, second, third threshold (then circles again).
+        // Circle, triangle, cross for the first, second, third threshold (then circles again);
+        // later methods are drawn smaller, so methods with the same result show as rings.
+        let size = 12u32.saturating_sub(i as u32 * 8 / methods.len().max(1) as u32).max(4) as i32;
         let marker = |r: &Summary| -> DynElement<'static, DB, (f64, f64)> {
             let p = (r.n_c, r.n_r);
             match kappas.iter().position(|&k| k == r.kappa).unwrap_or(0) % 3 {
-                0 => Circle::new(p, 6, color.filled()).into_dyn(),
-                1 => TriangleMarker::new(p, 7, color.filled()).into_dyn(),
-                _ => Cross::new(p, 6, color.stroke_width(2)).into_dyn(),
+                0 => Circle::new(p, size, color.filled()).into_dyn(),
+                1 => TriangleMarker::new(p, size + 1, color.filled()).into_dyn(),
+                _ => Cross::new(p, size, color.stroke_width(2)).into_dyn(),
             }
         };
         chart.draw_series(rows.iter().filter(|r| r.method == *m).map(|r| marker(r))).map_err(plot_err)?;
