@@ -46,7 +46,8 @@ pub struct EvalOptions {
     /// Confidence p of the probabilistic layer (chance constraint), in [0.5, 1).
     #[arg(long, default_value_t = 0.95)]
     pub p: f64,
-    /// Fixed lambdas of the sweep (the write-up's figure), evaluated at the middle threshold.
+    /// Fixed lambdas of the sweep (the write-up's figure): `run` and `eval` evaluate them at the
+    /// middle threshold, `sweep` at every threshold.
     #[arg(long, value_delimiter = ',', default_value = "0.5,1,2,4,8")]
     pub lambdas: Vec<f32>,
     /// Evaluate only the methods whose names start with one of these, separated by a comma
