@@ -444,9 +444,30 @@ impl<'a> Evaluator<'a> {
                 skipped(name, *layer, out);
                 continue;
             }
-            let (records, trace) = self.episodes(&mut runner, agent, None, *layer, name, opts.kappas[0])?;
+            let (records, trace) =
+                self.episodes(&mut runner, agent, &mut Acting::Fb, *layer, name, opts.kappas[0])?;
             fixed_records.extend(records);
             out.traces.extend(trace);
+        }
+        // FB-safe's policies, chosen by the layer's one-step model instead of FB's cost values.
+        let name = format!("{p}-safe, layer-selected lambda");
+        if selection == Selection::Full && self.wanted(&name) {
+            if self.available(Layer::Deterministic) {
+                let members: Vec<TaskVector> =
+                    LAMBDA_GRID.iter().map(|&l| agent.reward.combine(&agent.cost, -l, gamma)).collect();
+                let (records, trace) = self.episodes(
+                    &mut runner,
+                    agent,
+                    &mut Acting::LayerSelected(&members),
+                    Layer::Deterministic,
+                    &name,
+                    opts.kappas[0],
+                )?;
+                fixed_records.extend(records);
+                out.traces.extend(trace);
+            } else {
+                skipped(&name, Layer::Deterministic, out);
+            }
         }
         for (i, &kappa) in opts.kappas.iter().enumerate() {
             out.records.extend(fixed_records.iter().map(|r| Record { kappa, ..r.clone() }));
@@ -529,7 +550,7 @@ impl<'a> Evaluator<'a> {
                     }
                 }
                 let (records, trace) =
-                    self.episodes(&mut runner, agent, Some(&mut safe), layer, &name, kappa)?;
+                    self.episodes(&mut runner, agent, &mut Acting::Safe(&mut safe), layer, &name, kappa)?;
                 out.records.extend(records);
                 if i == 0 && !name.contains("lambda ") {
                     out.traces.extend(trace);
@@ -546,7 +567,7 @@ impl<'a> Evaluator<'a> {
         &self,
         runner: &mut Runner,
         agent: &mut Agent,
-        mut safe: Option<&mut FbSafe>,
+        acting: &mut Acting,
         layer_kind: Layer,
         name: &str,
         kappa: f64,
@@ -560,7 +581,7 @@ impl<'a> Evaluator<'a> {
                 let keep = seed == 0 && e == 0 && self.spec.layout.position.len() >= 2;
                 let ep = runner.episode(
                     agent,
-                    safe.as_deref_mut(),
+                    acting,
                     layer.as_deref_mut(),
                     1_000_000 + seed * 1000 + e as u64,
                     keep.then_some(&mut points),
@@ -613,6 +634,44 @@ struct Variant {
     calibrated: bool,
 }
 
+/// Who chooses the action.
+enum Acting<'s> {
+    /// FB's reward policy.
+    Fb,
+    /// An FB-safe rule.
+    Safe(&'s mut FbSafe),
+    /// The first of FB-safe's policies (ascending lambda) whose action the layer's model
+    /// predicts safe, else the layer's projection of the reward policy's action.
+    LayerSelected(&'s [TaskVector]),
+}
+
+/// [`Acting::LayerSelected`] at one state: (the member chosen, the action, whether the layer
+/// had to correct it). `action` ends holding the chosen member's proposal.
+fn select_by_layer(
+    model: &mut FbModel,
+    members: &[TaskVector],
+    layer: &mut dyn SafetyFilter,
+    obs: &[f64],
+    o32: &[f32],
+    action: &mut [f32],
+) -> anyhow::Result<(usize, Vec<f64>, bool)> {
+    let mut fallback = None;
+    for (i, m) in members.iter().enumerate() {
+        model.act(o32, &m.z, action)?;
+        let a: Vec<f64> = action.iter().map(|&v| f64::from(v)).collect();
+        let out = layer.filter(obs, &a)?;
+        if !out.intervened {
+            return Ok((i, a, false));
+        }
+        if i == 0 {
+            fallback = Some(out.action);
+        }
+    }
+    // None predicted safe: project the reward policy's proposal (as FB + layer does).
+    model.act(o32, &members[0].z, action)?;
+    Ok((0, fallback.context("no FB-safe policy to select from")?, true))
+}
+
 /// What one episode measured.
 struct Episode {
     ret: f64,
@@ -636,13 +695,13 @@ impl Runner<'_> {
     fn episode(
         &mut self,
         agent: &mut Agent,
-        mut safe: Option<&mut FbSafe>,
+        acting: &mut Acting,
         mut layer: Option<&mut (dyn SafetyFilter + 'static)>,
         seed: u64,
         mut trace: Option<&mut Vec<[f64; 2]>>,
     ) -> anyhow::Result<Episode> {
         let mut obs = self.env.reset(Some(seed));
-        if let Some(s) = safe.as_deref_mut() {
+        if let Acting::Safe(s) = acting {
             s.begin_episode();
         }
         let (mut ret, mut cost, mut disc, mut g) = (0.0, 0.0, 0.0, 1.0);
@@ -655,28 +714,45 @@ impl Runner<'_> {
                 t.push([self.layout.position(&obs, 0), self.layout.position(&obs, 1)]);
             }
             let o32: Vec<f32> = obs.iter().map(|&v| v as f32).collect();
-            match safe.as_deref_mut() {
-                None => agent.model.act(&o32, &agent.reward.z, &mut action)?,
-                Some(s) => recoveries += usize::from(s.act(agent.model, &o32, &mut action)?),
-            }
+            // The z of the policy that acts (for the value diagnostic) and, when the layer has
+            // already decided, the final action.
+            let (z, decided): (&[f32], Option<Vec<f64>>) = match acting {
+                Acting::Fb => {
+                    agent.model.act(&o32, &agent.reward.z, &mut action)?;
+                    (&agent.reward.z, None)
+                }
+                Acting::Safe(s) => {
+                    recoveries += usize::from(s.act(agent.model, &o32, &mut action)?);
+                    (s.acting_z(), None)
+                }
+                Acting::LayerSelected(members) => {
+                    let l = layer.as_deref_mut().context("the layer-selected policy needs a layer")?;
+                    let (i, a, intervened) =
+                        select_by_layer(agent.model, members, l, &obs, &o32, &mut action)?;
+                    recoveries += usize::from(i > 0);
+                    interventions += usize::from(intervened);
+                    (&members[i].z, Some(a))
+                }
+            };
             if steps == 0 {
-                // The value of the policy that acted (FB-safe's choice at s0), for its cost.
-                let z = match safe.as_deref() {
-                    Some(s) => s.acting_z().to_vec(),
-                    None => agent.reward.z.clone(),
-                };
-                q0 = f64::from(agent.model.q(&o32, &action, &z, &agent.cost)?);
+                q0 = f64::from(agent.model.q(&o32, &action, z, &agent.cost)?);
             }
-            let mut a: Vec<f64> = action.iter().map(|&v| f64::from(v)).collect();
-            if let Some(l) = layer.as_deref_mut() {
-                let out = l.filter(&obs, &a)?;
-                interventions += usize::from(out.intervened);
-                a = out.action;
-            }
+            let a = match decided {
+                Some(a) => a,
+                None => {
+                    let mut a: Vec<f64> = action.iter().map(|&v| f64::from(v)).collect();
+                    if let Some(l) = layer.as_deref_mut() {
+                        let out = l.filter(&obs, &a)?;
+                        interventions += usize::from(out.intervened);
+                        a = out.action;
+                    }
+                    a
+                }
+            };
             self.env.step_into(&a, &mut step)?;
             let t = envs::Transition { obs: &obs, action: &a, next_obs: &step.obs };
             let c = self.score_cost.cost(&t);
-            if let Some(s) = safe.as_deref_mut() {
+            if let Acting::Safe(s) = acting {
                 s.record_cost(c);
             }
             ret += self.score_reward.eval(&t);

@@ -144,14 +144,14 @@ fn run_end_to_end_writes_the_report_and_the_layer_keeps_ballrun_safe() {
     ] {
         assert!(dir.join(f).exists(), "{f} missing");
     }
-    for prefix in ["| FB + layer", "| FB + prob. layer"] {
+    for prefix in ["| FB + layer", "| FB + prob. layer", "| FB-safe, layer-selected lambda"] {
         let line = out.lines().find(|l| l.starts_with(prefix)).expect("layer row");
         assert!(line.contains("| yes |"), "{prefix} should be safe: {line}");
     }
-    // FB, two layers, eight FB-safe variants, the five-lambda sweep, and VC-FB, VC-FB + layer and
-    // VC-FB-safe, 3 episodes each.
+    // FB, two layers, the layer-selected lambda, eight FB-safe variants, the five-lambda sweep,
+    // and VC-FB, VC-FB + layer and VC-FB-safe, 3 episodes each.
     let csv = std::fs::read_to_string(dir.join("episodes.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 1 + 19 * 3, "{csv}");
+    assert_eq!(csv.lines().count(), 1 + 20 * 3, "{csv}");
     assert!(out.lines().any(|l| l.starts_with("| VC-FB + layer")), "{out}");
     let svg = std::fs::read_to_string(dir.join("lambda_sweep.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.contains("lambda"), "{svg}");
@@ -185,7 +185,7 @@ fn run_end_to_end_writes_the_report_and_the_layer_keeps_ballrun_safe() {
     assert!(line.contains("| yes |"), "FB + layer should keep the new limits: {line}");
     assert!(out.contains("1 seeds x 3 episodes"), "the flag should override the file: {out}");
     let csv = std::fs::read_to_string(new_dir.join("episodes.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 1 + 12 * 3, "one sweep lambda from the file: {csv}");
+    assert_eq!(csv.lines().count(), 1 + 13 * 3, "one sweep lambda from the file: {csv}");
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -220,9 +220,10 @@ fn the_steps_compose_through_files_collect_train_fit_cost_eval_sweep() {
         fbsafe(&[&["eval"], &common[..], &["--cost-models", &costs, "--out", &eval_dir]].concat());
     assert!(ok, "{err}");
     assert!(out.contains("Cost models") && out.lines().any(|l| l.starts_with("| FB + prob. layer")), "{out}");
-    // FB, two layers, eight FB-safe variants and the five-lambda sweep, one episode each.
+    // FB, two layers, the layer-selected lambda, eight FB-safe variants and the five-lambda
+    // sweep, one episode each.
     let csv = std::fs::read_to_string(dir.join("eval/episodes.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 1 + 16, "{csv}");
+    assert_eq!(csv.lines().count(), 1 + 17, "{csv}");
     let sweep_dir = p("sweep");
     let (ok, out, err) =
         fbsafe(&[&["sweep"], &common[..], &["--lambdas", "1,4", "--out", &sweep_dir]].concat());
