@@ -50,9 +50,9 @@ pub struct EvalOptions {
     /// middle threshold, `sweep` at every threshold.
     #[arg(long, value_delimiter = ',', default_value = "0.5,1,2,4,8")]
     pub lambdas: Vec<f32>,
-    /// Evaluate only the methods whose names start with one of these, separated by a comma
-    /// without a space ("FB + layer,FB-safe, lambda": a comma and a space belong to a name);
-    /// default: all of them.
+    /// Evaluate only the methods whose names start with one of these, whole words ("FB" selects
+    /// FB and FB + layer, not FB-safe), separated by a comma without a space ("FB + layer,FB-safe,
+    /// lambda": a comma and a space belong to a name); default: all of them.
     #[arg(long, value_delimiter = ',')]
     pub methods: Vec<String>,
     /// A TOML task file (reward and/or constraint, see `tasks/`) for the test-time task instead
@@ -391,7 +391,11 @@ impl<'a> Evaluator<'a> {
 
     fn wanted(&self, name: &str) -> bool {
         let prefixes = method_prefixes(&self.opts.methods);
-        prefixes.is_empty() || prefixes.iter().any(|m| name.starts_with(m.as_str()))
+        // A prefix ends at a word boundary: "FB" selects "FB" and "FB + layer", not "FB-safe".
+        let at_boundary = |m: &str| {
+            name.strip_prefix(m).is_some_and(|rest| rest.is_empty() || rest.starts_with([' ', ',', '(']))
+        };
+        prefixes.is_empty() || prefixes.iter().any(|m| at_boundary(m))
     }
 
     fn available(&self, layer: Layer) -> bool {
