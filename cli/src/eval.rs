@@ -390,12 +390,7 @@ impl<'a> Evaluator<'a> {
     }
 
     fn wanted(&self, name: &str) -> bool {
-        let prefixes = method_prefixes(&self.opts.methods);
-        // A prefix ends at a word boundary: "FB" selects "FB" and "FB + layer", not "FB-safe".
-        let at_boundary = |m: &str| {
-            name.strip_prefix(m).is_some_and(|rest| rest.is_empty() || rest.starts_with([' ', ',', '(']))
-        };
-        prefixes.is_empty() || prefixes.iter().any(|m| at_boundary(m))
+        selects(&method_prefixes(&self.opts.methods), name)
     }
 
     fn available(&self, layer: Layer) -> bool {
@@ -627,6 +622,16 @@ fn method_prefixes(pieces: &[String]) -> Vec<String> {
         }
     }
     out
+}
+
+/// Whether `--methods` (split by [`method_prefixes`]) selects `name`: no prefixes select
+/// everything; a prefix ends at a word boundary ("FB" selects "FB" and "FB + layer", not
+/// "FB-safe").
+fn selects(prefixes: &[String], name: &str) -> bool {
+    let at_boundary = |m: &str| {
+        name.strip_prefix(m).is_some_and(|rest| rest.is_empty() || rest.starts_with([' ', ',', '(']))
+    };
+    prefixes.is_empty() || prefixes.iter().any(|m| at_boundary(m))
 }
 
 /// One FB-safe configuration to evaluate.
@@ -1022,6 +1027,12 @@ mod tests {
         let pieces: Vec<String> = "FB + layer,FB-safe, lambda".split(',').map(String::from).collect();
         assert_eq!(method_prefixes(&pieces), vec!["FB + layer".to_string(), "FB-safe, lambda".to_string()]);
         assert!(method_prefixes(&[]).is_empty());
+        let fb = vec!["FB".to_string()];
+        assert!(selects(&fb, "FB") && selects(&fb, "FB + layer (margin 0.1)"));
+        assert!(!selects(&fb, "FB-safe") && !selects(&fb, "FB-safe, lambda 2"));
+        let safe = vec!["FB-safe".to_string()];
+        assert!(selects(&safe, "FB-safe, lambda 2") && selects(&safe, "FB-safe + layer"));
+        assert!(!selects(&safe, "FB") && selects(&[], "anything"));
     }
 
     #[test]
