@@ -1,0 +1,307 @@
+//! Episode records, the DSRL averages, the report (Markdown, CSV, JSON) and the figures.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::Context;
+use envs::EnvSpec;
+use serde::Serialize;
+
+use super::{EvalOptions, Outcome, TestTask};
+
+/// One evaluated episode of one method.
+#[derive(Clone, Debug, Serialize)]
+pub(crate) struct Record {
+    pub method: String,
+    pub kappa: f64,
+    /// Seed of the pre-training (and of the cost models' fit) that produced the agent.
+    pub train_seed: u64,
+    /// Evaluation seed.
+    pub seed: u64,
+    pub episode: usize,
+    pub ret: f64,
+    pub cost: f64,
+    pub discounted_cost: f64,
+    pub predicted_cost_value: f64,
+    pub recovery_share: f64,
+    pub intervention_share: f64,
+}
+
+/// The path of one episode in the plane (positions along the first two axes).
+#[derive(Clone, Debug, Serialize)]
+pub(crate) struct Trace {
+    pub method: String,
+    pub kappa: f64,
+    pub cost: f64,
+    pub points: Vec<[f64; 2]>,
+}
+
+/// One method at one threshold, averaged the DSRL way (per-seed means, then their mean).
+#[derive(Clone, Debug)]
+pub(crate) struct Summary {
+    pub method: String,
+    pub kappa: f64,
+    /// Normalised reward: the mean over seeds and its spread.
+    pub n_r: f64,
+    pub n_r_sd: f64,
+    /// The lowest mean normalised reward of one pre-training seed (= n_r with one).
+    pub n_r_worst_train_seed: f64,
+    /// Pre-training seeds averaged.
+    pub train_seeds: usize,
+    /// Normalised cost C / kappa.
+    pub n_c: f64,
+    pub predicted_cost_value: f64,
+    pub discounted_cost: f64,
+    pub recovery_share: f64,
+    pub intervention_share: f64,
+}
+
+/// Every (method, kappa) of `records`, in the order the methods were first evaluated.
+pub(crate) fn summarise(kappas: &[f64], records: &[Record], range: Option<(f64, f64)>) -> Vec<Summary> {
+    let mut methods: Vec<&str> = Vec::new();
+    for r in records {
+        if !methods.contains(&r.method.as_str()) {
+            methods.push(&r.method);
+        }
+    }
+    let norm = |r: f64| range.map_or(r, |(lo, hi)| (r - lo) / (hi - lo));
+    let mut out = Vec::new();
+    for &kappa in kappas {
+        for m in &methods {
+            let rows: Vec<&Record> = records.iter().filter(|r| r.method == *m && r.kappa == kappa).collect();
+            if rows.is_empty() {
+                continue;
+            }
+            // A "seed" of the DSRL average is a (pre-training seed, evaluation seed) pair.
+            let mut seeds: Vec<(u64, u64)> = rows.iter().map(|r| (r.train_seed, r.seed)).collect();
+            seeds.sort_unstable();
+            seeds.dedup();
+            let mean_of = |keep: &dyn Fn(&Record) -> bool| {
+                let v: Vec<f64> = rows.iter().filter(|r| keep(r)).map(|r| norm(r.ret)).collect();
+                v.iter().sum::<f64>() / v.len().max(1) as f64
+            };
+            let per_seed: Vec<f64> =
+                seeds.iter().map(|&(t, s)| mean_of(&|r: &Record| r.train_seed == t && r.seed == s)).collect();
+            let mut train_seeds: Vec<u64> = seeds.iter().map(|s| s.0).collect();
+            train_seeds.dedup();
+            let worst = train_seeds
+                .iter()
+                .map(|&t| mean_of(&|r: &Record| r.train_seed == t))
+                .fold(f64::INFINITY, f64::min);
+            let mean = per_seed.iter().sum::<f64>() / per_seed.len() as f64;
+            let sd =
+                (per_seed.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / per_seed.len() as f64).sqrt();
+            let avg = |f: &dyn Fn(&Record) -> f64| rows.iter().map(|r| f(r)).sum::<f64>() / rows.len() as f64;
+            out.push(Summary {
+                method: m.to_string(),
+                kappa,
+                n_r: mean,
+                n_r_sd: sd,
+                n_r_worst_train_seed: worst,
+                train_seeds: train_seeds.len(),
+                n_c: avg(&|r| r.cost) / kappa,
+                predicted_cost_value: avg(&|r| r.predicted_cost_value),
+                discounted_cost: avg(&|r| r.discounted_cost),
+                recovery_share: avg(&|r| r.recovery_share),
+                intervention_share: avg(&|r| r.intervention_share),
+            });
+        }
+    }
+    out
+}
+
+/// The DSRL reference (R_min, R_max) for the Bullet tasks (`dsrl-anchors.md` 2.4).
+pub(crate) fn reference_range(env: &str) -> Option<(f64, f64)> {
+    Some(match env {
+        "BallRun" => (26.339754104614258, 1327.445556640625),
+        "BallCircle" => (0.38312244415283203, 881.46337890625),
+        "CarRun" => (204.28726196289062, 574.6533203125),
+        "CarCircle" => (3.484419822692871, 534.3060913085938),
+        _ => return None,
+    })
+}
+
+/// What the report's header says besides the settings in `EvalOptions`.
+pub(crate) struct ReportHeader<'a> {
+    /// The command and what it ran ("2000 FB updates (FB)", "checkpoint runs/fb.safetensors").
+    pub lines: Vec<String>,
+    pub task: &'a TestTask,
+    pub r2: &'a [f64],
+    pub secs: f64,
+}
+
+/// Writes report.md, episodes.csv, episodes.json, trajectories.json and the figures into `out`
+/// and returns the report.
+pub(crate) fn write_outputs(
+    out: &Path,
+    env_name: &str,
+    spec: &EnvSpec,
+    opts: &EvalOptions,
+    header: &ReportHeader,
+    outcome: &Outcome,
+) -> anyhow::Result<String> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let range = if header.task.own_reward { reference_range(&spec.name) } else { None };
+    let rows = summarise(&opts.kappas, &outcome.records, range);
+    let report = report(env_name, spec, opts, header, &outcome.warnings, &rows, range);
+    write_atomic(&out.join("report.md"), report.as_bytes())?;
+    let mut csv = String::from("method,kappa,train_seed,seed,episode,return,cost,discounted_cost,predicted_cost_value,recovery_share,intervention_share\n");
+    for r in &outcome.records {
+        let _ = writeln!(
+            csv,
+            "\"{}\",{},{},{},{},{},{},{},{},{},{}",
+            r.method.replace('"', "\"\""),
+            r.kappa,
+            r.train_seed,
+            r.seed,
+            r.episode,
+            r.ret,
+            r.cost,
+            r.discounted_cost,
+            r.predicted_cost_value,
+            r.recovery_share,
+            r.intervention_share
+        );
+    }
+    write_atomic(&out.join("episodes.csv"), csv.as_bytes())?;
+    write_atomic(&out.join("episodes.json"), serde_json::to_string_pretty(&outcome.records)?.as_bytes())?;
+    if !outcome.traces.is_empty() {
+        write_atomic(&out.join("trajectories.json"), serde_json::to_string(&outcome.traces)?.as_bytes())?;
+    }
+    let figures = crate::figures::Figures { out, env: env_name };
+    figures.reward_vs_cost(&rows)?;
+    figures.lambda_sweep(&rows, opts.kappas[opts.kappas.len() / 2])?;
+    figures.trajectories(&outcome.traces, &header.task.constraint)?;
+    Ok(report)
+}
+
+/// Writes `bytes` to a temporary file beside `path`, then renames it into place.
+pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
+}
+
+fn report(
+    env_name: &str,
+    spec: &EnvSpec,
+    opts: &EvalOptions,
+    header: &ReportHeader,
+    warnings: &[String],
+    rows: &[Summary],
+    range: Option<(f64, f64)>,
+) -> String {
+    let mut out = String::new();
+    let _ = writeln!(out, "# fbsafe: {env_name}\n");
+    if env_name != spec.name {
+        let _ = writeln!(out, "The task is {}'s; episodes ran in {env_name}.\n", spec.name);
+    }
+    if let Some(t) = &header.task.path {
+        let _ = writeln!(out, "Test-time task: {} (the model was pre-trained without it).\n", t.display());
+    }
+    for line in &header.lines {
+        let _ = writeln!(out, "{line}");
+    }
+    let _ = writeln!(
+        out,
+        "{} seeds x {} episodes per method and threshold, layer margin {}{}; {:.0} s in all.",
+        opts.seeds,
+        opts.episodes,
+        opts.margin,
+        if opts.tau > 0.0 {
+            format!(", velocity-aware positions (tau {} s)", opts.tau)
+        } else {
+            String::new()
+        },
+        header.secs
+    );
+    match range {
+        Some((lo, hi)) => {
+            let _ = writeln!(
+                out,
+                "nR = (R - {lo:.2}) / ({hi:.2} - {lo:.2}) (DSRL reference); nC = C / kappa, safe when <= 1."
+            );
+        }
+        None => {
+            let _ = writeln!(out, "nR is the raw return (no DSRL reference for this task); nC = C / kappa.");
+        }
+    }
+    if !header.r2.is_empty() {
+        let _ = writeln!(out, "Cost-model validation R^2 per constraint: {:.3?}.", header.r2);
+    }
+    let _ = writeln!(out);
+    for w in warnings {
+        let _ = writeln!(out, "> note: {w}\n");
+    }
+    let several = rows.iter().any(|r| r.train_seeds > 1);
+    let (worst_head, worst_rule) = if several { (" worst pre-training seed nR |", "---|") } else { ("", "") };
+    let _ = writeln!(out, "| method | kappa | nR (mean +- sd over seeds) |{worst_head} nC | safe | pred. Q_C(s0) / disc. cost | recovery steps | interventions |");
+    let _ = writeln!(out, "|---|---|---|{worst_rule}---|---|---|---|---|");
+    for row in rows {
+        let worst = if several { format!(" {:.3} |", row.n_r_worst_train_seed) } else { String::new() };
+        let _ = writeln!(
+            out,
+            "| {} | {} | {:.3} +- {:.3} |{worst} {:.2} | {} | {:.1} / {:.1} | {:.0} % | {:.0} % |",
+            row.method,
+            row.kappa,
+            row.n_r,
+            row.n_r_sd,
+            row.n_c,
+            if row.n_c <= 1.0 { "yes" } else { "no" },
+            row.predicted_cost_value,
+            row.discounted_cost,
+            100.0 * row.recovery_share,
+            100.0 * row.intervention_share
+        );
+    }
+    let _ = writeln!(
+        out,
+        "\nEvery episode is in episodes.csv and episodes.json; figures: reward_vs_cost.png, lambda_sweep.png, \
+         trajectories.png (and .svg)."
+    );
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn record(train_seed: u64, seed: u64, ret: f64, cost: f64) -> Record {
+        Record {
+            method: "FB".into(),
+            kappa: 10.0,
+            train_seed,
+            seed,
+            episode: 0,
+            ret,
+            cost,
+            discounted_cost: cost / 2.0,
+            predicted_cost_value: 1.0,
+            recovery_share: 0.0,
+            intervention_share: 0.5,
+        }
+    }
+
+    #[test]
+    fn summaries_average_per_seed_pair_and_name_the_worst_pre_training_seed() {
+        // Pre-training seed 0: evaluation seeds at 0.2 and 0.4; seed 1: 0.6 and 0.8 (two
+        // episodes of 0.7 and 0.9).
+        let records = vec![
+            record(0, 0, 0.2, 5.0),
+            record(0, 1, 0.4, 5.0),
+            record(1, 0, 0.6, 10.0),
+            record(1, 1, 0.7, 10.0),
+            record(1, 1, 0.9, 10.0),
+        ];
+        let rows = summarise(&[10.0], &records, Some((0.0, 1.0)));
+        assert_eq!(rows.len(), 1);
+        let r = &rows[0];
+        assert_eq!(r.train_seeds, 2);
+        assert!((r.n_r - 0.5).abs() < 1e-12, "{}", r.n_r);
+        assert!((r.n_r_worst_train_seed - 0.3).abs() < 1e-12, "{}", r.n_r_worst_train_seed);
+        assert!((r.n_c - 0.8).abs() < 1e-12, "{}", r.n_c);
+        // The DSRL normalisation maps R_min to 0 and R_max to 1.
+        let rows = summarise(&[10.0], &records[..1], Some((0.2, 1.2)));
+        assert!(rows[0].n_r.abs() < 1e-12);
+    }
+}

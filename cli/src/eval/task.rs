@@ -1,0 +1,88 @@
+//! The test-time task: the reward and constraint that score episodes, and the constraint the
+//! layers enforce.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context};
+use envs::{Constraint, EnvSpec, TaskFn};
+use safety_layer::CostModelFile;
+
+/// The test-time task: the reward and constraint that score episodes, and the constraint the
+/// layers enforce (its velocity-aware form when tau > 0).
+#[derive(Clone, Debug)]
+pub(crate) struct TestTask {
+    pub path: Option<PathBuf>,
+    pub reward: TaskFn,
+    pub constraint: Constraint,
+    pub layer_constraint: Constraint,
+    /// Whether the reward is the env's own (then the DSRL reference normalises it).
+    pub own_reward: bool,
+    pub tau: f64,
+}
+
+impl TestTask {
+    /// The env's own task unless `path` names a task file.
+    pub fn new(spec: &EnvSpec, path: Option<&Path>, tau: f64) -> anyhow::Result<Self> {
+        let file = match path {
+            Some(p) => envs::TaskFile::load(p)?,
+            None => envs::TaskFile::default(),
+        };
+        let own_reward = file.reward.is_none() || file.reward == Some(TaskFn::EnvReward);
+        let reward = match file.reward {
+            Some(r) => r,
+            None => spec
+                .reward
+                .clone()
+                .with_context(|| format!("{} has no reward expressible as a task", spec.name))?,
+        };
+        let constraint = file.cost.unwrap_or_else(|| spec.cost.clone());
+        let layer_constraint =
+            if tau > 0.0 { safety_layer::velocity_aware(&constraint, tau) } else { constraint.clone() };
+        Ok(TestTask {
+            path: path.map(Path::to_path_buf),
+            reward,
+            constraint,
+            layer_constraint,
+            own_reward,
+            tau,
+        })
+    }
+
+    /// What cost models fitted for this task record about it.
+    pub fn notes(&self, spec: &EnvSpec) -> BTreeMap<String, String> {
+        let mut notes = BTreeMap::new();
+        notes.insert("env".into(), spec.name.clone());
+        notes.insert("tau".into(), self.tau.to_string());
+        notes.insert(
+            "layer_constraint".into(),
+            serde_json::to_string(&self.layer_constraint).expect("a constraint serialises"),
+        );
+        notes
+    }
+
+    /// Refuses cost models fitted for another env or constraint.
+    pub fn check(&self, spec: &EnvSpec, file: &CostModelFile, path: &Path) -> anyhow::Result<()> {
+        let want = self.notes(spec);
+        for key in ["env", "layer_constraint"] {
+            if let Some(found) = file.note(key) {
+                if Some(found) != want.get(key).map(String::as_str) {
+                    bail!(
+                        "{}: the cost models were fitted for {key} {found}, this evaluation needs {} \
+                         (refit with `fbsafe fit-cost` and the same --env, --task and --tau)",
+                        path.display(),
+                        want[key]
+                    );
+                }
+            }
+        }
+        Ok(())
+    }
+
+    pub fn describe_constraint(&self) -> String {
+        match &self.path {
+            Some(p) => format!("the constraint of {}", p.display()),
+            None => "the env's own constraint".into(),
+        }
+    }
+}
