@@ -136,3 +136,27 @@ fn describe(f: &envs::TaskFn) -> String {
         other => format!("{other:?}"),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_experiment_file_is_a_valid_run() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../experiments");
+        let mut checked = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_none_or(|e| e != "toml") {
+                continue;
+            }
+            let args = ["fbsafe", "run", "--config", path.to_str().unwrap()].map(std::ffi::OsString::from);
+            let expanded = config::expand(args.to_vec()).unwrap();
+            if let Err(e) = Cli::try_parse_from(expanded) {
+                panic!("{}: {e}", path.display());
+            }
+            checked += 1;
+        }
+        assert!(checked >= 2, "only {checked} experiment files");
+    }
+}
