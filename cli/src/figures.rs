@@ -114,6 +114,17 @@ fn plot_err(e: impl std::fmt::Display) -> anyhow::Error {
     anyhow::anyhow!("drawing a figure: {e}")
 }
 
+/// A chart on `area` with the figures' common caption, margin and label areas.
+fn titled<'a, 'b, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    title: &str,
+    font: u32,
+) -> ChartBuilder<'a, 'b, DB> {
+    let mut builder = ChartBuilder::on(area);
+    builder.caption(title, ("sans-serif", font)).margin(15).x_label_area_size(45).y_label_area_size(55);
+    builder
+}
+
 /// Draws the legend and writes the file.
 fn finish<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
     chart: &mut ChartContext<'a, DB, CT>,
@@ -151,11 +162,7 @@ where
     root.fill(&WHITE).map_err(plot_err)?;
     let width = root.dim_in_pixel().0;
     let (plot, legend) = root.split_horizontally(width.saturating_sub(340));
-    let mut chart = ChartBuilder::on(&plot)
-        .caption(title, ("sans-serif", 22))
-        .margin(15)
-        .x_label_area_size(45)
-        .y_label_area_size(55)
+    let mut chart = titled(&plot, title, 22)
         .build_cartesian_2d(0.0..x_max, (y_lo - 0.05)..(y_hi + 0.05))
         .map_err(plot_err)?;
     chart
@@ -218,11 +225,7 @@ where
     let y_hi = points.iter().map(|p| p.1.max(p.2)).fold(1.1f64, f64::max) * 1.05;
     let y_lo = points.iter().map(|p| p.1.min(p.2)).fold(0.0f64, f64::min);
     root.fill(&WHITE).map_err(plot_err)?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 22))
-        .margin(15)
-        .x_label_area_size(45)
-        .y_label_area_size(55)
+    let mut chart = titled(&root, title, 22)
         .build_cartesian_2d((l_lo * 0.8..l_hi * 1.25).log_scale(), y_lo - 0.05..y_hi)
         .map_err(plot_err)?;
     chart
@@ -333,13 +336,7 @@ where
     let pad = |i: usize| ((hi[i] - lo[i]) * 0.05).max(0.5);
     let (x0, x1, y0, y1) = (lo[0] - pad(0), hi[0] + pad(0), lo[1] - pad(1), hi[1] + pad(1));
     root.fill(&WHITE).map_err(plot_err)?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 20))
-        .margin(15)
-        .x_label_area_size(45)
-        .y_label_area_size(55)
-        .build_cartesian_2d(x0..x1, y0..y1)
-        .map_err(plot_err)?;
+    let mut chart = titled(&root, title, 20).build_cartesian_2d(x0..x1, y0..y1).map_err(plot_err)?;
     chart.configure_mesh().x_desc("x (m)").y_desc("y (m)").draw().map_err(plot_err)?;
     let wall = BLACK.mix(0.75);
     for (i, s) in shapes.iter().enumerate() {

@@ -91,6 +91,16 @@ pub(crate) fn fit(
     Ok(Fitted { file, r2 })
 }
 
+/// Both models with the default settings, as `run` and `eval` fit them.
+pub(crate) fn fit_default(
+    spec: &EnvSpec,
+    data: &Dataset,
+    task: &TestTask,
+    seed: u64,
+) -> anyhow::Result<Fitted> {
+    fit(spec, data, task, Kinds::BOTH, member_config(spec, 64, seed), 5)
+}
+
 /// The cost models' input: Run tasks are translation invariant along x, so x is left out and
 /// the model does not extrapolate beyond the x range of the data.
 pub(crate) fn member_config(spec: &EnvSpec, hidden: usize, seed: u64) -> CostModelConfig {

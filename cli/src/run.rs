@@ -13,7 +13,7 @@ use envs::EnvSpec;
 use fb_core::{FbConfig, FbModel, FbTrainer, TrainOptions};
 
 use crate::eval::{write_outputs, Agent, EvalOptions, Evaluator, Outcome, ReportHeader, Selection, TestTask};
-use crate::fit_cost::{self, Kinds};
+use crate::fit_cost;
 
 /// Arguments of `fbsafe run`.
 #[derive(clap::Args)]
@@ -104,8 +104,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         };
 
         eprintln!("[3/4] test-time task: relabel, infer z, fit the cost models{step}");
-        let fitted =
-            fit_cost::fit(&spec, &data, &task, Kinds::BOTH, fit_cost::member_config(&spec, 64, seed), 5)?;
+        let fitted = fit_cost::fit_default(&spec, &data, &task, seed)?;
         fitted.file.save(args.out.join(format!("costs{suffix}.safetensors")))?;
         if t == 0 {
             r2 = fitted.r2;

@@ -83,21 +83,10 @@ pub fn calibrate_value(
         swy += w * y;
     }
     let det = sxx * sww - sxw * sxw;
-    let (mut alpha, mut beta) = if det.abs() > 1e-12 * (sxx * sww).max(1e-300) {
-        ((sxy * sww - swy * sxw) / det, 0.0)
-    } else {
-        (0.0, 0.0)
-    };
-    if !(0.0..=1e3).contains(&alpha) || !alpha.is_finite() {
-        alpha = alpha.clamp(0.0, 1e3);
-        if !alpha.is_finite() {
-            alpha = 0.0;
-        }
-    }
-    // The intercept given alpha (also the exact solution when alpha was not clamped).
-    if sww > 0.0 {
-        beta = (swy - alpha * sxw) / sww;
-    }
+    let slope = if det.abs() > 1e-12 * (sxx * sww).max(1e-300) { (sxy * sww - swy * sxw) / det } else { 0.0 };
+    let alpha = if slope.is_finite() { slope.clamp(0.0, 1e3) } else { 0.0 };
+    // The intercept given alpha (the exact least-squares one when alpha was not clamped).
+    let beta = if sww > 0.0 { (swy - alpha * sxw) / sww } else { 0.0 };
     let rms = |a: f64, b: f64| {
         (rows.iter().map(|&(x, w, y)| (a * x + b * w - y).powi(2)).sum::<f64>() / n as f64).sqrt() as f32
     };

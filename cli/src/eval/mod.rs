@@ -24,7 +24,7 @@ pub(crate) use protocol::{Agent, Evaluator, Outcome, Selection};
 pub(crate) use report::{write_outputs, ReportHeader, Summary, Trace};
 pub(crate) use task::TestTask;
 
-use crate::fit_cost::{self, Kinds};
+use crate::fit_cost;
 
 /// The evaluation settings every evaluating subcommand shares.
 #[derive(clap::Args, Clone, Debug)]
@@ -126,14 +126,7 @@ pub fn run(args: &EvalArgs, selection: Selection) -> anyhow::Result<()> {
         }
         (None, _) => {
             eprintln!("fitting the cost models on {} transitions", data.len());
-            let fitted = fit_cost::fit(
-                &spec,
-                &data,
-                &task,
-                Kinds::BOTH,
-                fit_cost::member_config(&spec, 64, args.seed),
-                5,
-            )?;
+            let fitted = fit_cost::fit_default(&spec, &data, &task, args.seed)?;
             (fitted.file, fitted.r2)
         }
     };

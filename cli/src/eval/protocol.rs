@@ -32,6 +32,9 @@ pub(crate) enum Selection {
     Sweep,
 }
 
+/// Dataset rows z is inferred from (and the calibrated variants are fitted on).
+const INFERENCE_ROWS: usize = 20_000;
+
 /// A pre-trained model with the test-time task vectors it infers from the dataset.
 pub(crate) struct Agent<'a> {
     /// "FB" or "VC-FB": the methods' names start with it.
@@ -49,7 +52,7 @@ impl<'a> Agent<'a> {
         data: &Dataset,
         labels: &datasets::Relabelled,
     ) -> anyhow::Result<Self> {
-        let sample = 20_000.min(data.len());
+        let sample = INFERENCE_ROWS.min(data.len());
         let next = &data.next_observations()[..sample * data.obs_dim()];
         let reward = model.infer_z(next, &labels.rewards[..sample])?;
         let cost = model.infer_z(next, &labels.costs[..sample])?;
@@ -95,7 +98,7 @@ impl<'a> Evaluator<'a> {
     ) -> anyhow::Result<Self> {
         opts.check()?;
         let labels = Relabeller::new(spec, &task.reward, &task.constraint)?.relabel(data)?;
-        let sample = 20_000.min(data.len());
+        let sample = INFERENCE_ROWS.min(data.len());
         let mean_abs_reward =
             labels.rewards[..sample].iter().map(|r| r.abs()).sum::<f32>() / sample.max(1) as f32;
         Ok(Evaluator {
@@ -422,12 +425,13 @@ fn select_by_layer(
             return Ok((i, a, false));
         }
         if i == 0 {
-            fallback = Some(out.action);
+            fallback = Some((action.to_vec(), out.action));
         }
     }
     // None predicted safe: project the reward policy's proposal (as FB + layer does).
-    model.act(o32, &members[0].z, action)?;
-    Ok((0, fallback.context("no FB-safe policy to select from")?, true))
+    let (proposal, projected) = fallback.context("no FB-safe policy to select from")?;
+    action.copy_from_slice(&proposal);
+    Ok((0, projected, true))
 }
 
 /// What one episode measured.
