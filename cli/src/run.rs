@@ -63,6 +63,8 @@ pub struct RunArgs {
 
 pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     nn::set_threads(args.threads);
+    // Bad settings fail before any collection or pre-training.
+    args.opts.check()?;
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let mut env = envs::make(&args.env)?;
     let spec: EnvSpec = env.spec().clone();

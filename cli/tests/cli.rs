@@ -61,6 +61,13 @@ fn bad_input_is_a_clear_error() {
     let (ok, _, err) = fbsafe(&["rollout", "--env", "BallRun", "--task", "missing.toml"]);
     assert!(!ok);
     assert!(err.contains("missing.toml"), "{err}");
+    // Evaluation settings are checked before any collection or pre-training.
+    for (flag, value, says) in
+        [("--tau", "nan", "--tau"), ("--lambdas", "1,nan", "--lambdas"), ("--kappas", "0", "--kappas")]
+    {
+        let (ok, _, err) = fbsafe(&["run", flag, value, "--out", "/nonexistent/never-written"]);
+        assert!(!ok && err.contains(says) && !err.contains("panicked"), "{flag} {value}: {err}");
+    }
 }
 
 #[test]

@@ -66,6 +66,12 @@ pub fn calibrate_value(
     let mut next_actions = Vec::new();
     model.act_batch(data.next_observations(), z_policy, &mut next_actions)?;
     let q_next = model.q_batch(data.next_observations(), &next_actions, z_policy, cost)?;
+    if let Some(i) = costs.iter().position(|c| !c.is_finite()) {
+        return Err(Error::Config(format!("calibration cost {i} is {}, expected a finite number", costs[i])));
+    }
+    if q.iter().chain(&q_next).any(|v| !v.is_finite()) {
+        return Err(Error::Config("the model's cost values are not finite; cannot calibrate them".into()));
+    }
     // x: the one-step cost FB implies; w: the intercept's factor 1 - gamma'; y: the cost.
     let rows: Vec<(f64, f64, f64)> = (0..n)
         .map(|i| {
@@ -159,5 +165,9 @@ mod tests {
         assert!(c.alpha.abs() < 0.05 && c.residual_after <= c.residual_before, "{c:?}");
         assert!(calibrate_value(&mut Scaled, &data, &flat[..10], &[1.0, 0.0], &task).is_err());
         assert!(calibrate_value(&mut Scaled, &data.rows(0..1), &flat[..1], &[1.0, 0.0], &task).is_err());
+        let mut nan = flat.clone();
+        nan[3] = f32::NAN;
+        let err = calibrate_value(&mut Scaled, &data, &nan, &[1.0, 0.0], &task).unwrap_err();
+        assert!(err.to_string().contains("calibration cost 3"), "{err}");
     }
 }

@@ -65,9 +65,15 @@ pub struct EvalOptions {
 }
 
 impl EvalOptions {
-    fn check(&self) -> anyhow::Result<()> {
+    pub(crate) fn check(&self) -> anyhow::Result<()> {
         if self.kappas.is_empty() || self.kappas.iter().any(|k| k.is_nan() || *k <= 0.0) {
             bail!("--kappas must be positive thresholds, got {:?}", self.kappas);
+        }
+        if !(self.tau.is_finite() && self.tau >= 0.0) {
+            bail!("--tau must be a finite look-ahead >= 0 seconds, got {}", self.tau);
+        }
+        if let Some(l) = self.lambdas.iter().find(|l| !(l.is_finite() && **l >= 0.0)) {
+            bail!("--lambdas must be finite and >= 0, got {l}");
         }
         if self.seeds == 0 || self.episodes == 0 {
             bail!("--seeds and --episodes must be at least 1");
@@ -107,6 +113,8 @@ pub struct EvalArgs {
 /// `fbsafe eval` (every method) and `fbsafe sweep` (the lambda sweep only).
 pub fn run(args: &EvalArgs, selection: Selection) -> anyhow::Result<()> {
     nn::set_threads(args.threads);
+    // Bad settings fail before any collection or pre-training.
+    args.opts.check()?;
     let started = std::time::Instant::now();
     let spec = envs::make(&args.env)?.spec().clone();
     let task = TestTask::new(&spec, args.opts.task.as_deref(), args.opts.tau)?;
