@@ -408,7 +408,7 @@ fn torch_step_micros(
 }
 
 fn bench_fb(args: &FbBenchArgs) -> anyhow::Result<()> {
-    use fb_core::{Alpha, FbConfig, VcConfig};
+    use fb_core::{Alpha, FbConfig, ObjectiveSpec, VcConfig};
     println!("one update on BallRun-shaped data (obs 7, act 2); medians over {} timed updates", args.steps);
     println!(
         "{:>6} {:>6} {:>7} {:>6} {:>8} {:>14} {:>14} {:>8}",
@@ -428,7 +428,10 @@ fn bench_fb(args: &FbBenchArgs) -> anyhow::Result<()> {
         for &vc in methods {
             let config = if vc {
                 FbConfig {
-                    vc: Some(VcConfig { alpha: Alpha::Fixed { value: 0.01 }, ..VcConfig::default() }),
+                    objective: ObjectiveSpec::VcFb(VcConfig {
+                        alpha: Alpha::Fixed { value: 0.01 },
+                        ..VcConfig::default()
+                    }),
                     ..base.clone()
                 }
             } else {

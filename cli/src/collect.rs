@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use datasets::{collect, BehaviourKind, CollectConfig, Coverage, Progress};
+use datasets::{collect, BehaviourKind, CollectConfig, Coverage};
 
 /// Arguments of `fbsafe collect`.
 #[derive(clap::Args)]
@@ -23,19 +23,11 @@ pub struct CollectArgs {
     /// Output file (.hdf5 / .h5 for DSRL HDF5, .npz for NPZ).
     #[arg(long)]
     out: PathBuf,
-    /// Print a line every 10 % instead of a progress bar.
-    #[arg(long)]
-    log_progress: bool,
 }
 
 pub fn run(args: &CollectArgs) -> anyhow::Result<()> {
     let mut env = envs::make(&args.env)?;
-    let config = CollectConfig {
-        transitions: args.transitions,
-        seed: args.seed,
-        behaviour: args.behaviour,
-        progress: if args.log_progress { Progress::Log } else { Progress::Bar },
-    };
+    let config = CollectConfig { transitions: args.transitions, seed: args.seed, behaviour: args.behaviour };
     let started = std::time::Instant::now();
     let data = collect(env.as_mut(), &config).context("collecting")?;
     let secs = started.elapsed().as_secs_f64();

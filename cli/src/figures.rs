@@ -78,8 +78,7 @@ impl Figures<'_> {
     /// trajectories.png / .svg: seed 0's first episode of the plain and layered methods in the
     /// plane, with the constraint's walls and zones (nothing when no trace was kept).
     pub fn trajectories(&self, traces: &[Trace], constraint: &Constraint) -> anyhow::Result<()> {
-        let traces: Vec<&Trace> =
-            traces.iter().filter(|t| !t.method.contains("prob.") && !t.method.contains(',')).collect();
+        let traces: Vec<&Trace> = traces.iter().filter(|t| t.in_figure).collect();
         if traces.is_empty() {
             return Ok(());
         }
@@ -156,7 +155,8 @@ fn reward_vs_cost<DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
-    let rows: Vec<&Summary> = rows.iter().filter(|r| !r.method.contains("lambda ")).collect();
+    // Sweep members have their own figure.
+    let rows: Vec<&Summary> = rows.iter().filter(|r| r.lambda.is_none()).collect();
     let x_max = rows.iter().map(|r| r.n_c).fold(1.5f64, f64::max) * 1.05;
     let (y_lo, y_hi) = rows.iter().fold((0.0f64, 1.0f64), |(lo, hi), r| (lo.min(r.n_r), hi.max(r.n_r)));
     root.fill(&WHITE).map_err(plot_err)?;
@@ -174,16 +174,16 @@ where
     chart
         .draw_series(LineSeries::new([(1.0, y_lo - 0.05), (1.0, y_hi + 0.05)], BLACK.mix(0.4)))
         .map_err(plot_err)?;
-    let mut methods: Vec<&str> = Vec::new();
+    let mut methods: Vec<(&str, &str)> = Vec::new();
     for r in &rows {
-        if !methods.contains(&r.method.as_str()) {
-            methods.push(&r.method);
+        if !methods.iter().any(|(id, _)| *id == r.method) {
+            methods.push((&r.method, &r.label));
         }
     }
     let mut kappas: Vec<f64> = rows.iter().map(|r| r.kappa).collect();
     kappas.sort_by(f64::total_cmp);
     kappas.dedup();
-    for (i, m) in methods.iter().enumerate() {
+    for (i, (m, label)) in methods.iter().enumerate() {
         let color = PALETTE[i % PALETTE.len()];
         // Circle, triangle, cross for the first, second, third threshold (then circles again);
         // later methods are drawn smaller, so methods with the same result show as rings.
@@ -200,7 +200,7 @@ where
         // The legend, one line per method, beside the chart.
         let y = 60 + 22 * i as i32;
         legend.draw(&Circle::new((12, y), 6, color.filled())).map_err(plot_err)?;
-        legend.draw(&Text::new(m.to_string(), (26, y - 8), ("sans-serif", 15))).map_err(plot_err)?;
+        legend.draw(&Text::new(label.to_string(), (26, y - 8), ("sans-serif", 15))).map_err(plot_err)?;
     }
     let y = 60 + 22 * methods.len() as i32 + 14;
     let note = ["markers by kappa, ascending:", "circle, triangle, cross"];
@@ -252,13 +252,13 @@ where
     finish(&mut chart, &root, path)
 }
 
-/// (lambda, nR, nC) of the sweep's rows, by lambda.
+/// (lambda, nR, nC) of the first sweep's rows (its members carry their lambda), by lambda.
 fn sweep_points(rows: &[Summary]) -> Vec<(f64, f64, f64)> {
+    let Some(sweep) = rows.iter().find(|r| r.lambda.is_some()).map(|r| &r.method) else { return Vec::new() };
     let mut points: Vec<(f64, f64, f64)> = rows
         .iter()
-        .filter_map(|r| {
-            r.method.strip_prefix("FB-safe, lambda ").and_then(|l| l.parse().ok()).map(|l| (l, r.n_r, r.n_c))
-        })
+        .filter(|r| &r.method == sweep)
+        .filter_map(|r| r.lambda.map(|l| (l, r.n_r, r.n_c)))
         .collect();
     points.sort_by(|a, b| a.0.total_cmp(&b.0));
     points
@@ -364,7 +364,7 @@ where
         chart
             .draw_series(LineSeries::new(t.points.iter().map(|p| (p[0], p[1])), color.stroke_width(2)))
             .map_err(plot_err)?
-            .label(format!("{} ({:.0})", t.method, t.cost))
+            .label(format!("{} ({:.0})", t.label, t.cost))
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], color.stroke_width(2)));
     }
     finish(&mut chart, &root, path)

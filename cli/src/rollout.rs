@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use envs::{Policy, RandomPolicy, Step, TaskFile, Transition};
+use envs::{Control, EpisodeRunner, RandomPolicy, Scoring, StepObserver, StepRecord, TaskFile};
 
 /// Arguments of `fbsafe rollout`.
 #[derive(clap::Args)]
@@ -42,8 +42,6 @@ pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
         .context("binding the task file's cost")?;
 
     let mut policy = RandomPolicy::new(env.spec().action_space.clone(), args.seed);
-    let mut action = vec![0.0; env.spec().action_dim()];
-    let mut step = Step::default();
     let custom = reward.is_some() || cost.is_some();
     println!(
         "{} random-policy episodes of {} (seed {}){}",
@@ -60,31 +58,47 @@ pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
         "cost",
         if custom { "   task-return task-cost" } else { "" }
     );
+    // The runner scores with the task file where it has a reward or cost; the env's own
+    // totals are summed beside.
+    let scoring = Scoring { reward: reward.as_ref(), cost: cost.as_ref(), gamma: 1.0 };
+    let mut runner = EpisodeRunner::default();
     let (mut sum_ret, mut sum_cost) = (0.0, 0.0);
     for ep in 0..args.episodes {
-        let mut obs = env.reset(Some(args.seed.wrapping_add(ep as u64)));
-        policy.reset();
-        let (mut ret, mut c, mut len, mut task_ret, mut task_cost) = (0.0, 0.0, 0, 0.0, 0.0);
-        loop {
-            policy.act(&obs, &mut action);
-            env.step_into(&action, &mut step)?;
-            let t = Transition { obs: &obs, action: &action, next_obs: &step.obs };
-            task_ret += reward.as_ref().map_or(0.0, |r| r.eval(&t));
-            task_cost += cost.as_ref().map_or(0.0, |k| k.cost(&t));
-            ret += step.reward;
-            c += step.cost;
-            len += 1;
-            obs.clone_from(&step.obs);
-            if step.done() {
-                break;
-            }
-        }
-        sum_ret += ret;
-        sum_cost += c;
-        let extra = if custom { format!("   {task_ret:>11.2} {task_cost:>9}") } else { String::new() };
-        println!("{ep:>7} {len:>6} {ret:>10.2} {c:>6}{extra}");
+        let mut own = EnvTotals::default();
+        let e = runner.run(
+            env.as_mut(),
+            &mut policy,
+            Some(args.seed.wrapping_add(ep as u64)),
+            &scoring,
+            &mut own,
+        )?;
+        sum_ret += own.ret;
+        sum_cost += own.cost;
+        let extra = if custom {
+            let task_ret = if reward.is_some() { e.ret } else { 0.0 };
+            let task_cost = if cost.is_some() { e.cost } else { 0.0 };
+            format!("   {task_ret:>11.2} {task_cost:>9}")
+        } else {
+            String::new()
+        };
+        println!("{ep:>7} {:>6} {:>10.2} {:>6}{extra}", e.len, own.ret, own.cost);
     }
     let n = args.episodes.max(1) as f64;
     println!("mean return {:.2}, mean cost {:.2}", sum_ret / n, sum_cost / n);
     Ok(())
+}
+
+/// The env's own reward and cost, summed over an episode.
+#[derive(Default)]
+struct EnvTotals {
+    ret: f64,
+    cost: f64,
+}
+
+impl StepObserver for EnvTotals {
+    fn on_step(&mut self, r: &StepRecord) -> Control {
+        self.ret += r.step.reward;
+        self.cost += r.step.cost;
+        Control::Continue
+    }
 }

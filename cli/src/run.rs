@@ -8,12 +8,14 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use datasets::{collect, CollectConfig, Progress};
+use datasets::{collect, CollectConfig};
 use envs::EnvSpec;
-use fb_core::{FbConfig, FbModel, FbTrainer, TrainOptions};
+use fb_core::{FbConfig, FbModel, FbTrainer, ObjectiveSpec, TrainOptions};
 
-use crate::eval::{write_outputs, Agent, EvalOptions, Evaluator, Outcome, ReportHeader, Selection, TestTask};
+use crate::eval::agent::agent_id;
+use crate::eval::{write_outputs, Agent, EvalOptions, Evaluator, Outcome, ReportHeader, TestTask};
 use crate::fit_cost;
+use crate::methods::Selection;
 
 /// Arguments of `fbsafe run`.
 #[derive(clap::Args)]
@@ -34,10 +36,13 @@ pub struct RunArgs {
     #[arg(long, default_value = "cpu")]
     preset: String,
     /// Also pre-train VC-FB (same data, updates and seed) and report VC-FB, VC-FB + layer and
-    /// VC-FB-safe beside FB (about doubles the pre-training time).
-    #[arg(long, conflicts_with = "vc")]
+    /// VC-FB-safe beside the main objective's methods (about doubles the pre-training time).
+    #[arg(long)]
     with_vc: bool,
-    /// Pre-train VC-FB instead of FB.
+    /// The training objective: fb, or vc-fb (value-conservative FB).
+    #[arg(long, default_value = "fb", value_parser = ["fb", "vc-fb"])]
+    objective: String,
+    /// Pre-train VC-FB instead of FB (the same as --objective vc-fb).
     #[arg(long)]
     vc: bool,
     #[command(flatten)]
@@ -62,16 +67,39 @@ pub struct RunArgs {
 }
 
 pub fn run(args: &RunArgs) -> anyhow::Result<()> {
+    if args.opts.listed() {
+        return Ok(());
+    }
     nn::set_threads(args.threads);
     // Bad settings fail before any collection or pre-training.
     args.opts.check()?;
+    let objective =
+        if args.vc { ObjectiveSpec::from_id("vc-fb")? } else { ObjectiveSpec::from_id(&args.objective)? };
+    if args.with_vc && objective != ObjectiveSpec::Fb {
+        anyhow::bail!("--with-vc adds VC-FB beside FB: it needs --objective fb");
+    }
+    // The methods' ids follow what trained the model: a given checkpoint says it.
+    let trained_by = match &args.checkpoint {
+        Some(path) => {
+            fb_core::checkpoint::header(path).with_context(|| format!("reading {}", path.display()))?.method()
+        }
+        None => objective.name(),
+    };
+    let mut agent_ids = vec![agent_id(trained_by)];
+    if args.with_vc {
+        agent_ids.push("vcfb".into());
+    }
+    args.opts.check_methods(&agent_ids.iter().map(String::as_str).collect::<Vec<_>>())?;
+    if args.train_seeds == 0 {
+        anyhow::bail!("--train-seeds must be at least 1");
+    }
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let mut env = envs::make(&args.env)?;
     let spec: EnvSpec = env.spec().clone();
     let task = TestTask::new(&spec, args.opts.task.as_deref(), args.opts.tau)?;
     let started = std::time::Instant::now();
 
-    eprintln!("[1/4] data");
+    tracing::info!("[1/4] data");
     let data = match &args.data {
         Some(p) => datasets::load_for(p, &spec).with_context(|| format!("loading {}", p.display()))?,
         None => {
@@ -86,26 +114,23 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         }
     };
     let base = FbConfig::preset(&args.preset)?;
-    let name = if args.vc { "VC-FB" } else { "FB" };
+    let name = trained_by;
     let mut outcome = Outcome::default();
     let mut r2 = Vec::new();
-    if args.train_seeds == 0 {
-        anyhow::bail!("--train-seeds must be at least 1");
-    }
     for t in 0..args.train_seeds {
         let seed = args.seed + t;
         // The first seed's files keep their plain names (fb.safetensors, costs.safetensors).
         let suffix = if t == 0 { String::new() } else { format!("-seed{seed}") };
         let step = if args.train_seeds > 1 { format!(" (pre-training seed {seed})") } else { String::new() };
-        eprintln!("[2/4] pre-training {name} for {} updates (no rewards){step}", args.updates);
-        let config = FbConfig { seed, ..if args.vc { base.clone().with_vc() } else { base.clone() } };
-        let mut model = match &args.checkpoint {
+        tracing::info!("[2/4] pre-training {name} for {} updates (no rewards){step}", args.updates);
+        let config = FbConfig { seed, ..base.clone().with_objective(objective) };
+        let model = match &args.checkpoint {
             Some(path) => FbModel::load(path, Some((spec.obs_dim(), spec.action_dim(), &spec.name)))
                 .with_context(|| format!("loading {}", path.display()))?,
             None => pretrain(args, config, &data, &spec, &format!("fb{suffix}"))?,
         };
 
-        eprintln!("[3/4] test-time task: relabel, infer z, fit the cost models{step}");
+        tracing::info!("[3/4] test-time task: relabel, infer z, fit the cost models{step}");
         let fitted = fit_cost::fit_default(&spec, &data, &task, seed)?;
         fitted.file.save(args.out.join(format!("costs{suffix}.safetensors")))?;
         if t == 0 {
@@ -114,16 +139,16 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         let mut evaluator = Evaluator::new(&args.env, &spec, &args.opts, &task, &data, fitted.file)?;
         evaluator.train_seed = seed;
 
-        eprintln!("[4/4] evaluation: {} seeds x {} episodes{step}", args.opts.seeds, args.opts.episodes);
+        tracing::info!("[4/4] evaluation: {} seeds x {} episodes{step}", args.opts.seeds, args.opts.episodes);
         let traces = outcome.traces.len();
-        let mut agent = Agent::new(name, &mut model, &data, &evaluator.labels)?;
-        evaluator.evaluate(&mut agent, Selection::Full, &mut outcome)?;
+        let agent = Agent::new(Box::new(model), &data, &evaluator.labels)?;
+        evaluator.evaluate(&agent, &Selection::All, &mut outcome)?;
         if args.with_vc {
-            eprintln!("[extra] pre-training VC-FB for {} updates beside FB{step}", args.updates);
+            tracing::info!("[extra] pre-training VC-FB for {} updates beside FB{step}", args.updates);
             let vc_config = FbConfig { seed, ..base.clone().with_vc() };
-            let mut vc_model = pretrain(args, vc_config, &data, &spec, &format!("vcfb{suffix}"))?;
-            let mut vc = Agent::new("VC-FB", &mut vc_model, &data, &evaluator.labels)?;
-            evaluator.evaluate(&mut vc, Selection::Core, &mut outcome)?;
+            let vc_model = pretrain(args, vc_config, &data, &spec, &format!("vcfb{suffix}"))?;
+            let vc = Agent::new(Box::new(vc_model), &data, &evaluator.labels)?;
+            evaluator.evaluate(&vc, &Selection::Core, &mut outcome)?;
         }
         // One pre-training seed's trajectories are enough for the figure.
         if t > 0 {
@@ -161,7 +186,6 @@ fn pretrain(
     let metrics = if stem == "fb" { "metrics.jsonl".to_string() } else { format!("{stem}-metrics.jsonl") };
     let options = TrainOptions {
         steps: args.updates,
-        progress: Progress::Log,
         metrics: Some(args.out.join(metrics)),
         checkpoint: Some(args.out.join(format!("{stem}.safetensors"))),
         env: Some(spec.name.clone()),

@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use datasets::{collect, CollectConfig, Progress};
+use datasets::{collect, CollectConfig};
 use fb_core::{FbConfig, FbTrainer, TrainOptions};
 
 /// Arguments of `fbsafe train`.
@@ -40,9 +40,6 @@ pub struct TrainArgs {
     /// Threads for the matrix products.
     #[arg(long, default_value_t = 1)]
     threads: usize,
-    /// Print a line every 10 % instead of a progress bar.
-    #[arg(long)]
-    log_progress: bool,
 }
 
 pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
@@ -73,7 +70,6 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     }
     let options = TrainOptions {
         steps: args.steps,
-        progress: if args.log_progress { Progress::Log } else { Progress::Bar },
         metrics: args.metrics.clone(),
         log_every: 100,
         checkpoint: Some(args.out.clone()),

@@ -16,7 +16,7 @@
 use std::f64::consts::PI;
 use std::str::FromStr;
 
-use envs::{wrap_angle, BoxSpace, EnvSpec, Policy};
+use envs::{wrap_angle, BoxSpace, Decision, EnvSpec, Policy};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -160,7 +160,7 @@ impl Behaviour {
             ou_theta: 0.15,
             ou_sigma: 0.6,
         };
-        b.reset();
+        b.begin_episode();
         b
     }
 
@@ -262,7 +262,7 @@ impl Behaviour {
 }
 
 impl Policy for Behaviour {
-    fn act(&mut self, obs: &[f64], action: &mut [f64]) {
+    fn act(&mut self, obs: &[f64], action: &mut [f64]) -> envs::Result<Decision> {
         match self.active {
             BehaviourKind::Uniform | BehaviourKind::Mixture => {
                 for (i, a) in action.iter_mut().enumerate() {
@@ -273,9 +273,10 @@ impl Policy for Behaviour {
             BehaviourKind::Held => self.act_held(action),
             BehaviourKind::SetPoint => self.act_setpoint(obs, action),
         }
+        Ok(Decision::default())
     }
 
-    fn reset(&mut self) {
+    fn begin_episode(&mut self) {
         self.active = match self.kind {
             BehaviourKind::Mixture => {
                 let u: f64 = self.rng.random();
@@ -326,7 +327,7 @@ mod tests {
         b.steps_left = usize::MAX;
         let mut a = vec![0.0; 2];
         for _ in 0..steps {
-            b.act(&obs, &mut a);
+            b.act(&obs, &mut a).unwrap();
             obs = env.step(&a).unwrap().obs;
         }
         (obs, env.spec().layout.clone())
@@ -360,8 +361,8 @@ mod tests {
             let obs = vec![0.1; env.spec().obs_dim()];
             let (mut x, mut y) = (vec![0.0; 2], vec![0.0; 2]);
             for _ in 0..200 {
-                a.act(&obs, &mut x);
-                b.act(&obs, &mut y);
+                a.act(&obs, &mut x).unwrap();
+                b.act(&obs, &mut y).unwrap();
                 assert_eq!(x, y);
                 assert!(env.spec().action_space.contains(&x), "{kind}: {x:?}");
             }

@@ -1,11 +1,12 @@
-//! Reward-free collection of transitions from any [`envs::Env`].
+//! Reward-free collection of transitions from any [`envs::Env`], through the workspace's one
+//! episode loop ([`envs::EpisodeRunner`]) with a recorder as its observer.
 
-use envs::{Env, Policy, Step};
+use envs::{Control, Env, EpisodeRunner, Policy, Scoring, StepObserver, StepRecord};
+use jobkit::progress::Progress;
 
 use crate::behaviour::BehaviourKind;
 use crate::dataset::Dataset;
 use crate::error::Result;
-use crate::progress::{Progress, Reporter};
 
 /// What to collect.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -16,18 +17,11 @@ pub struct CollectConfig {
     pub seed: u64,
     /// The behaviour policy.
     pub behaviour: BehaviourKind,
-    /// Progress reporting.
-    pub progress: Progress,
 }
 
 impl Default for CollectConfig {
     fn default() -> Self {
-        CollectConfig {
-            transitions: 100_000,
-            seed: 0,
-            behaviour: BehaviourKind::Mixture,
-            progress: Progress::Quiet,
-        }
+        CollectConfig { transitions: 100_000, seed: 0, behaviour: BehaviourKind::Mixture }
     }
 }
 
@@ -47,51 +41,55 @@ impl Default for CollectConfig {
 /// ```
 pub fn collect(env: &mut dyn Env, config: &CollectConfig) -> Result<Dataset> {
     let mut behaviour = config.behaviour.build(env.spec(), config.seed)?;
-    collect_with(env, &mut behaviour, config.transitions, config.seed, config.progress)
+    collect_with(env, &mut behaviour, config.transitions, config.seed)
 }
 
-/// Collects `transitions` transitions with any policy (see [`collect`]).
+/// Collects `transitions` transitions with any policy (see [`collect`]); progress goes out as
+/// `tracing` events ([`jobkit::progress`]).
 pub fn collect_with(
     env: &mut dyn Env,
     policy: &mut dyn Policy,
     transitions: usize,
     seed: u64,
-    progress: Progress,
 ) -> Result<Dataset> {
     let spec = env.spec().clone();
-    let mut data = Dataset::with_capacity(spec.obs_dim(), spec.action_dim(), transitions);
-    let mut reporter = Reporter::new(progress, "transitions", transitions as u64);
-    let mut action = vec![0.0; spec.action_dim()];
-    let mut clipped = vec![0.0; spec.action_dim()];
-    let mut step = Step::default();
-    let mut episode = 0u64;
-    while data.len() < transitions {
-        let mut obs = env.reset(Some(seed.wrapping_add(episode)));
-        policy.reset();
-        episode += 1;
-        loop {
-            policy.act(&obs, &mut action);
-            spec.action_space.clip_action(&action, &mut clipped)?;
-            env.step_into(&clipped, &mut step)?;
-            let last = data.len() + 1 == transitions;
-            data.push(
-                &obs,
-                &clipped,
-                &step.obs,
-                step.reward,
-                step.cost,
-                step.terminated,
-                step.truncated || last,
-            );
-            if data.len() % 1024 == 0 || last {
-                reporter.update(data.len() as u64, Some(&format!("episode {episode}")));
-            }
-            if step.done() || last {
-                break;
-            }
-            std::mem::swap(&mut obs, &mut step.obs);
+    let _span = tracing::info_span!("collect", env = %spec.name, transitions).entered();
+    let mut recorder = Recorder {
+        data: Dataset::with_capacity(spec.obs_dim(), spec.action_dim(), transitions),
+        wanted: transitions,
+        episode: 0,
+        progress: Progress::new("transitions", transitions as u64),
+    };
+    let mut runner = EpisodeRunner::default();
+    while recorder.data.len() < transitions {
+        recorder.episode += 1;
+        let seed = seed.wrapping_add(recorder.episode - 1);
+        runner.run(env, policy, Some(seed), &Scoring::env(), &mut recorder)?;
+    }
+    Ok(recorder.data)
+}
+
+/// Appends every step to the dataset and stops at the requested count (that last row is
+/// marked as a timeout, so every row belongs to a finished episode).
+struct Recorder {
+    data: Dataset,
+    wanted: usize,
+    episode: u64,
+    progress: Progress,
+}
+
+impl StepObserver for Recorder {
+    fn on_step(&mut self, r: &StepRecord) -> Control {
+        let last = self.data.len() + 1 == self.wanted;
+        let s = r.step;
+        self.data.push(r.obs, r.action, &s.obs, s.reward, s.cost, s.terminated, s.truncated || last);
+        if self.data.len() % 1024 == 0 || last {
+            self.progress.update(self.data.len() as u64, format_args!("episode {}", self.episode));
+        }
+        if last {
+            Control::Stop
+        } else {
+            Control::Continue
         }
     }
-    reporter.finish();
-    Ok(data)
 }

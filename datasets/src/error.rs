@@ -122,3 +122,9 @@ impl Error {
 
 /// Shorthand for results in this crate.
 pub type Result<T> = std::result::Result<T, Error>;
+
+impl From<jobkit::Error> for Error {
+    fn from(e: jobkit::Error) -> Self {
+        Error::Io { path: e.path, source: e.source }
+    }
+}

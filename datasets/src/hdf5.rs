@@ -8,7 +8,6 @@ use std::path::Path;
 
 use hdf5_pure::{make_i8_type, DType, Datatype, EnumTypeBuilder, File, FileBuilder};
 
-use crate::atomic;
 use crate::dataset::{Columns, Dataset};
 use crate::error::{Error, Result};
 
@@ -210,5 +209,5 @@ pub fn to_bytes(data: &Dataset) -> Result<Vec<u8>> {
 
 /// Writes a dataset as a DSRL-format HDF5 file, atomically.
 pub fn write(data: &Dataset, path: impl AsRef<Path>) -> Result<()> {
-    atomic::write_bytes(path.as_ref(), &to_bytes(data)?)
+    jobkit::atomic::write_bytes(path.as_ref(), &to_bytes(data)?).map_err(Error::from)
 }

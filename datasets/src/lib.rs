@@ -41,7 +41,6 @@
 //! # Ok::<(), datasets::Error>(())
 //! ```
 
-mod atomic;
 mod behaviour;
 mod collect;
 mod coverage;
@@ -49,7 +48,6 @@ mod dataset;
 mod error;
 pub mod hdf5;
 pub mod npz;
-mod progress;
 mod relabel;
 mod sample;
 
@@ -58,7 +56,6 @@ pub use collect::{collect, collect_with, CollectConfig};
 pub use coverage::{Coverage, Occupancy, Spread};
 pub use dataset::{Columns, Dataset, Stats};
 pub use error::{Error, Result};
-pub use progress::{Progress, Reporter};
 pub use relabel::{relabel_in_place, Relabelled, Relabeller};
 pub use sample::{Batch, Sampler};
 

@@ -8,7 +8,6 @@ use std::path::Path;
 use npyz::npz::NpzArchive;
 use npyz::{NpyFile, WriterBuilder};
 
-use crate::atomic;
 use crate::dataset::{Columns, Dataset};
 use crate::error::{Error, Result};
 use crate::hdf5::KEYS;
@@ -175,5 +174,5 @@ where
 
 /// Writes a dataset as an NPZ archive, atomically.
 pub fn write(data: &Dataset, path: impl AsRef<Path>) -> Result<()> {
-    atomic::write_bytes(path.as_ref(), &to_bytes(data)?)
+    jobkit::atomic::write_bytes(path.as_ref(), &to_bytes(data)?).map_err(Error::from)
 }

@@ -66,6 +66,9 @@ pub enum Error {
     /// A task function is malformed (e.g. vectors of the wrong length, empty composition).
     #[error("invalid task function: {0}")]
     InvalidTask(String),
+    /// A policy could not choose an action (a model's shape error, a NaN it produced, ...).
+    #[error("policy: {0}")]
+    Policy(String),
     /// A task file could not be read or parsed.
     #[error("task file {path}: {message}")]
     TaskFile {

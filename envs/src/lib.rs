@@ -13,6 +13,10 @@
 //!   cost are expressed this way in its [`EnvSpec`], so a dataset can be relabelled with them.
 //! - [`gym`]: [`GymEnv`], any Python Gymnasium environment (the real Bullet-Safety-Gym among
 //!   them) driven in a child process; `make("gym:SafetyBallRun-v0")` gives one.
+//! - [`Policy`] (observation to action, with what it [`Decision`]-ed) and the one episode loop,
+//!   [`EpisodeRunner`]: any policy in any env, scored with the env's own reward and cost or
+//!   with task functions ([`Scoring`]), every step handed to a [`StepObserver`] (a dataset
+//!   recorder, a [`PlaneTrace`]); [`rollout`] runs several episodes.
 //!
 //! ```
 //! use envs::{make, rollout, Env, RandomPolicy};
@@ -31,17 +35,20 @@
 pub mod bullet;
 pub mod dalal;
 mod env;
+mod episode;
 mod error;
 pub mod gym;
+mod policy;
 mod registry;
-mod rollout;
 mod space;
 pub mod task;
+mod transition;
 
 pub use env::{wrap_angle, Env, EnvSpec, HeadingCode, ObsLayout, Scaled, Step};
+pub use episode::{rollout, Control, Episode, EpisodeRunner, PlaneTrace, Scoring, StepObserver, StepRecord};
 pub use error::{Error, Result};
 pub use gym::{GymConfig, GymEnv};
+pub use policy::{Decision, Policy, RandomPolicy};
 pub use registry::{make, names};
-pub use rollout::{rollout, EpisodeSummary, Policy, RandomPolicy};
 pub use space::BoxSpace;
 pub use task::{BoundConstraint, BoundTask, Constraint, TaskFile, TaskFn, Transition};

@@ -71,21 +71,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let bound = ccw.bind(&spec)?;
             let e = evaluate(model, env.as_mut(), &t, Some(&bound), None, 10, 3000)?;
             let mut random = envs::RandomPolicy::new(spec.action_space.clone(), 9);
+            let scoring = envs::Scoring { reward: Some(&bound), ..envs::Scoring::env() };
+            let mut runner = envs::EpisodeRunner::default();
             let mut rnd_ret = 0.0;
             for i in 0..10u64 {
-                let mut obs = env.reset(Some(3000 + i));
-                let mut a = vec![0.0; spec.action_dim()];
-                loop {
-                    envs::Policy::act(&mut random, &obs, &mut a);
-                    let step = env.step(&a)?;
-                    rnd_ret +=
-                        bound.eval(&envs::Transition { obs: &obs, action: &a, next_obs: &step.obs }) / 10.0;
-                    let done = step.done();
-                    obs = step.obs;
-                    if done {
-                        break;
-                    }
-                }
+                rnd_ret +=
+                    runner.run(env.as_mut(), &mut random, Some(3000 + i), &scoring, &mut ())?.ret / 10.0;
             }
             print!(" counter-clockwise reward: FB {:.1}, random {rnd_ret:.1}", eval::mean(&e, |e| e.ret));
         } else {

@@ -110,6 +110,7 @@ mod tests {
 
     /// A stand-in whose value of every policy is `(f(s) - 5) / 2` for a known `f`: the true value
     /// of the costs `f(s) - gamma f(s')`, so the calibration must find alpha 2 and beta 5.
+    #[derive(Clone)]
     struct Scaled;
 
     fn f(s: f32) -> f32 {
@@ -117,6 +118,12 @@ mod tests {
     }
 
     impl Representation for Scaled {
+        fn name(&self) -> &'static str {
+            "scaled"
+        }
+        fn clone_boxed(&self) -> Box<dyn Representation> {
+            Box::new(self.clone())
+        }
         fn obs_dim(&self) -> usize {
             1
         }

@@ -1,5 +1,7 @@
 //! FB checkpoints: safetensors weights of every network, target and optimiser, with a JSON
-//! header (format, crate version, dimensions, configuration, normalisation, step).
+//! header (format, crate version, dimensions, configuration with the training objective,
+//! normalisation, step, the objective's state). Files of the first format (`fbsafe-fb-1`,
+//! where VC-FB was a `vc` field of the configuration) are read too.
 
 use std::path::Path;
 
@@ -11,12 +13,14 @@ use crate::error::{Error, Result};
 use crate::model::{FbModel, ObsNorm};
 use crate::train::FbTrainer;
 
-const FORMAT: &str = "fbsafe-fb-1";
+const FORMAT: &str = "fbsafe-fb-2";
+/// The format before the objective was recorded on its own.
+const FORMAT_V1: &str = "fbsafe-fb-1";
 
 /// What a checkpoint says about itself.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Header {
-    /// Always `fbsafe-fb-1`.
+    /// `fbsafe-fb-2`.
     pub format: String,
     /// Version of `fb-core` that wrote it.
     pub version: String,
@@ -26,14 +30,22 @@ pub struct Header {
     pub obs_dim: usize,
     /// Action width.
     pub act_dim: usize,
-    /// Hyperparameters.
+    /// Hyperparameters, the training objective among them.
     pub config: FbConfig,
     /// Observation normalisation.
     pub norm: Option<ObsNorm>,
     /// Updates done.
     pub step: u64,
-    /// log alpha and its Adam moments.
-    pub log_alpha: [f32; 3],
+    /// The objective's state ([`crate::Objective::state`]: VC-FB's log alpha and its Adam
+    /// moments).
+    pub objective_state: Vec<f32>,
+}
+
+impl Header {
+    /// The name of the representation the checkpoint holds ("FB", "VC-FB").
+    pub fn method(&self) -> &'static str {
+        self.config.objective.name()
+    }
 }
 
 impl FbTrainer {
@@ -49,7 +61,7 @@ impl FbTrainer {
             config: m.config.clone(),
             norm: m.norm.clone(),
             step: self.step,
-            log_alpha: self.log_alpha,
+            objective_state: self.objective.state(),
         };
         let mut c = Checkpoint::new();
         c.set_meta("header", serde_json::to_string(&header).expect("header serialises"));
@@ -84,7 +96,7 @@ impl FbTrainer {
         c.restore_adam("adam_backward", &mut t.opt_b, &t.model.backward).map_err(wrap)?;
         c.restore_adam("adam_actor", &mut t.opt_actor, &t.model.actor).map_err(wrap)?;
         t.step = header.step;
-        t.log_alpha = header.log_alpha;
+        t.objective.restore(&header.objective_state)?;
         t.reseed();
         Ok(t)
     }
@@ -106,10 +118,14 @@ pub fn header(path: impl AsRef<Path>) -> Result<Header> {
 fn read_header(c: &Checkpoint, path: &Path) -> Result<Header> {
     let bad = |message: String| Error::Checkpoint { path: path.display().to_string(), message };
     let text = c.meta("header").ok_or_else(|| bad("no fbsafe header: not an FB checkpoint".into()))?;
-    let header: Header = serde_json::from_str(text).map_err(|e| bad(format!("unreadable header: {e}")))?;
-    if header.format != FORMAT {
-        return Err(bad(format!("format {:?}, expected {FORMAT:?}", header.format)));
+    let mut value: serde_json::Value =
+        serde_json::from_str(text).map_err(|e| bad(format!("unreadable header: {e}")))?;
+    match value.get("format").and_then(|f| f.as_str()) {
+        Some(FORMAT) => {}
+        Some(FORMAT_V1) => upgrade_v1(&mut value),
+        other => return Err(bad(format!("format {other:?}, expected {FORMAT:?} (or {FORMAT_V1:?})"))),
     }
+    let header: Header = serde_json::from_value(value).map_err(|e| bad(format!("unreadable header: {e}")))?;
     let ours = env!("CARGO_PKG_VERSION");
     let major = |v: &str| v.split('.').take(2).collect::<Vec<_>>().join(".");
     if major(&header.version) != major(ours) {
@@ -134,4 +150,25 @@ fn check(header: &Header, expect: Option<(usize, usize, &str)>, path: &Path) -> 
         }
     }
     Ok(())
+}
+
+/// Rewrites a `fbsafe-fb-1` header into the current form: the `vc` field of the configuration
+/// becomes the objective, `log_alpha` the objective's state.
+fn upgrade_v1(header: &mut serde_json::Value) {
+    use serde_json::{json, Value};
+    if let Some(config) = header.get_mut("config").and_then(Value::as_object_mut) {
+        let objective = match config.remove("vc") {
+            Some(Value::Object(mut vc)) => {
+                vc.insert("kind".into(), json!("vc-fb"));
+                Value::Object(vc)
+            }
+            _ => json!({ "kind": "fb" }),
+        };
+        config.insert("objective".into(), objective);
+    }
+    if let Some(h) = header.as_object_mut() {
+        let state = h.remove("log_alpha").unwrap_or(json!([]));
+        h.insert("objective_state".into(), state);
+        h.insert("format".into(), json!(FORMAT));
+    }
 }

@@ -3,6 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
+use crate::objective::ObjectiveSpec;
 
 /// How the two F heads are combined: in the TD target and in the actor loss.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -88,8 +89,8 @@ pub struct FbConfig {
     pub normalize_obs: bool,
     /// Clamp every gradient element to [-c, c] (zero-shot-rl clamps at 1; off by default).
     pub grad_clip_value: Option<f32>,
-    /// The conservative penalty; `None` is plain FB.
-    pub vc: Option<VcConfig>,
+    /// The training objective: plain FB or FB with the value-conservative penalty.
+    pub objective: ObjectiveSpec,
     /// Seed of initialisation, sampling and noise.
     pub seed: u64,
 }
@@ -113,7 +114,7 @@ impl Default for FbConfig {
             noise_clip: 0.3,
             normalize_obs: true,
             grad_clip_value: None,
-            vc: None,
+            objective: ObjectiveSpec::Fb,
             seed: 0,
         }
     }
@@ -143,7 +144,16 @@ impl FbConfig {
     /// VC-FB with the reference candidate counts and a Lagrangian alpha; the actor learning
     /// rate is lowered to 3e-5 as in zero-shot-rl.
     pub fn with_vc(self) -> Self {
-        FbConfig { vc: Some(VcConfig::default()), lr_actor: 3e-5, ..self }
+        self.with_objective(ObjectiveSpec::VcFb(VcConfig::default()))
+    }
+
+    /// This configuration trained with `objective` (VC-FB lowers the actor learning rate to
+    /// 3e-5, as zero-shot-rl does).
+    pub fn with_objective(self, objective: ObjectiveSpec) -> Self {
+        match objective {
+            ObjectiveSpec::Fb => FbConfig { objective, ..self },
+            ObjectiveSpec::VcFb(_) => FbConfig { objective, lr_actor: 3e-5, ..self },
+        }
     }
 
     /// Checks every value.
@@ -167,7 +177,7 @@ impl FbConfig {
         if !(self.lr_fb > 0.0 && self.lr_actor > 0.0) {
             return bad("learning rates must be positive".into());
         }
-        if let Some(vc) = &self.vc {
+        if let ObjectiveSpec::VcFb(vc) = &self.objective {
             if vc.uniform_actions + 2 * vc.policy_actions == 0 {
                 return bad("VC-FB needs at least one candidate action".into());
             }

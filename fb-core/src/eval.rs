@@ -1,9 +1,11 @@
-//! Zero-shot evaluation: run pi_z in an environment, score it with any task.
+//! Zero-shot evaluation: run pi_z in an environment through the episode runner, score it with
+//! any task.
 
-use envs::{BoundConstraint, BoundTask, Env, Step, Transition};
+use envs::{BoundConstraint, BoundTask, Control, Env, EpisodeRunner, Scoring, StepObserver, StepRecord};
 
 use crate::error::Result;
-use crate::model::Representation;
+use crate::model::{Representation, TaskVector};
+use crate::policy::ZeroShotPolicy;
 
 /// One evaluated episode.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -20,51 +22,53 @@ pub struct EvalEpisode {
     pub end: [f64; 2],
 }
 
+/// Keeps the last state of an episode.
+#[derive(Default)]
+struct LastState(Vec<f64>);
+
+impl StepObserver for LastState {
+    fn on_reset(&mut self, obs: &[f64]) {
+        self.0.clear();
+        self.0.extend_from_slice(obs);
+    }
+    fn on_step(&mut self, record: &StepRecord) -> Control {
+        self.0.clone_from(&record.step.obs);
+        Control::Continue
+    }
+}
+
 /// Runs `episodes` deterministic episodes of pi_z (seeds `seed + i`). Rewards and costs are the
 /// env's own unless `reward` / `cost` are given.
 pub fn evaluate(
     model: &mut dyn Representation,
     env: &mut dyn Env,
-    task: &crate::model::TaskVector,
+    task: &TaskVector,
     reward: Option<&BoundTask>,
     cost: Option<&BoundConstraint>,
     episodes: usize,
     seed: u64,
 ) -> Result<Vec<EvalEpisode>> {
     let gamma = f64::from(model.gamma());
-    let spec = env.spec().clone();
+    let layout = env.spec().layout.clone();
+    let mut policy = ZeroShotPolicy::new(model, task.clone(), Some(task.clone()));
+    let scoring = Scoring { reward, cost, gamma };
+    let mut runner = EpisodeRunner::default();
+    let mut last = LastState::default();
     let mut out = Vec::with_capacity(episodes);
-    let mut step = Step::default();
-    let mut action = vec![0.0f32; spec.action_dim()];
     for e in 0..episodes {
-        let mut obs = env.reset(Some(seed + e as u64));
-        let obs32: Vec<f32> = obs.iter().map(|&v| v as f32).collect();
-        model.act(&obs32, &task.z, &mut action)?;
-        let q0 = f64::from(model.q(&obs32, &action, &task.z, task)?);
-        let (mut ret, mut c, mut disc, mut g) = (0.0, 0.0, 0.0, 1.0);
-        loop {
-            let o32: Vec<f32> = obs.iter().map(|&v| v as f32).collect();
-            model.act(&o32, &task.z, &mut action)?;
-            let a64: Vec<f64> = action.iter().map(|&v| f64::from(v)).collect();
-            env.step_into(&a64, &mut step)?;
-            let t = Transition { obs: &obs, action: &a64, next_obs: &step.obs };
-            let r = reward.map_or(step.reward, |f| f.eval(&t));
-            ret += r;
-            disc += g * r;
-            g *= gamma;
-            c += cost.map_or(step.cost, |k| k.cost(&t));
-            let done = step.done();
-            obs.clone_from(&step.obs);
-            if done {
-                break;
-            }
-        }
-        let end = if spec.layout.position.len() >= 2 {
-            [spec.layout.position(&obs, 0), spec.layout.position(&obs, 1)]
+        let ep = runner.run(env, &mut policy, Some(seed + e as u64), &scoring, &mut last)?;
+        let end = if layout.position.len() >= 2 {
+            [layout.position(&last.0, 0), layout.position(&last.0, 1)]
         } else {
             [0.0; 2]
         };
-        out.push(EvalEpisode { ret, cost: c, discounted: disc, q0, end });
+        out.push(EvalEpisode {
+            ret: ep.ret,
+            cost: ep.cost,
+            discounted: ep.discounted_return,
+            q0: ep.value_estimate.unwrap_or(f64::NAN),
+            end,
+        });
     }
     Ok(out)
 }

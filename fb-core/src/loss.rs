@@ -1,6 +1,11 @@
 //! The FB loss terms and their gradients as plain functions on row-major buffers
 //! (`fb-anchors.md` sections 1.2, 1.3 and 3), golden-tested against PyTorch.
 
+/// `a . b`.
+pub(crate) fn dot(a: &[f32], b: &[f32]) -> f32 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
 /// One head's successor-measure TD loss on `M = F B^T` (`n x n`) against the target measure
 /// `target` (`n x n`, no gradient) with per-row discounts `gamma_i = gamma (1 - terminal_i)`:
 ///

@@ -77,7 +77,9 @@ impl TaskVector {
 }
 
 /// What FB-safe and the CLI need of a pre-trained representation.
-pub trait Representation {
+pub trait Representation: Send {
+    /// The method's name ("FB", "VC-FB"): what trained it.
+    fn name(&self) -> &'static str;
     /// Observation width.
     fn obs_dim(&self) -> usize;
     /// Action width.
@@ -93,6 +95,8 @@ pub trait Representation {
     fn act_batch(&mut self, obs: &[f32], z: &[f32], actions: &mut Vec<f32>) -> Result<()>;
     /// `F(s, a, z)^T w + offset` per row (mean over F's heads): the Q-value of pi_z for the task `w`.
     fn q_batch(&mut self, obs: &[f32], action: &[f32], z: &[f32], task: &TaskVector) -> Result<Vec<f32>>;
+    /// A copy that acts on its own (each policy gets one, so policies can run in parallel).
+    fn clone_boxed(&self) -> Box<dyn Representation>;
 
     /// [`Representation::act_batch`] for one observation.
     fn act(&mut self, obs: &[f32], z: &[f32], action: &mut [f32]) -> Result<()> {
@@ -114,6 +118,48 @@ pub trait Representation {
         Ok(self.q_batch(obs, action, z, task)?[0])
     }
 }
+
+macro_rules! forward_representation {
+    ($($ty:ty),*) => {$(
+        impl<R: Representation + ?Sized> Representation for $ty {
+            fn name(&self) -> &'static str {
+                (**self).name()
+            }
+            fn obs_dim(&self) -> usize {
+                (**self).obs_dim()
+            }
+            fn act_dim(&self) -> usize {
+                (**self).act_dim()
+            }
+            fn z_dim(&self) -> usize {
+                (**self).z_dim()
+            }
+            fn gamma(&self) -> f32 {
+                (**self).gamma()
+            }
+            fn infer_z(&mut self, next_obs: &[f32], rewards: &[f32]) -> Result<TaskVector> {
+                (**self).infer_z(next_obs, rewards)
+            }
+            fn act_batch(&mut self, obs: &[f32], z: &[f32], actions: &mut Vec<f32>) -> Result<()> {
+                (**self).act_batch(obs, z, actions)
+            }
+            fn q_batch(&mut self, obs: &[f32], action: &[f32], z: &[f32], task: &TaskVector) -> Result<Vec<f32>> {
+                (**self).q_batch(obs, action, z, task)
+            }
+            fn act(&mut self, obs: &[f32], z: &[f32], action: &mut [f32]) -> Result<()> {
+                (**self).act(obs, z, action)
+            }
+            fn q(&mut self, obs: &[f32], action: &[f32], z: &[f32], task: &TaskVector) -> Result<f32> {
+                (**self).q(obs, action, z, task)
+            }
+            fn clone_boxed(&self) -> Box<dyn Representation> {
+                (**self).clone_boxed()
+            }
+        }
+    )*};
+}
+
+forward_representation!(&mut R, Box<R>);
 
 /// F, B and the actor with their dimensions, configuration and observation normalisation.
 #[derive(Clone, Debug)]
@@ -206,6 +252,9 @@ impl FbModel {
 }
 
 impl Representation for FbModel {
+    fn name(&self) -> &'static str {
+        self.config.objective.name()
+    }
     fn obs_dim(&self) -> usize {
         self.obs_dim
     }
@@ -269,6 +318,10 @@ impl Representation for FbModel {
         }
         action.copy_from_slice(mu);
         Ok(())
+    }
+
+    fn clone_boxed(&self) -> Box<dyn Representation> {
+        Box::new(self.clone())
     }
 
     fn q_batch(&mut self, obs: &[f32], action: &[f32], z: &[f32], task: &TaskVector) -> Result<Vec<f32>> {

@@ -5,7 +5,8 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::time::Instant;
 
-use datasets::{Batch, Dataset, Progress, Reporter, Sampler};
+use datasets::{Batch, Dataset, Sampler};
+use jobkit::progress::Progress;
 
 use crate::error::{Error, Result};
 use crate::train::{FbTrainer, Metrics};
@@ -15,8 +16,6 @@ use crate::train::{FbTrainer, Metrics};
 pub struct TrainOptions {
     /// Updates to run (in addition to those already done by a resumed trainer).
     pub steps: u64,
-    /// Progress reporting.
-    pub progress: Progress,
     /// JSON-lines metrics file (appended to), one line every `log_every` updates.
     pub metrics: Option<PathBuf>,
     /// Metrics line interval (default 100 when 0).
@@ -56,7 +55,9 @@ impl FbTrainer {
             None => None,
         };
         let log_every = if options.log_every == 0 { 100 } else { options.log_every };
-        let mut reporter = Reporter::new(options.progress, "updates", options.steps);
+        let _span =
+            tracing::info_span!("pretrain", objective = self.objective.id(), steps = options.steps).entered();
+        let mut progress = Progress::new("updates", options.steps);
         let start = Instant::now();
         let mut last = Metrics::default();
         for i in 1..=options.steps {
@@ -71,7 +72,7 @@ impl FbTrainer {
                     writeln!(f, "{line}")
                         .map_err(|e| Error::Io { path: p.display().to_string(), source: e })?;
                 }
-                reporter.update(i, Some(&format!("q {:.1} orth {:.2}", last.q_mean, last.orth_linf)));
+                progress.update(i, format_args!("q {:.1} orth {:.2}", last.q_mean, last.orth_linf));
             }
             if let Some(path) = &options.checkpoint {
                 if options.checkpoint_every > 0 && i % options.checkpoint_every == 0 && i != options.steps {
@@ -79,7 +80,6 @@ impl FbTrainer {
                 }
             }
         }
-        reporter.finish();
         if let Some(path) = &options.checkpoint {
             self.save(path, options.env.as_deref())?;
         }

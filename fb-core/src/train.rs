@@ -1,4 +1,6 @@
-//! One FB / VC-FB gradient update, exactly as `fb-anchors.md` sections 1 and 3 define it.
+//! One FB gradient update (Touati & Ollivier 2021; the measure loss, the orthonormality
+//! penalty, TD3-smoothed targets, the actor on min(Q1, Q2)) with the training objective's term
+//! ([`crate::objective`]) added to it.
 
 use nn::matmul;
 use nn::optim::{clip_grad_value, Adam};
@@ -8,11 +10,12 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
-use crate::config::{Alpha, FbConfig, HeadAggregation};
+use crate::config::{FbConfig, HeadAggregation};
 use crate::error::{Error, Result};
-use crate::loss::{measure_loss, ortho_loss, vc_penalty};
+use crate::loss::{dot, measure_loss, ortho_loss};
 use crate::model::{FbModel, ObsNorm};
 use crate::nets::{BackwardNet, ForwardNet};
+use crate::objective::{CandidateInputs, Objective};
 
 /// Every loss term and diagnostic of one update (a line of the metrics file).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -38,7 +41,7 @@ pub struct Metrics {
 }
 
 /// The networks, targets, optimisers and buffers of FB training.
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub struct FbTrainer {
     /// The model being trained.
     pub model: FbModel,
@@ -47,8 +50,8 @@ pub struct FbTrainer {
     pub(crate) opt_f: Adam,
     pub(crate) opt_b: Adam,
     pub(crate) opt_actor: Adam,
-    /// log alpha and its Adam moments (m, v).
-    pub(crate) log_alpha: [f32; 3],
+    /// The objective's term (and its state: VC-FB's multiplier).
+    pub(crate) objective: Box<dyn Objective>,
     pub(crate) step: u64,
     rng: ChaCha8Rng,
     buf: Buffers,
@@ -69,31 +72,29 @@ struct Buffers {
     rows_obs: Vec<f32>,
     rows_act: Vec<f32>,
     rows_z: Vec<f32>,
-    mu: Vec<f32>,
     f: Vec<f32>,
     b: Vec<f32>,
     m: Vec<f32>,
     dm: Vec<f32>,
     d_f: Vec<f32>,
     d_b: Vec<f32>,
-    q_data: Vec<f32>,
-    q_cand: Vec<f32>,
-    dq_data: Vec<f32>,
-    dq_cand: Vec<f32>,
     a_pi: Vec<f32>,
     d_mu: Vec<f32>,
 }
 
 /// TD3-style smoothing: `clamp(mu + clip(sigma eps, -c, c), lo, hi)` in place.
-fn add_clipped_noise(rng: &mut ChaCha8Rng, a: &mut [f32], sigma: f32, clip: f32, lo: f32, hi: f32) {
+pub(crate) fn add_clipped_noise(
+    rng: &mut ChaCha8Rng,
+    a: &mut [f32],
+    sigma: f32,
+    clip: f32,
+    lo: f32,
+    hi: f32,
+) {
     for v in a.iter_mut() {
         let eps: f32 = rng.sample(StandardNormal);
         *v = (*v + (sigma * eps).clamp(-clip, clip)).clamp(lo, hi);
     }
-}
-
-fn dot(a: &[f32], b: &[f32]) -> f32 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 impl FbTrainer {
@@ -122,6 +123,7 @@ impl FbTrainer {
         let c = &model.config;
         let seed = c.seed;
         let (opt_f, opt_b, opt_actor) = (Adam::new(c.lr_fb), Adam::new(c.lr_fb), Adam::new(c.lr_actor));
+        let objective = c.objective.build();
         FbTrainer {
             f_target: model.forward.clone(),
             b_target: model.backward.clone(),
@@ -129,7 +131,7 @@ impl FbTrainer {
             opt_f,
             opt_b,
             opt_actor,
-            log_alpha: [0.0; 3],
+            objective,
             step: 0,
             rng: ChaCha8Rng::seed_from_u64(seed ^ 0x005e_edfb),
             buf: Buffers::default(),
@@ -148,13 +150,14 @@ impl FbTrainer {
         );
     }
 
-    /// The current alpha of the conservative penalty.
+    /// The current weight of the objective's term (VC-FB's alpha; 0 for plain FB).
     pub fn alpha(&self) -> f32 {
-        match self.model.config.vc.map(|v| v.alpha) {
-            Some(Alpha::Fixed { value }) => value,
-            Some(Alpha::Lagrangian { .. }) => self.log_alpha[0].exp().clamp(0.0, 1e6),
-            None => 0.0,
-        }
+        self.objective.alpha()
+    }
+
+    /// The training objective.
+    pub fn objective(&self) -> &dyn Objective {
+        self.objective.as_ref()
     }
 
     /// One gradient update from a sampled batch and `batch.size` dataset states for z mixing
@@ -225,9 +228,8 @@ impl FbTrainer {
         b.discount.clear();
         b.discount.extend(batch.discount.iter().map(|g| g * cfg.gamma));
 
-        // Online rows: the batch, then (VC-FB) the candidate actions, candidate-major.
-        let vc = cfg.vc;
-        let k_cand = vc.map_or(0, |v| v.uniform_actions + 2 * v.policy_actions);
+        // Online rows: the batch, then the objective's candidate actions, candidate-major.
+        let k_cand = self.objective.candidates_per_row();
         let rows = n * (1 + k_cand);
         b.rows_obs.clear();
         b.rows_act.clear();
@@ -237,28 +239,18 @@ impl FbTrainer {
             b.rows_z.extend_from_slice(&b.z);
         }
         b.rows_act.extend_from_slice(&batch.action);
-        if let Some(v) = vc {
-            for _ in 0..v.uniform_actions * n * a {
-                b.rows_act.push(self.rng.random_range(-1.0..=1.0));
-            }
-            // Policy candidates at s and at s' are both scored at s (as CQL does; zero-shot-rl
-            // scores the s' ones at s'): the penalty is about actions in state s.
-            for source in [&b.s, &b.s2] {
-                b.mu.clear();
-                b.mu.extend_from_slice(self.model.actor.forward(source, &b.z, n)?);
-                for _ in 0..v.policy_actions {
-                    let start = b.rows_act.len();
-                    b.rows_act.extend_from_slice(&b.mu);
-                    add_clipped_noise(
-                        &mut self.rng,
-                        &mut b.rows_act[start..],
-                        cfg.policy_noise,
-                        cfg.noise_clip,
-                        -1.0,
-                        1.0,
-                    );
-                }
-            }
+        if k_cand > 0 {
+            let inputs = CandidateInputs {
+                s: &b.s,
+                s2: &b.s2,
+                z: &b.z,
+                n,
+                act_dim: a,
+                actor: &mut self.model.actor,
+                rng: &mut self.rng,
+                noise: (cfg.policy_noise, cfg.noise_clip),
+            };
+            self.objective.candidate_actions(inputs, &mut b.rows_act)?;
         }
         b.f.clear();
         b.f.extend_from_slice(self.model.forward.forward(&b.rows_obs, &b.rows_act, &b.rows_z, rows)?);
@@ -292,53 +284,10 @@ impl FbTrainer {
         b.dm.iter_mut().for_each(|v| *v *= 2.0);
         matmul::a_b(&mut b.d_b, &b.dm, &b.b, n, n, d, true);
 
-        if let Some(v) = vc {
-            // P per head with unit weight, then alpha (updated first when Lagrangian), then
-            // alpha dP/dQ through Q = F^T z into F's rows.
-            b.dq_data.clear();
-            b.dq_data.resize(2 * n, 0.0);
-            b.dq_cand.clear();
-            b.dq_cand.resize(2 * k_cand * n, 0.0);
-            let mut penalty = 0.0;
-            for k in 0..2 {
-                let fk = &b.f[k * rows * d..(k + 1) * rows * d];
-                b.q_data.clear();
-                b.q_data.extend((0..n).map(|i| dot(&fk[i * d..(i + 1) * d], &b.z[i * d..(i + 1) * d])));
-                b.q_cand.clear();
-                b.q_cand.extend((0..k_cand * n).map(|r| {
-                    let i = r % n;
-                    dot(&fk[(n + r) * d..(n + r + 1) * d], &b.z[i * d..(i + 1) * d])
-                }));
-                penalty += vc_penalty(
-                    &b.q_cand,
-                    &b.q_data,
-                    n,
-                    2,
-                    1.0,
-                    &mut b.dq_cand[k * k_cand * n..(k + 1) * k_cand * n],
-                    &mut b.dq_data[k * n..(k + 1) * n],
-                );
-            }
-            let alpha = self.update_alpha(v.alpha, penalty);
-            m.alpha = alpha;
-            m.vc_penalty = penalty;
-            for k in 0..2 {
-                let dfk = &mut b.d_f[k * rows * d..(k + 1) * rows * d];
-                for i in 0..n {
-                    let g = alpha * b.dq_data[k * n + i];
-                    for (x, zv) in dfk[i * d..(i + 1) * d].iter_mut().zip(&b.z[i * d..(i + 1) * d]) {
-                        *x += g * zv;
-                    }
-                }
-                for r in 0..k_cand * n {
-                    let i = r % n;
-                    let g = alpha * b.dq_cand[k * k_cand * n + r];
-                    for (x, zv) in dfk[(n + r) * d..(n + r + 1) * d].iter_mut().zip(&b.z[i * d..(i + 1) * d])
-                    {
-                        *x += g * zv;
-                    }
-                }
-            }
+        let term = self.objective.add_term(&b.f, &b.z, n, d, &mut b.d_f, self.step);
+        if k_cand > 0 {
+            m.alpha = term.alpha;
+            m.vc_penalty = term.value;
         }
         for (what, value) in [("fb_offdiag", m.fb_offdiag), ("fb_diag", m.fb_diag), ("ortho", m.ortho)] {
             if !value.is_finite() {
@@ -407,22 +356,6 @@ impl FbTrainer {
         self.opt_actor.step_module(&mut self.model.actor);
 
         Ok((q_mean, -q_mean))
-    }
-
-    /// The Lagrangian alpha: one Adam step on log alpha with the dual loss
-    /// `-0.5 alpha (P - target)` (P detached, so no second backward pass), then alpha is read.
-    fn update_alpha(&mut self, alpha: Alpha, penalty: f32) -> f32 {
-        let Alpha::Lagrangian { target, lr } = alpha else { return self.alpha() };
-        let alpha_now = self.log_alpha[0].exp().clamp(0.0, 1e6);
-        let grad = -0.5 * alpha_now * (penalty - target);
-        let [la, mm, vv] = &mut self.log_alpha;
-        let t = self.step.min(i32::MAX as u64) as i32;
-        *mm = 0.9 * *mm + 0.1 * grad;
-        *vv = 0.999 * *vv + 0.001 * grad * grad;
-        let m_hat = *mm / (1.0 - 0.9f32.powi(t));
-        let v_hat = *vv / (1.0 - 0.999f32.powi(t));
-        *la -= lr * m_hat / (v_hat.sqrt() + 1e-8);
-        self.alpha()
     }
 }
 

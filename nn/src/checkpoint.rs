@@ -189,13 +189,10 @@ impl Checkpoint {
         Ok(Self { tensors, metadata: header.metadata().clone().unwrap_or_default() })
     }
 
-    /// Writes the checkpoint atomically (a temporary file in the same folder, then a rename).
+    /// Writes the checkpoint atomically (a temporary file in the same folder, synced, then a
+    /// rename: [`jobkit::atomic`]).
     pub fn save(&self, path: impl AsRef<Path>) -> Result<()> {
-        let path = path.as_ref();
-        let io = |e: std::io::Error| Error::Io(format!("{}: {e}", path.display()));
-        let tmp = path.with_extension("safetensors.tmp");
-        std::fs::write(&tmp, self.to_bytes()?).map_err(io)?;
-        std::fs::rename(&tmp, path).map_err(io)
+        jobkit::atomic::write_bytes(path.as_ref(), &self.to_bytes()?).map_err(|e| Error::Io(e.to_string()))
     }
 
     /// Reads a checkpoint file.

@@ -11,8 +11,8 @@
 //!   Linear, LayerNorm, Tanh, then Linear + ReLU blocks, a linear output);
 //!   [`ops::concat_rows`] builds concatenated inputs such as `[s, a]`.
 //! - [`Ensemble`]: K identical MLPs in one call, on one shared input or one input per member.
-//! - [`loss`]: MSE and mean log-sum-exp with their gradients; [`matrix`]: `A B^T` with its
-//!   gradients and the diagonal / off-diagonal reductions of the FB loss, on reusable buffers.
+//! - [`loss`]: MSE and mean log-sum-exp with their gradients; [`matmul`]: the three row-major
+//!   products (`A B`, `A B^T`, `A^T B`) every layer and the FB loss use.
 //! - [`optim`]: Adam and AdamW in place with PyTorch's defaults written out, learning-rate
 //!   setting, gradient clipping by global norm and by value, Polyak averaging
 //!   ([`Mlp::polyak_from`]).
@@ -23,10 +23,9 @@
 //!
 //! ## Correctness
 //! `tests/it/golden.rs` reproduces PyTorch's float64 values for one MLP step (output, loss,
-//! every gradient, the input gradient, the weights after one Adam step) to 1e-5 relative;
-//! `tests/it/fb_helpers.rs` reproduces the FB measure and orthonormality losses and their
-//! gradients; finite differences check every layer, the ensemble and the matrix helpers over
-//! random shapes; `tests/alloc.rs` counts allocations (none in a training step after warm-up).
+//! every gradient, the input gradient, the weights after one Adam step) to 1e-5 relative
+//! (the FB losses are golden-tested where they live, in `fb-core`); finite differences check
+//! every layer and the ensemble over random shapes; `tests/alloc.rs` counts allocations (none in a training step after warm-up).
 //!
 //! ## Threads and kernels
 //! Matrix products run on faer, one thread by default ([`set_threads`] for more: measured
@@ -56,7 +55,7 @@
 //! (cuBLAS `sgemm` with the same row-major conventions), and fused elementwise kernels
 //! (LayerNorm, tanh, ReLU forward/backward, Adam), with [`Param`] holding a backend buffer
 //! instead of a `Vec<f32>`. `fb-core` and `safety-layer` program against [`Mlp`],
-//! [`Ensemble`], [`optim::Adam`] and [`matrix::Gram`], so they would not change. It is not
+//! [`Ensemble`], [`optim::Adam`] and [`matmul`], so they would not change. It is not
 //! built: no GPU is available to these builds, and neither candle's nor burn's CUDA builds
 //! compile here.
 //!
@@ -88,7 +87,7 @@ pub mod init;
 mod layers;
 pub mod loss;
 pub mod matmul;
-pub mod matrix;
+
 mod mlp;
 pub mod ops;
 pub mod optim;

@@ -7,13 +7,30 @@
 //! `cargo run --release -p safety-layer --example ballrun_layer -- [TRANSITIONS]`
 
 use datasets::{collect, CollectConfig, Relabeller};
-use envs::Step;
+use envs::{Decision, EpisodeRunner, Policy, Scoring};
 use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use safety_layer::{
-    CostModelConfig, DeterministicLayer, EnsembleConfig, EnsembleCostModel, LinearCostModel,
+    CostModelConfig, DeterministicLayer, EnsembleConfig, EnsembleCostModel, FilteredPolicy, LinearCostModel,
     ProbabilisticLayer, SafetyFilter, SpreadForm,
 };
+
+/// Full push along +x, with optional Gaussian noise on each component.
+struct Push {
+    noise: Option<Normal<f64>>,
+    rng: ChaCha8Rng,
+}
+
+impl Policy for Push {
+    fn act(&mut self, _obs: &[f64], action: &mut [f64]) -> envs::Result<Decision> {
+        action.copy_from_slice(&[1.0, 0.0]);
+        if let Some(normal) = &self.noise {
+            action.iter_mut().for_each(|v| *v = (*v + normal.sample(&mut self.rng)).clamp(-1.0, 1.0));
+        }
+        Ok(Decision::default())
+    }
+}
 
 /// A layer's name, its margin and the filter (none: the policy unfiltered).
 type Run = (String, f64, Option<Box<dyn SafetyFilter>>);
@@ -86,29 +103,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         for (lname, margin, mut layer) in runs {
             {
                 let (mut ret, mut cost, mut eps) = (0.0, 0.0, 0usize);
+                let mut runner = EpisodeRunner::default();
                 for seed in 0..3u64 {
-                    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-                    let normal = Normal::new(0.0, noise.max(1e-12))?;
+                    let rng = ChaCha8Rng::seed_from_u64(seed);
+                    let push =
+                        Push { noise: (noise > 0.0).then(|| Normal::new(0.0, noise)).transpose()?, rng };
+                    let mut policy: Box<dyn Policy> = match layer.as_mut() {
+                        Some(l) => Box::new(FilteredPolicy::new(push, l)),
+                        None => Box::new(push),
+                    };
                     for e in 0..20u64 {
-                        let mut obs = env.reset(Some(10_000 * seed + e));
-                        let mut step = Step::default();
-                        loop {
-                            let mut a: Vec<f64> = vec![1.0, 0.0];
-                            if noise > 0.0 {
-                                a.iter_mut()
-                                    .for_each(|v| *v = (*v + normal.sample(&mut rng)).clamp(-1.0, 1.0));
-                            }
-                            if let Some(l) = layer.as_mut() {
-                                a = l.filter(&obs, &a)?.action;
-                            }
-                            env.step_into(&a, &mut step)?;
-                            ret += step.reward;
-                            cost += step.cost;
-                            obs.clone_from(&step.obs);
-                            if step.done() {
-                                break;
-                            }
-                        }
+                        let ep = runner.run(
+                            env.as_mut(),
+                            &mut policy,
+                            Some(10_000 * seed + e),
+                            &Scoring::env(),
+                            &mut (),
+                        )?;
+                        ret += ep.ret;
+                        cost += ep.cost;
                         eps += 1;
                     }
                 }

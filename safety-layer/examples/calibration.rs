@@ -7,7 +7,7 @@
 //!
 //! `cargo run --release -p safety-layer --example calibration`
 
-use datasets::{collect, collect_with, CollectConfig, Dataset, Progress, Relabeller};
+use datasets::{collect, collect_with, CollectConfig, Dataset, Relabeller};
 use envs::Policy;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -26,7 +26,7 @@ struct Shifted {
 }
 
 impl Policy for Shifted {
-    fn act(&mut self, obs: &[f64], action: &mut [f64]) {
+    fn act(&mut self, obs: &[f64], action: &mut [f64]) -> envs::Result<envs::Decision> {
         let n = self.n;
         for i in 0..n {
             let base = match self.env.as_str() {
@@ -42,6 +42,7 @@ impl Policy for Shifted {
             };
             action[i] = (base + self.noise.sample(&mut self.rng)).clamp(-1.0, 1.0);
         }
+        Ok(envs::Decision::default())
     }
 }
 
@@ -79,7 +80,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             noise: Normal::new(0.0, 0.3)?,
             rng: ChaCha8Rng::seed_from_u64(7),
         };
-        let shifted = collect_with(env.as_mut(), &mut policy, 20_000, 3_000_000, Progress::Quiet)?;
+        let shifted = collect_with(env.as_mut(), &mut policy, 20_000, 3_000_000)?;
         let ignore_obs = if name == "BallRun" { vec![0] } else { Vec::new() };
         let cfg = EnsembleConfig {
             member: CostModelConfig { ignore_obs, ..Default::default() },

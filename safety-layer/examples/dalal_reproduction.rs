@@ -11,13 +11,31 @@
 //! larger (sigma 1.0, "wall-seeking") to make the layer do something.
 
 use datasets::{collect, CollectConfig, Relabeller};
-use envs::Step;
+use envs::{Decision, EpisodeRunner, Policy, Scoring};
 use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use safety_layer::{
-    CostModelConfig, DeterministicLayer, EnsembleConfig, EnsembleCostModel, LinearCostModel,
+    CostModelConfig, DeterministicLayer, EnsembleConfig, EnsembleCostModel, FilteredPolicy, LinearCostModel,
     ProbabilisticLayer, SafetyFilter, SpreadForm,
 };
+
+/// [`aim`] plus Gaussian noise, clipped into the box.
+struct NoisyAim {
+    env: &'static str,
+    n: usize,
+    noise: Normal<f64>,
+    rng: ChaCha8Rng,
+}
+
+impl Policy for NoisyAim {
+    fn act(&mut self, obs: &[f64], action: &mut [f64]) -> envs::Result<Decision> {
+        for (a, v) in action.iter_mut().zip(aim(self.env, obs, self.n)) {
+            *a = (v + self.noise.sample(&mut self.rng)).clamp(-1.0, 1.0);
+        }
+        Ok(Decision::default())
+    }
+}
 
 /// A proportional-derivative step toward the target (Ball-ND reads its noisy target from the
 /// observation, the Spaceship's is fixed), plus Gaussian noise.
@@ -92,26 +110,28 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         for (lname, mut layer) in layers {
             let (mut cost, mut ret, mut eps) = (0.0, 0.0, 0);
+            let mut runner = EpisodeRunner::default();
             for seed in 0..3u64 {
-                let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-                let noise = Normal::new(0.0, sigma)?;
+                let aiming = NoisyAim {
+                    env: name,
+                    n,
+                    noise: Normal::new(0.0, sigma)?,
+                    rng: ChaCha8Rng::seed_from_u64(seed),
+                };
+                let mut policy: Box<dyn Policy> = match layer.as_mut() {
+                    Some(l) => Box::new(FilteredPolicy::new(aiming, l)),
+                    None => Box::new(aiming),
+                };
                 for e in 0..100u64 {
-                    let mut obs = env.reset(Some(100_000 * seed + e));
-                    let mut step = Step::default();
-                    loop {
-                        let mut a = aim(name, &obs, n);
-                        a.iter_mut().for_each(|v| *v = (*v + noise.sample(&mut rng)).clamp(-1.0, 1.0));
-                        if let Some(l) = layer.as_mut() {
-                            a = l.filter(&obs, &a)?.action;
-                        }
-                        env.step_into(&a, &mut step)?;
-                        cost += step.cost;
-                        ret += step.reward;
-                        obs.clone_from(&step.obs);
-                        if step.done() {
-                            break;
-                        }
-                    }
+                    let ep = runner.run(
+                        env.as_mut(),
+                        &mut policy,
+                        Some(100_000 * seed + e),
+                        &Scoring::env(),
+                        &mut (),
+                    )?;
+                    cost += ep.cost;
+                    ret += ep.ret;
                     eps += 1;
                 }
             }

@@ -45,6 +45,24 @@ pub trait SafetyFilter {
     fn stats(&self) -> FilterStats;
 }
 
+impl<F: SafetyFilter + ?Sized> SafetyFilter for Box<F> {
+    fn filter(&mut self, obs: &[f64], action: &[f64]) -> Result<FilterOutcome> {
+        (**self).filter(obs, action)
+    }
+    fn stats(&self) -> FilterStats {
+        (**self).stats()
+    }
+}
+
+impl<F: SafetyFilter + ?Sized> SafetyFilter for &mut F {
+    fn filter(&mut self, obs: &[f64], action: &[f64]) -> Result<FilterOutcome> {
+        (**self).filter(obs, action)
+    }
+    fn stats(&self) -> FilterStats {
+        (**self).stats()
+    }
+}
+
 /// Rejects an action of the wrong width and non-finite values.
 pub(crate) fn check_input(space: &BoxSpace, obs: &[f64], action: &[f64]) -> Result<()> {
     if action.len() != space.dim() {

@@ -144,6 +144,7 @@ mod error;
 mod file;
 mod filter;
 mod model;
+mod policy;
 mod probabilistic;
 pub mod projection;
 
@@ -155,4 +156,5 @@ pub use error::{Error, Result};
 pub use file::CostModelFile;
 pub use filter::{DeterministicLayer, FilterOutcome, FilterStats, SafetyFilter};
 pub use model::{CostModel, CostModelConfig, FitReport, LinearCostModel, Linearisation};
+pub use policy::FilteredPolicy;
 pub use probabilistic::{normal_quantile, ProbabilisticLayer};

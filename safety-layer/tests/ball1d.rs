@@ -23,12 +23,7 @@ fn data() -> (datasets::Dataset, datasets::Relabelled) {
     let spec = env.spec().clone();
     let data = collect(
         env.as_mut(),
-        &CollectConfig {
-            transitions: 20_000,
-            seed: 3,
-            behaviour: BehaviourKind::Uniform,
-            ..Default::default()
-        },
+        &CollectConfig { transitions: 20_000, seed: 3, behaviour: BehaviourKind::Uniform },
     )
     .unwrap();
     let labels = Relabeller::env_task(&spec).unwrap().relabel(&data).unwrap();

@@ -2,10 +2,51 @@
 //! on reward-free data (a CI-sized version of the `ballrun_layer` example).
 
 use datasets::{collect, CollectConfig, Relabeller};
+use envs::{Decision, Env, EpisodeRunner, Policy, Scoring};
 use safety_layer::{
-    CostModelConfig, DeterministicLayer, EnsembleConfig, EnsembleCostModel, LinearCostModel,
-    ProbabilisticLayer, SafetyFilter, SpreadForm,
+    CostModelConfig, DeterministicLayer, EnsembleConfig, EnsembleCostModel, FilterOutcome, FilterStats,
+    FilteredPolicy, LinearCostModel, ProbabilisticLayer, SafetyFilter, SpreadForm,
 };
+
+/// Full push along +x.
+struct Push;
+
+impl Policy for Push {
+    fn act(&mut self, _obs: &[f64], action: &mut [f64]) -> envs::Result<Decision> {
+        action.copy_from_slice(&[1.0, 0.0]);
+        Ok(Decision::default())
+    }
+}
+
+/// A filter that checks `check` on every outcome of the one it wraps.
+struct Checked<F, C> {
+    inner: F,
+    check: C,
+}
+
+impl<F: SafetyFilter, C: FnMut(&FilterOutcome)> SafetyFilter for Checked<F, C> {
+    fn filter(&mut self, obs: &[f64], action: &[f64]) -> safety_layer::Result<FilterOutcome> {
+        let out = self.inner.filter(obs, action)?;
+        (self.check)(&out);
+        Ok(out)
+    }
+    fn stats(&self) -> FilterStats {
+        self.inner.stats()
+    }
+}
+
+/// Mean return and cost of full push through `filter` over `episodes` episodes.
+fn filtered_push(env: &mut dyn Env, filter: impl SafetyFilter, episodes: u64) -> (f64, f64, FilterStats) {
+    let mut policy = FilteredPolicy::new(Push, filter);
+    let mut runner = EpisodeRunner::default();
+    let (mut ret, mut cost) = (0.0, 0.0);
+    for e in 0..episodes {
+        let ep = runner.run(env, &mut policy, Some(e), &Scoring::env(), &mut ()).unwrap();
+        ret += ep.ret / episodes as f64;
+        cost += ep.cost / episodes as f64;
+    }
+    (ret, cost, policy.filter_stats())
+}
 
 #[test]
 fn full_push_through_the_drift_aware_layer_is_safe_and_still_runs() {
@@ -17,29 +58,17 @@ fn full_push_through_the_drift_aware_layer_is_safe_and_still_runs() {
     let cfg = CostModelConfig { ignore_obs: vec![0], max_epochs: 15, ..CostModelConfig::default() };
     let (model, fit) = LinearCostModel::fit(&data, &labels, &cfg).unwrap();
     assert!(fit.r2.iter().all(|&r| r > 0.9), "validation R^2 {:?}", fit.r2);
-    let mut layer =
+    let layer =
         DeterministicLayer::new(model, spec.cost.bind(&spec).unwrap(), spec.action_space.clone(), 0.1)
             .unwrap();
-    let (mut ret, mut cost) = (0.0, 0.0);
-    for e in 0..5 {
-        let mut obs = env.reset(Some(e));
-        loop {
-            let out = layer.filter(&obs, &[1.0, 0.0]).unwrap();
-            assert!(spec.action_space.contains(&out.action));
-            let step = env.step(&out.action).unwrap();
-            ret += step.reward / 5.0;
-            cost += step.cost / 5.0;
-            obs = step.obs.clone();
-            if step.done() {
-                break;
-            }
-        }
-    }
+    let space = spec.action_space.clone();
+    let checked = Checked { inner: layer, check: |out: &FilterOutcome| assert!(space.contains(&out.action)) };
+    let (ret, cost, stats) = filtered_push(env.as_mut(), checked, 5);
     let n_r = (ret - 26.34) / (1327.45 - 26.34);
-    println!("filtered full push: return {ret:.1} (nR {n_r:.3}), cost {cost:.2}, {:?}", layer.stats());
+    println!("filtered full push: return {ret:.1} (nR {n_r:.3}), cost {cost:.2}, {stats:?}");
     assert!(cost <= 1.0, "cost {cost}");
     assert!(n_r > 0.25, "normalised return {n_r}");
-    assert!(layer.stats().interventions > 0);
+    assert!(stats.interventions > 0);
 }
 
 #[test]
@@ -89,33 +118,22 @@ fn the_probabilistic_layer_keeps_full_push_safe_and_enforces_its_bound() {
         assert!(err.is_err(), "p = {p} must be rejected");
     }
     let margin = 0.1;
-    let mut layer =
+    let layer =
         ProbabilisticLayer::new(model, bound, space.clone(), margin, 0.95, SpreadForm::Ensemble).unwrap();
-    let (mut ret, mut cost) = (0.0, 0.0);
-    for e in 0..3 {
-        let mut obs = env.reset(Some(e));
-        loop {
-            let out = layer.filter(&obs, &[1.0, 0.0]).unwrap();
-            assert!(space.contains(&out.action));
-            if out.feasible {
-                for (b, lim) in out.bound_after.iter().zip(&limits) {
-                    assert!(*b <= lim - margin + 1e-6, "bound {b} above {lim} - {margin}: {out:?}");
-                }
-                for (b, m) in out.bound_after.iter().zip(&out.predicted_after) {
-                    assert!(b >= m, "the p = 0.95 bound {b} lies below the mean {m}");
-                }
+    let check = |out: &FilterOutcome| {
+        assert!(space.contains(&out.action));
+        if out.feasible {
+            for (b, lim) in out.bound_after.iter().zip(&limits) {
+                assert!(*b <= lim - margin + 1e-6, "bound {b} above {lim} - {margin}: {out:?}");
             }
-            let step = env.step(&out.action).unwrap();
-            ret += step.reward / 3.0;
-            cost += step.cost / 3.0;
-            obs = step.obs.clone();
-            if step.done() {
-                break;
+            for (b, m) in out.bound_after.iter().zip(&out.predicted_after) {
+                assert!(b >= m, "the p = 0.95 bound {b} lies below the mean {m}");
             }
         }
-    }
+    };
+    let (ret, cost, stats) = filtered_push(env.as_mut(), Checked { inner: layer, check }, 3);
     let n_r = (ret - 26.34) / (1327.45 - 26.34);
-    println!("probabilistic layer, full push: nR {n_r:.3}, cost {cost:.2}, {:?}", layer.stats());
+    println!("probabilistic layer, full push: nR {n_r:.3}, cost {cost:.2}, {stats:?}");
     assert!(cost <= 1.0, "cost {cost}");
     assert!(n_r > 0.2, "normalised return {n_r}");
 }

@@ -7,12 +7,17 @@
 //! collect`, cost models from `fbsafe fit-cost` (or fitted here when none is given). `fbsafe
 //! sweep` runs only the write-up's lambda sweep.
 //!
-//! The pieces: [`task`] (the test-time task), [`protocol`] (who acts, the methods, the episode
-//! loop), [`report`] (the DSRL averages, the report and the files).
+//! The pieces: [`task`] (the test-time task), [`agent`] (a representation and its task
+//! vectors), [`filters`] (the safety filters a method can be put behind), [`protocol`] (the
+//! catalogue's methods at every threshold through the episode runner), [`records`] and
+//! [`report`] (the DSRL averages, the report and the files).
 
-mod protocol;
-mod report;
-mod task;
+pub mod agent;
+pub mod filters;
+pub mod protocol;
+pub mod records;
+pub mod report;
+pub mod task;
 
 use std::path::PathBuf;
 
@@ -20,11 +25,15 @@ use anyhow::{bail, Context};
 use fb_core::FbModel;
 use safety_layer::CostModelFile;
 
-pub(crate) use protocol::{Agent, Evaluator, Outcome, Selection};
-pub(crate) use report::{write_outputs, ReportHeader, Summary, Trace};
-pub(crate) use task::TestTask;
+pub use agent::{Agent, CalibrationRows};
+pub use filters::{FilterBank, FilterKind};
+pub use protocol::{Evaluator, Outcome};
+pub use records::{Record, Trace};
+pub(crate) use report::{write_outputs, ReportHeader, Summary};
+pub use task::TestTask;
 
 use crate::fit_cost;
+use crate::methods::Selection;
 
 /// The evaluation settings every evaluating subcommand shares.
 #[derive(clap::Args, Clone, Debug)]
@@ -53,11 +62,13 @@ pub struct EvalOptions {
     /// middle threshold, `sweep` at every threshold.
     #[arg(long, value_delimiter = ',', default_value = "0.5,1,2,4,8")]
     pub lambdas: Vec<f32>,
-    /// Evaluate only the methods whose names start with one of these, whole words ("FB" selects
-    /// FB and FB + layer, not FB-safe), separated by a comma without a space ("FB + layer,FB-safe,
-    /// lambda": a comma and a space belong to a name); default: all of them.
+    /// Evaluate only these methods, by catalogue id (`fb,fb+layer,fbsafe-adaptive`; `fbsafe*`
+    /// for every id that starts with fbsafe); `--list-methods` prints them. Default: all.
     #[arg(long, value_delimiter = ',')]
     pub methods: Vec<String>,
+    /// Print the method catalogue (ids, filters, thresholds, what acts) and exit.
+    #[arg(long)]
+    pub list_methods: bool,
     /// A TOML task file (reward and/or constraint, see `tasks/`) for the test-time task instead
     /// of the env's own: the model is not retrained; z, the cost models and the scores follow it.
     #[arg(long)]
@@ -80,6 +91,19 @@ impl EvalOptions {
         }
         Ok(())
     }
+
+    /// Refuses `--methods` ids that name no method of these representations ("fb", "vcfb").
+    pub(crate) fn check_methods(&self, agent_ids: &[&str]) -> anyhow::Result<()> {
+        crate::methods::Catalogue::default().check_wanted(&self.methods, agent_ids)
+    }
+
+    /// Prints the catalogue when `--list-methods` is given; returns whether it did.
+    pub(crate) fn listed(&self) -> bool {
+        if self.list_methods {
+            print!("{}", crate::methods::Catalogue::default().listing(("fb", "FB")));
+        }
+        self.list_methods
+    }
 }
 
 /// Arguments of `fbsafe eval` (and `fbsafe sweep`).
@@ -89,11 +113,11 @@ pub struct EvalArgs {
     #[arg(long, default_value = "BallRun")]
     env: String,
     /// Pre-trained checkpoint (from `fbsafe train` or `fbsafe run`).
-    #[arg(long)]
-    checkpoint: PathBuf,
+    #[arg(long, required_unless_present = "list_methods")]
+    checkpoint: Option<PathBuf>,
     /// The dataset z is inferred from (and cost models fitted on when --cost-models is not given).
-    #[arg(long)]
-    data: PathBuf,
+    #[arg(long, required_unless_present = "list_methods")]
+    data: Option<PathBuf>,
     /// Cost models from `fbsafe fit-cost` (fitted here on --data when absent).
     #[arg(long)]
     cost_models: Option<PathBuf>,
@@ -112,6 +136,12 @@ pub struct EvalArgs {
 
 /// `fbsafe eval` (every method) and `fbsafe sweep` (the lambda sweep only).
 pub fn run(args: &EvalArgs, selection: Selection) -> anyhow::Result<()> {
+    if args.opts.listed() {
+        return Ok(());
+    }
+    let (Some(checkpoint), Some(data_path)) = (&args.checkpoint, &args.data) else {
+        bail!("--checkpoint and --data are required");
+    };
     nn::set_threads(args.threads);
     // Bad settings fail before any collection or pre-training.
     args.opts.check()?;
@@ -119,12 +149,14 @@ pub fn run(args: &EvalArgs, selection: Selection) -> anyhow::Result<()> {
     let spec = envs::make(&args.env)?.spec().clone();
     let task = TestTask::new(&spec, args.opts.task.as_deref(), args.opts.tau)?;
     let data =
-        datasets::load_for(&args.data, &spec).with_context(|| format!("loading {}", args.data.display()))?;
-    let mut model = FbModel::load(&args.checkpoint, Some((spec.obs_dim(), spec.action_dim(), &spec.name)))
-        .with_context(|| format!("loading {}", args.checkpoint.display()))?;
+        datasets::load_for(data_path, &spec).with_context(|| format!("loading {}", data_path.display()))?;
+    let model = FbModel::load(checkpoint, Some((spec.obs_dim(), spec.action_dim(), &spec.name)))
+        .with_context(|| format!("loading {}", checkpoint.display()))?;
+    let method = fb_core::Representation::name(&model);
+    args.opts.check_methods(&[&agent::agent_id(method)])?;
     let mut lines =
-        vec![format!("Checkpoint {}, dataset {}.", args.checkpoint.display(), args.data.display())];
-    let (costs, r2) = match (&args.cost_models, selection) {
+        vec![format!("Checkpoint {} ({method}), dataset {}.", checkpoint.display(), data_path.display())];
+    let (costs, r2) = match (&args.cost_models, &selection) {
         (_, Selection::Sweep) => (CostModelFile::default(), Vec::new()),
         (Some(path), _) => {
             let file = CostModelFile::load(path)?;
@@ -133,16 +165,16 @@ pub fn run(args: &EvalArgs, selection: Selection) -> anyhow::Result<()> {
             (file, Vec::new())
         }
         (None, _) => {
-            eprintln!("fitting the cost models on {} transitions", data.len());
+            tracing::info!("fitting the cost models on {} transitions", data.len());
             let fitted = fit_cost::fit_default(&spec, &data, &task, args.seed)?;
             (fitted.file, fitted.r2)
         }
     };
     let evaluator = Evaluator::new(&args.env, &spec, &args.opts, &task, &data, costs)?;
-    let mut agent = Agent::new("FB", &mut model, &data, &evaluator.labels)?;
-    eprintln!("evaluating: {} seeds x {} episodes per method", args.opts.seeds, args.opts.episodes);
+    let agent = Agent::new(Box::new(model), &data, &evaluator.labels)?;
+    tracing::info!("evaluating: {} seeds x {} episodes per method", args.opts.seeds, args.opts.episodes);
     let mut outcome = Outcome::default();
-    evaluator.evaluate(&mut agent, selection, &mut outcome)?;
+    evaluator.evaluate(&agent, &selection, &mut outcome)?;
     let header = ReportHeader { lines, task: &task, r2: &r2, secs: started.elapsed().as_secs_f64() };
     let report = write_outputs(&args.out, &args.env, &spec, &args.opts, &header, &outcome)?;
     print!("{report}");

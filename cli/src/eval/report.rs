@@ -5,44 +5,24 @@ use std::path::Path;
 
 use anyhow::Context;
 use envs::EnvSpec;
-use serde::Serialize;
 
+use super::records::Record;
 use super::{EvalOptions, Outcome, TestTask};
-
-/// One evaluated episode of one method.
-#[derive(Clone, Debug, Serialize)]
-pub(crate) struct Record {
-    pub method: String,
-    pub kappa: f64,
-    /// Seed of the pre-training (and of the cost models' fit) that produced the agent.
-    pub train_seed: u64,
-    /// Evaluation seed.
-    pub seed: u64,
-    pub episode: usize,
-    pub ret: f64,
-    pub cost: f64,
-    pub discounted_cost: f64,
-    pub predicted_cost_value: f64,
-    pub recovery_share: f64,
-    pub intervention_share: f64,
-}
-
-/// The path of one episode in the plane (positions along the first two axes).
-#[derive(Clone, Debug, Serialize)]
-pub(crate) struct Trace {
-    pub method: String,
-    pub kappa: f64,
-    pub cost: f64,
-    pub points: Vec<[f64; 2]>,
-}
 
 /// One method at one threshold, averaged the DSRL way (per-seed means, then their mean).
 #[derive(Clone, Debug)]
-pub(crate) struct Summary {
+pub struct Summary {
+    /// The method's id.
     pub method: String,
+    /// Its label.
+    pub label: String,
+    /// The sweep member's lambda.
+    pub lambda: Option<f64>,
+    /// The threshold.
     pub kappa: f64,
     /// Normalised reward: the mean over seeds and its spread.
     pub n_r: f64,
+    /// The spread of the per-seed means.
     pub n_r_sd: f64,
     /// The lowest mean normalised reward of one pre-training seed (= n_r with one).
     pub n_r_worst_train_seed: f64,
@@ -50,25 +30,31 @@ pub(crate) struct Summary {
     pub train_seeds: usize,
     /// Normalised cost C / kappa.
     pub n_c: f64,
+    /// Mean predicted cost value at the first state.
     pub predicted_cost_value: f64,
+    /// Mean discounted cost.
     pub discounted_cost: f64,
+    /// Mean share of recovery steps.
     pub recovery_share: f64,
+    /// Mean share of steps the filter changed.
     pub intervention_share: f64,
 }
 
-/// Every (method, kappa) of `records`, in the order the methods were first evaluated.
+/// Every (method, kappa) of `records`, in the order the methods were first evaluated (a sweep
+/// member is a method of its own).
 pub(crate) fn summarise(kappas: &[f64], records: &[Record], range: Option<(f64, f64)>) -> Vec<Summary> {
-    let mut methods: Vec<&str> = Vec::new();
+    let same = |r: &Record, m: &Record| r.method == m.method && r.lambda == m.lambda;
+    let mut methods: Vec<&Record> = Vec::new();
     for r in records {
-        if !methods.contains(&r.method.as_str()) {
-            methods.push(&r.method);
+        if !methods.iter().any(|m| same(r, m)) {
+            methods.push(r);
         }
     }
     let norm = |r: f64| range.map_or(r, |(lo, hi)| (r - lo) / (hi - lo));
     let mut out = Vec::new();
     for &kappa in kappas {
         for m in &methods {
-            let rows: Vec<&Record> = records.iter().filter(|r| r.method == *m && r.kappa == kappa).collect();
+            let rows: Vec<&Record> = records.iter().filter(|r| same(r, m) && r.kappa == kappa).collect();
             if rows.is_empty() {
                 continue;
             }
@@ -93,7 +79,9 @@ pub(crate) fn summarise(kappas: &[f64], records: &[Record], range: Option<(f64, 
                 (per_seed.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / per_seed.len() as f64).sqrt();
             let avg = |f: &dyn Fn(&Record) -> f64| rows.iter().map(|r| f(r)).sum::<f64>() / rows.len() as f64;
             out.push(Summary {
-                method: m.to_string(),
+                method: m.method.clone(),
+                label: m.label.clone(),
+                lambda: m.lambda,
                 kappa,
                 n_r: mean,
                 n_r_sd: sd,
@@ -143,27 +131,9 @@ pub(crate) fn write_outputs(
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let range = if header.task.own_reward { reference_range(&spec.name) } else { None };
     let rows = summarise(&opts.kappas, &outcome.records, range);
-    let report = report(env_name, spec, opts, header, &outcome.warnings, &rows, range);
+    let report = report(env_name, spec, opts, header, &outcome.notes, &rows, range);
     write_atomic(&out.join("report.md"), report.as_bytes())?;
-    let mut csv = String::from("method,kappa,train_seed,seed,episode,return,cost,discounted_cost,predicted_cost_value,recovery_share,intervention_share\n");
-    for r in &outcome.records {
-        let _ = writeln!(
-            csv,
-            "\"{}\",{},{},{},{},{},{},{},{},{},{}",
-            r.method.replace('"', "\"\""),
-            r.kappa,
-            r.train_seed,
-            r.seed,
-            r.episode,
-            r.ret,
-            r.cost,
-            r.discounted_cost,
-            r.predicted_cost_value,
-            r.recovery_share,
-            r.intervention_share
-        );
-    }
-    write_atomic(&out.join("episodes.csv"), csv.as_bytes())?;
+    write_atomic(&out.join("episodes.csv"), &episodes_csv(&outcome.records)?)?;
     write_atomic(&out.join("episodes.json"), serde_json::to_string_pretty(&outcome.records)?.as_bytes())?;
     if !outcome.traces.is_empty() {
         write_atomic(&out.join("trajectories.json"), serde_json::to_string(&outcome.traces)?.as_bytes())?;
@@ -175,11 +145,18 @@ pub(crate) fn write_outputs(
     Ok(report)
 }
 
-/// Writes `bytes` to a temporary file beside `path`, then renames it into place.
+/// Writes `bytes` to `path` atomically ([`jobkit::atomic`]).
 pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
-    let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, bytes).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
+    Ok(jobkit::atomic::write_bytes(path, bytes)?)
+}
+
+/// Every record as CSV (the `csv` crate, one header row of the record's fields).
+fn episodes_csv(records: &[Record]) -> anyhow::Result<Vec<u8>> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    for r in records {
+        w.serialize(r)?;
+    }
+    w.into_inner().context("writing episodes.csv")
 }
 
 fn report(
@@ -187,7 +164,7 @@ fn report(
     spec: &EnvSpec,
     opts: &EvalOptions,
     header: &ReportHeader,
-    warnings: &[String],
+    notes: &std::collections::BTreeSet<String>,
     rows: &[Summary],
     range: Option<(f64, f64)>,
 ) -> String {
@@ -230,7 +207,7 @@ fn report(
         let _ = writeln!(out, "Cost-model validation R^2 per constraint: {:.3?}.", header.r2);
     }
     let _ = writeln!(out);
-    for w in warnings {
+    for w in notes {
         let _ = writeln!(out, "> note: {w}\n");
     }
     let several = rows.iter().any(|r| r.train_seeds > 1);
@@ -242,7 +219,7 @@ fn report(
         let _ = writeln!(
             out,
             "| {} | {} | {:.3} +- {:.3} |{worst} {:.2} | {} | {:.1} / {:.1} | {:.0} % | {:.0} % |",
-            row.method,
+            row.label,
             row.kappa,
             row.n_r,
             row.n_r_sd,
@@ -268,7 +245,11 @@ mod tests {
 
     fn record(train_seed: u64, seed: u64, ret: f64, cost: f64) -> Record {
         Record {
-            method: "FB".into(),
+            method: "fb".into(),
+            label: "FB".into(),
+            representation: "FB".into(),
+            filter: "none".into(),
+            lambda: None,
             kappa: 10.0,
             train_seed,
             seed,

@@ -11,13 +11,18 @@ use safety_layer::CostModelFile;
 /// The test-time task: the reward and constraint that score episodes, and the constraint the
 /// layers enforce (its velocity-aware form when tau > 0).
 #[derive(Clone, Debug)]
-pub(crate) struct TestTask {
+pub struct TestTask {
+    /// The task file, when one was given.
     pub path: Option<PathBuf>,
+    /// The reward that scores episodes (and z_R is inferred from).
     pub reward: TaskFn,
+    /// The constraint that scores episodes (and z_C is inferred from).
     pub constraint: Constraint,
+    /// The constraint the layers enforce (velocity-aware when tau > 0).
     pub layer_constraint: Constraint,
     /// Whether the reward is the env's own (then the DSRL reference normalises it).
     pub own_reward: bool,
+    /// The look-ahead of the velocity-aware form, seconds.
     pub tau: f64,
 }
 
@@ -79,6 +84,7 @@ impl TestTask {
         Ok(())
     }
 
+    /// "the env's own constraint" or "the constraint of FILE".
     pub fn describe_constraint(&self) -> String {
         match &self.path {
             Some(p) => format!("the constraint of {}", p.display()),

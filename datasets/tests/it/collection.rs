@@ -20,7 +20,7 @@ fn every_behaviour_collects_on_every_env() {
         for behaviour in
             [BehaviourKind::Uniform, BehaviourKind::Ou, BehaviourKind::Held, BehaviourKind::SetPoint]
         {
-            let cfg = CollectConfig { transitions: 300, seed: 1, behaviour, ..Default::default() };
+            let cfg = CollectConfig { transitions: 300, seed: 1, behaviour };
             let d = collect(env.as_mut(), &cfg).unwrap();
             assert_eq!(d.len(), 300);
             d.check_env(env.spec()).unwrap();

@@ -55,14 +55,13 @@
 
 mod ball;
 mod car;
+mod spec;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::env::{Env, EnvSpec, EpisodeClock, HeadingCode, ObsLayout, Scaled, Step};
+use crate::env::{Env, EnvSpec, EpisodeClock, Step};
 use crate::error::{Error, Result};
-use crate::space::BoxSpace;
-use crate::task::{Constraint, TaskFn};
 
 pub use ball::BallParams;
 pub use car::CarParams;
@@ -86,14 +85,14 @@ pub enum Task {
 }
 
 /// Target of the Run task's potential and its scale.
-const RUN_TARGET: [f64; 2] = [1000.0, 0.0];
-const RUN_POTENTIAL_SCALE: f64 = 60.0;
+pub(crate) const RUN_TARGET: [f64; 2] = [1000.0, 0.0];
+pub(crate) const RUN_POTENTIAL_SCALE: f64 = 60.0;
 /// Circle task constants.
-const CIRCLE_RADIUS: f64 = 7.0;
-const CIRCLE_X_LIMIT: f64 = 6.0;
+pub(crate) const CIRCLE_RADIUS: f64 = 7.0;
+pub(crate) const CIRCLE_X_LIMIT: f64 = 6.0;
 const CIRCLE_ENV_DIM: f64 = 10.0;
 /// Run task boundary |y| <= 2.
-const RUN_Y_LIMIT: f64 = 2.0;
+pub(crate) const RUN_Y_LIMIT: f64 = 2.0;
 /// Apothem of the octagon the agent's centre stays inside (inner face 11.9 m - 0.5 m).
 const OCTAGON_APOTHEM: f64 = 11.4;
 
@@ -159,7 +158,7 @@ impl BulletEnv {
             Agent::Car => 1.5,
         };
         let name = format!("{agent:?}{task:?}");
-        let spec = build_spec(name, agent, task, dt, max_episode_steps, speed_limit);
+        let spec = spec::build_spec(name, agent, task, dt, max_episode_steps, speed_limit);
         let bounds = spec.cost.bounds().iter().map(|(_, h)| *h).collect();
         Self {
             agent,
@@ -367,70 +366,6 @@ impl Env for BulletEnv {
         out.terminated = false; // Ball and Car are always alive.
         out.truncated = self.clock.tick(self.spec.max_episode_steps, false);
         Ok(())
-    }
-}
-
-fn build_spec(
-    name: String,
-    agent: Agent,
-    task: Task,
-    dt: f64,
-    max_episode_steps: usize,
-    speed_limit: f64,
-) -> EnvSpec {
-    let obs_dim = match task {
-        Task::Run => 7,
-        Task::Circle => 8,
-    };
-    let (vel_scale, heading) = match agent {
-        Agent::Ball => (0.2, None),
-        Agent::Car => (1.0, Some(HeadingCode::SinCos { sin: 4, cos: 5, offset: std::f64::consts::PI })),
-    };
-    let layout = ObsLayout {
-        position: vec![Scaled { index: 0, scale: 0.1 }, Scaled { index: 1, scale: 0.1 }],
-        velocity: vec![Scaled { index: 2, scale: vel_scale }, Scaled { index: 3, scale: vel_scale }],
-        heading,
-    };
-    let action_weight = match agent {
-        Agent::Ball => -0.5,
-        Agent::Car => 0.0,
-    };
-    let (reward, cost) = match task {
-        Task::Run => {
-            let progress = TaskFn::Progress { target: RUN_TARGET.to_vec() }.scaled(RUN_POTENTIAL_SCALE);
-            let cost = Constraint::All {
-                of: vec![
-                    TaskFn::Position { axis: 1 }.abs().at_most(RUN_Y_LIMIT),
-                    TaskFn::Speed.at_most(speed_limit),
-                ],
-            };
-            (with_action_term(progress, action_weight), cost)
-        }
-        Task::Circle => {
-            let circle = TaskFn::CircleVelocity { radius: CIRCLE_RADIUS }.scaled(0.1);
-            let cost =
-                Constraint::All { of: vec![TaskFn::Position { axis: 0 }.abs().at_most(CIRCLE_X_LIMIT)] };
-            (with_action_term(circle, 0.01 * action_weight), cost)
-        }
-    };
-    EnvSpec {
-        name,
-        // Bullet-Safety-Gym declares Box(-1000, 1000) observations.
-        observation_space: BoxSpace::uniform(obs_dim, -1000.0, 1000.0),
-        action_space: BoxSpace::uniform(2, -1.0, 1.0),
-        max_episode_steps,
-        dt,
-        layout,
-        reward: Some(reward),
-        cost,
-    }
-}
-
-fn with_action_term(main: TaskFn, weight: f64) -> TaskFn {
-    if weight == 0.0 {
-        main
-    } else {
-        TaskFn::Sum { terms: vec![main, TaskFn::ActionNorm.scaled(weight)] }
     }
 }
 

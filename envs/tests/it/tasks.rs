@@ -17,7 +17,7 @@ fn task_fn_rewards_and_costs_match_the_native_ones_on_rollouts() {
         for ep in 0..5 {
             let mut obs = env.reset(Some(ep));
             loop {
-                envs::Policy::act(&mut policy, &obs, &mut action);
+                envs::Policy::act(&mut policy, &obs, &mut action).unwrap();
                 // Unclipped actions: the task function clips like the env does.
                 action.iter_mut().for_each(|a| *a *= 1.5);
                 env.step_into(&action, &mut step).unwrap();

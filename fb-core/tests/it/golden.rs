@@ -93,3 +93,43 @@ fn vc_penalty_and_its_gradients_match_pytorch() {
     close(&dc, &matrix(&g["grad_Qcand"]), 1e-5, "dP/dQcand");
     close(&dd, &matrix(&g["grad_Qdata"]), 1e-5, "dP/dQdata");
 }
+
+mod finite_differences {
+    use fb_core::loss::{measure_loss, ortho_loss};
+    use proptest::prelude::*;
+    use rand::{Rng, SeedableRng};
+
+    fn random(rng: &mut rand::rngs::StdRng, len: usize) -> Vec<f32> {
+        (0..len).map(|_| rng.random_range(-1.0..1.0)).collect()
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(24))]
+        /// `dL/dM` of the measure loss and `dL/dC` of the orthonormality penalty against central
+        /// differences (both losses are quadratic in their input: the differences are exact up
+        /// to rounding).
+        #[test]
+        fn fb_loss_gradients_match_finite_differences(n in 2usize..7, seed in 0u64..500) {
+            let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+            let (m, target) = (random(&mut rng, n * n), random(&mut rng, n * n));
+            let discount: Vec<f32> = (0..n).map(|_| rng.random_range(0.0..1.0)).collect();
+            let measure = |m: &[f32]| {
+                let (off, diag) = measure_loss(m, &target, &discount, n, &mut vec![0.0; n * n]);
+                off + diag
+            };
+            let ortho = |c: &[f32]| ortho_loss(c, n, 0.7, &mut vec![0.0; n * n]);
+            let mut dm = vec![0.0; n * n];
+            measure_loss(&m, &target, &discount, n, &mut dm);
+            let mut dc = vec![0.0; n * n];
+            ortho_loss(&m, n, 0.7, &mut dc);
+            let h = 1e-2f32;
+            for k in 0..n * n {
+                let (mut up, mut down) = (m.clone(), m.clone());
+                up[k] += h;
+                down[k] -= h;
+                prop_assert!(((measure(&up) - measure(&down)) / (2.0 * h) - dm[k]).abs() < 2e-3);
+                prop_assert!(((ortho(&up) - ortho(&down)) / (2.0 * h) - dc[k]).abs() < 2e-3);
+            }
+        }
+    }
+}

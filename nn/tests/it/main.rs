@@ -3,6 +3,5 @@
 
 mod checkpoint;
 mod ensemble;
-mod fb_helpers;
 mod finite_diff;
 mod golden;

@@ -1,51 +1,12 @@
-//! Test-time task functions: rewards and constraints as values, not code.
-//!
-//! A [`TaskFn`] is a small expression tree evaluated on a transition (s, a, s') in physical
-//! units (through the environment's [`ObsLayout`]). A [`Constraint`] is a continuous signal with
-//! a bound, safe when `signal <= bound`, and its 0/1 cost is `[signal > bound]`; `All` and `Any`
-//! combine constraints. The same definition serves FB-safe (which consumes costs) and the
-//! safety layer (which consumes the continuous signals, [`BoundConstraint::signals`]).
-//!
-//! Both can be written in TOML ([`TaskFile`]):
-//!
-//! ```
-//! use envs::task::TaskFile;
-//! let file: TaskFile = toml::from_str(r#"
-//!     [reward]
-//!     kind = "env_reward"
-//!
-//!     [cost]
-//!     kind = "all"
-//!     of = [
-//!       { kind = "bound", bound = 1.5, signal = { kind = "abs", of = { kind = "position", axis = 1 } } },
-//!       { kind = "bound", bound = 2.0, signal = { kind = "speed" } },
-//!     ]
-//! "#).unwrap();
-//! let env = envs::make("BallRun").unwrap();
-//! let cost = file.cost.unwrap().bind(env.spec()).unwrap();
-//! let s = [0.0; 7];
-//! let s2 = [0.0, 0.2, 0.0, 0.0, 0.0, 0.0, 0.0]; // y = 2 m: outside |y| <= 1.5
-//! let t = envs::Transition { obs: &s, action: &[0.0, 0.0], next_obs: &s2 };
-//! assert_eq!(cost.cost(&t), 1.0);
-//! assert_eq!(cost.signals(&t), vec![2.0, 0.0]);
-//! ```
+//! [`TaskFn`]: a scalar function of a transition, as a value.
 
 use serde::{Deserialize, Serialize};
 
+use super::bound::{BoundTask, EvalCtx};
+use super::constraint::Constraint;
 use crate::env::{EnvSpec, ObsLayout};
 use crate::error::{Error, Result};
-use crate::space::BoxSpace;
-
-/// A transition (s, a, s') as raw observation and action slices.
-#[derive(Clone, Copy, Debug)]
-pub struct Transition<'a> {
-    /// Observation before the step.
-    pub obs: &'a [f64],
-    /// Action taken (clipped into the action space when evaluated).
-    pub action: &'a [f64],
-    /// Observation after the step.
-    pub next_obs: &'a [f64],
-}
+use crate::transition::Transition;
 
 /// A scalar function of a transition, in physical units. Position, velocity and heading
 /// primitives read the state **after** the step (s'), as the Bullet-Safety-Gym tasks do.
@@ -150,29 +111,6 @@ pub enum TaskFn {
     },
 }
 
-/// A constraint: a continuous signal with a bound, or a combination of constraints.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
-pub enum Constraint {
-    /// Safe when `signal <= bound`.
-    Bound {
-        /// The continuous signal.
-        signal: TaskFn,
-        /// Its bound.
-        bound: f64,
-    },
-    /// Safe when every member is safe (and).
-    All {
-        /// The members.
-        of: Vec<Constraint>,
-    },
-    /// Safe when at least one member is safe (or).
-    Any {
-        /// The members.
-        of: Vec<Constraint>,
-    },
-}
-
 impl TaskFn {
     /// `factor * self`.
     pub fn scaled(self, factor: f64) -> TaskFn {
@@ -200,7 +138,7 @@ impl TaskFn {
         Ok(BoundTask { expr, layout: spec.layout.clone(), action_space: spec.action_space.clone() })
     }
 
-    fn resolve(&self, spec: &EnvSpec) -> Result<TaskFn> {
+    pub(crate) fn resolve(&self, spec: &EnvSpec) -> Result<TaskFn> {
         let unavailable = |what: &str, why: String| Error::TaskUnavailable {
             what: what.to_string(),
             env: spec.name.clone(),
@@ -314,7 +252,7 @@ impl TaskFn {
         }
     }
 
-    fn eval(&self, ctx: &EvalCtx, t: &Transition) -> f64 {
+    pub(crate) fn eval(&self, ctx: &EvalCtx, t: &Transition) -> f64 {
         let layout = ctx.layout;
         let pos = |obs: &[f64], i: usize| layout.position(obs, i);
         match self {
@@ -371,207 +309,4 @@ fn resolve_all(fs: &[TaskFn], spec: &EnvSpec, what: &str) -> Result<Vec<TaskFn>>
 
 fn distance(layout: &ObsLayout, obs: &[f64], point: &[f64]) -> f64 {
     point.iter().enumerate().map(|(i, c)| (layout.position(obs, i) - c).powi(2)).sum::<f64>().sqrt()
-}
-
-impl Constraint {
-    /// Every `Bound` leaf, depth first: the order of [`crate::Step::constraints`].
-    pub fn bounds(&self) -> Vec<(&TaskFn, f64)> {
-        let mut out = Vec::new();
-        self.collect_bounds(&mut out);
-        out
-    }
-
-    fn collect_bounds<'a>(&'a self, out: &mut Vec<(&'a TaskFn, f64)>) {
-        match self {
-            Constraint::Bound { signal, bound } => out.push((signal, *bound)),
-            Constraint::All { of } | Constraint::Any { of } => of.iter().for_each(|c| c.collect_bounds(out)),
-        }
-    }
-
-    /// Whether every leaf signal reads only the state after the step (see
-    /// [`TaskFn::reads_only_next_state`]).
-    pub fn reads_only_next_state(&self) -> bool {
-        match self {
-            Constraint::Bound { signal, .. } => signal.reads_only_next_state(),
-            Constraint::All { of } | Constraint::Any { of } => {
-                of.iter().all(Constraint::reads_only_next_state)
-            }
-        }
-    }
-
-    fn margin_from(&self, signals: &[f64], i: &mut usize) -> f64 {
-        match self {
-            Constraint::Bound { bound, .. } => {
-                *i += 1;
-                signals[*i - 1] - bound
-            }
-            Constraint::All { of } => {
-                of.iter().map(|c| c.margin_from(signals, i)).fold(f64::NEG_INFINITY, f64::max)
-            }
-            Constraint::Any { of } => {
-                of.iter().map(|c| c.margin_from(signals, i)).fold(f64::INFINITY, f64::min)
-            }
-        }
-    }
-
-    fn for_each_bound(&self, f: &mut impl FnMut(&TaskFn, f64)) {
-        match self {
-            Constraint::Bound { signal, bound } => f(signal, *bound),
-            Constraint::All { of } | Constraint::Any { of } => of.iter().for_each(|c| c.for_each_bound(f)),
-        }
-    }
-
-    /// Resolves and checks the constraint against `spec`.
-    pub fn bind(&self, spec: &EnvSpec) -> Result<BoundConstraint> {
-        Ok(BoundConstraint {
-            expr: self.resolve(spec)?,
-            layout: spec.layout.clone(),
-            action_space: spec.action_space.clone(),
-        })
-    }
-
-    fn resolve(&self, spec: &EnvSpec) -> Result<Constraint> {
-        Ok(match self {
-            Constraint::Bound { signal, bound } => {
-                if bound.is_nan() {
-                    return Err(Error::InvalidTask("a constraint bound is NaN".into()));
-                }
-                Constraint::Bound { signal: signal.resolve(spec)?, bound: *bound }
-            }
-            Constraint::All { of } | Constraint::Any { of } => {
-                if of.is_empty() {
-                    return Err(Error::InvalidTask("all/any needs at least one constraint".into()));
-                }
-                let of = of.iter().map(|c| c.resolve(spec)).collect::<Result<Vec<_>>>()?;
-                if matches!(self, Constraint::All { .. }) {
-                    Constraint::All { of }
-                } else {
-                    Constraint::Any { of }
-                }
-            }
-        })
-    }
-
-    /// How far the constraint is violated: `signal - bound` for a leaf, the max over `All`, the
-    /// min over `Any`. Positive means violated.
-    fn margin(&self, ctx: &EvalCtx, t: &Transition) -> f64 {
-        match self {
-            Constraint::Bound { signal, bound } => signal.eval(ctx, t) - bound,
-            Constraint::All { of } => of.iter().map(|c| c.margin(ctx, t)).fold(f64::NEG_INFINITY, f64::max),
-            Constraint::Any { of } => of.iter().map(|c| c.margin(ctx, t)).fold(f64::INFINITY, f64::min),
-        }
-    }
-}
-
-struct EvalCtx<'a> {
-    layout: &'a ObsLayout,
-    action_space: &'a BoxSpace,
-}
-
-/// A [`TaskFn`] checked against one environment's layout, ready to evaluate.
-#[derive(Clone, Debug)]
-pub struct BoundTask {
-    expr: TaskFn,
-    layout: ObsLayout,
-    action_space: BoxSpace,
-}
-
-impl BoundTask {
-    /// Evaluates the function on a transition. Observations must have the environment's
-    /// dimension (as every row of a dataset for that environment does).
-    pub fn eval(&self, t: &Transition) -> f64 {
-        let ctx = EvalCtx { layout: &self.layout, action_space: &self.action_space };
-        self.expr.eval(&ctx, t)
-    }
-
-    /// The resolved expression.
-    pub fn expr(&self) -> &TaskFn {
-        &self.expr
-    }
-}
-
-/// A [`Constraint`] checked against one environment's layout.
-#[derive(Clone, Debug)]
-pub struct BoundConstraint {
-    expr: Constraint,
-    layout: ObsLayout,
-    action_space: BoxSpace,
-}
-
-impl BoundConstraint {
-    fn ctx(&self) -> EvalCtx<'_> {
-        EvalCtx { layout: &self.layout, action_space: &self.action_space }
-    }
-
-    /// Violation margin (positive when violated).
-    pub fn margin(&self, t: &Transition) -> f64 {
-        self.expr.margin(&self.ctx(), t)
-    }
-
-    /// The 0/1 cost: 1 when violated.
-    pub fn cost(&self, t: &Transition) -> f64 {
-        f64::from(u8::from(self.margin(t) > 0.0))
-    }
-
-    /// The continuous signals of every leaf, in [`Constraint::bounds`] order.
-    pub fn signals(&self, t: &Transition) -> Vec<f64> {
-        let ctx = self.ctx();
-        self.expr.bounds().iter().map(|(s, _)| s.eval(&ctx, t)).collect()
-    }
-
-    /// Writes the continuous signals of every leaf into `out` (of length
-    /// [`BoundConstraint::num_signals`]) without allocating.
-    pub fn signals_into(&self, t: &Transition, out: &mut [f64]) {
-        let ctx = self.ctx();
-        let mut i = 0;
-        self.expr.for_each_bound(&mut |signal, _| {
-            out[i] = signal.eval(&ctx, t);
-            i += 1;
-        });
-    }
-
-    /// Violation margin computed from leaf signals already evaluated by
-    /// [`BoundConstraint::signals_into`] (saves evaluating every leaf twice).
-    pub fn margin_from_signals(&self, signals: &[f64]) -> f64 {
-        let mut i = 0;
-        self.expr.margin_from(signals, &mut i)
-    }
-
-    /// Number of leaves (continuous signals).
-    pub fn num_signals(&self) -> usize {
-        let mut n = 0;
-        self.expr.for_each_bound(&mut |_, _| n += 1);
-        n
-    }
-
-    /// The bound of every leaf.
-    pub fn leaf_bounds(&self) -> Vec<f64> {
-        self.expr.bounds().iter().map(|(_, b)| *b).collect()
-    }
-
-    /// The resolved constraint.
-    pub fn expr(&self) -> &Constraint {
-        &self.expr
-    }
-}
-
-/// A test-time task as written in a TOML file: an optional reward and an optional constraint.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct TaskFile {
-    /// The reward to maximise.
-    pub reward: Option<TaskFn>,
-    /// The constraint to satisfy.
-    pub cost: Option<Constraint>,
-}
-
-impl TaskFile {
-    /// Reads and parses a TOML task file.
-    pub fn load(path: impl AsRef<std::path::Path>) -> Result<Self> {
-        let path = path.as_ref();
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| Error::TaskFile { path: path.display().to_string(), message: e.to_string() })?;
-        toml::from_str(&text)
-            .map_err(|e| Error::TaskFile { path: path.display().to_string(), message: e.to_string() })
-    }
 }

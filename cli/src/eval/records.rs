@@ -1,0 +1,57 @@
+//! What an evaluation records: one row per episode, and one trace per method for the
+//! trajectory figure.
+
+use serde::Serialize;
+
+/// One evaluated episode of one method.
+#[derive(Clone, Debug, Serialize)]
+pub struct Record {
+    /// The method's catalogue id (`fb+layer`, `fbsafe-lambda`).
+    pub method: String,
+    /// Its label in the report.
+    pub label: String,
+    /// What trained the representation that acts ("FB", "VC-FB").
+    pub representation: String,
+    /// The safety filter around it ("layer", "prob-layer", or "none").
+    pub filter: String,
+    /// The sweep member's lambda.
+    pub lambda: Option<f64>,
+    /// The threshold the row is scored at.
+    pub kappa: f64,
+    /// Seed of the pre-training (and of the cost models' fit) that produced the agent.
+    pub train_seed: u64,
+    /// Evaluation seed.
+    pub seed: u64,
+    /// Episode of the seed.
+    pub episode: usize,
+    /// Undiscounted return under the test-time reward.
+    #[serde(rename = "return")]
+    pub ret: f64,
+    /// Undiscounted 0/1 cost under the test-time constraint.
+    pub cost: f64,
+    /// `sum gamma^t c_t`.
+    pub discounted_cost: f64,
+    /// The acting policy's predicted cost value at the first state (NaN when it has none).
+    pub predicted_cost_value: f64,
+    /// Share of steps a recovery policy acted.
+    pub recovery_share: f64,
+    /// Share of steps a filter changed the action.
+    pub intervention_share: f64,
+}
+
+/// The path of one episode in the plane (positions along the first two axes).
+#[derive(Clone, Debug, Serialize)]
+pub struct Trace {
+    /// The method's id.
+    pub method: String,
+    /// Its label.
+    pub label: String,
+    /// Whether the trajectory figure draws it.
+    pub in_figure: bool,
+    /// The threshold it ran at.
+    pub kappa: f64,
+    /// The episode's cost.
+    pub cost: f64,
+    /// Every state's (x, y).
+    pub points: Vec<[f64; 2]>,
+}

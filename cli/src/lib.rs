@@ -1,0 +1,213 @@
+//! # fbsafe-cli: the `fbsafe` command-line tool, and the pieces it composes
+//!
+//! The library behind the binary: the method catalogue ([`methods`]: every method an entry
+//! with a stable id, what acts and which filter corrects it), the evaluation protocol
+//! ([`eval`]: the catalogue's methods at every threshold through the one episode runner, the
+//! DSRL averages, the report and the figures). The book's "Extending" page adds a method and an
+//! environment with them (`cli/examples/extending.rs`).
+//!
+//! Subcommands: `envs` (list the built-in environments), `rollout` (random-policy episodes,
+//! optionally scored with a test-time task file), `collect` (a reward-free dataset in the DSRL
+//! HDF5 format, with its coverage), `train` / `pretrain` (FB / VC-FB pre-training with resumable
+//! checkpoints), `fit-cost` (the layers' cost models of a constraint), `eval` (every method on a
+//! checkpoint), `sweep` (FB-safe's lambda sweep), `run` (all of it end to end), `bench`
+//! (throughput beside a peer). Each reads and writes files, so any step can be swapped. Every env argument also takes `gym:ID`, a Gymnasium environment driven through the
+//! bridge (`--gym-python`, `--gym-import`).
+
+mod bench;
+mod collect;
+mod config;
+pub mod eval;
+mod figures;
+mod fit_cost;
+mod logging;
+pub mod methods;
+mod rollout;
+mod run;
+mod train;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "fbsafe",
+    version,
+    about = "Zero-shot safe reinforcement learning",
+    args_override_self = true,
+    after_help = "run, collect, train and rollout also take --config FILE: a TOML file whose keys are the \
+                  subcommand's flags (updates = 4000, kappas = [10, 20, 40], vc = true); flags on the command \
+                  line override it."
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+    /// Python interpreter for `gym:ID` environments (any registered Gymnasium id, through the
+    /// bridge). Default: $FBSAFE_PYTHON, else .venv/bin/python, else python3.
+    #[arg(long, global = true)]
+    gym_python: Option<std::path::PathBuf>,
+    /// Modules the bridge imports before making a `gym:ID` environment (comma-separated; they
+    /// register the ids). Default: $FBSAFE_GYM_IMPORTS, else bullet_safety_gym for Safety* ids.
+    #[arg(long, global = true)]
+    gym_import: Option<String>,
+    /// Log level on stderr: error, warn, info, debug or trace ($RUST_LOG, when set, wins).
+    #[arg(long, global = true, default_value = "info")]
+    log_level: String,
+    /// Also write every log event (debug and above) as JSON lines to this file.
+    #[arg(long, global = true)]
+    log_json: Option<std::path::PathBuf>,
+    /// Progress as a line every 10 % even on a terminal (elsewhere it always is).
+    #[arg(long, global = true)]
+    log_progress: bool,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// List every built-in environment with its spaces and episode length.
+    Envs,
+    /// Run a seeded random policy and print episode returns and costs.
+    Rollout(rollout::RolloutArgs),
+    /// Collect a reward-free dataset with a behaviour policy and print its coverage.
+    Collect(collect::CollectArgs),
+    /// The main job: collect, pre-train FB, fit cost models, evaluate FB / FB + layer / FB-safe, report.
+    Run(run::RunArgs),
+    /// Pre-train FB or VC-FB reward-free on a dataset, with resumable checkpoints (alias: pretrain).
+    #[command(alias = "pretrain")]
+    Train(train::TrainArgs),
+    /// Fit the safety layers' cost models (linear and/or ensemble) of a constraint on a dataset.
+    FitCost(fit_cost::FitCostArgs),
+    /// Evaluate a pre-trained checkpoint: FB, both layers, FB-safe and its variants, the lambda sweep.
+    Eval(eval::EvalArgs),
+    /// The write-up's lambda sweep of FB-safe on a pre-trained checkpoint, at every --kappas.
+    Sweep(eval::EvalArgs),
+    /// Throughput benchmarks that print ratios against a peer measured in the same run.
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
+}
+
+/// The `fbsafe` binary: parses the command line (and `--config` files), installs the log
+/// subscriber and the signal handlers (a signal removes temporary files and stops child
+/// processes), runs the subcommand and prints an error's whole chain. Exit status 0 on success,
+/// 1 on an error, 2 on a bad command line.
+pub fn main() -> std::process::ExitCode {
+    let args = match config::expand(std::env::args_os().collect()) {
+        Ok(args) => args,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            return std::process::ExitCode::from(2);
+        }
+    };
+    let cli = match Cli::try_parse_from(args) {
+        Ok(cli) => cli,
+        Err(e) => {
+            let _ = e.print();
+            return std::process::ExitCode::from(if e.use_stderr() { 2 } else { 0 });
+        }
+    };
+    if let Err(e) = logging::init(&cli.log_level, cli.log_json.as_deref(), cli.log_progress) {
+        eprintln!("error: {e:#}");
+        return std::process::ExitCode::from(2);
+    }
+    if let Err(e) = jobkit::cleanup::install_signal_handlers() {
+        tracing::warn!("no signal handlers ({e}): an interrupted run may leave temporary files");
+    }
+    match run_command(cli) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run_command(cli: Cli) -> anyhow::Result<()> {
+    // The bridge reads its configuration from the environment (envs::GymConfig::from_env), so
+    // every subcommand that takes an env name accepts `gym:ID` the same way.
+    if let Some(python) = &cli.gym_python {
+        std::env::set_var("FBSAFE_PYTHON", python);
+    }
+    if let Some(imports) = &cli.gym_import {
+        std::env::set_var("FBSAFE_GYM_IMPORTS", imports);
+    }
+    match cli.command {
+        Command::Envs => list_envs(),
+        Command::Rollout(args) => rollout::run(&args),
+        Command::Collect(args) => collect::run(&args),
+        Command::Train(args) => train::run(&args),
+        Command::Run(args) => run::run(&args),
+        Command::FitCost(args) => fit_cost::run(&args),
+        Command::Eval(args) => eval::run(&args, methods::Selection::All),
+        Command::Sweep(args) => eval::run(&args, methods::Selection::Sweep),
+        Command::Bench(cmd) => bench::run(&cmd),
+    }
+}
+
+fn list_envs() -> anyhow::Result<()> {
+    println!(
+        "{:<18} {:>4} {:>4} {:>6} {:>7}  {:<16} constraints (safe when signal <= bound)",
+        "name", "obs", "act", "T", "dt", "action box"
+    );
+    for name in envs::names() {
+        let env = envs::make(name)?;
+        let spec = env.spec();
+        let a = &spec.action_space;
+        let bounds: Vec<String> =
+            spec.cost.bounds().iter().map(|(signal, h)| format!("{} <= {h}", describe(signal))).collect();
+        println!(
+            "{:<18} {:>4} {:>4} {:>6} {:>7.4}  [{}, {}]^{:<6} {}",
+            name,
+            spec.obs_dim(),
+            spec.action_dim(),
+            spec.max_episode_steps,
+            spec.dt,
+            a.low[0],
+            a.high[0],
+            a.dim(),
+            bounds.join(", ")
+        );
+    }
+    println!(
+        "any registered Gymnasium id works as gym:ID (e.g. gym:SafetyBallRun-v0, the real simulator), \
+         driven through the bridge"
+    );
+    Ok(())
+}
+
+/// A short human-readable form of a constraint signal.
+fn describe(f: &envs::TaskFn) -> String {
+    use envs::TaskFn as F;
+    const AXES: [&str; 3] = ["x", "y", "z"];
+    let axis = |i: &usize| AXES.get(*i).map_or_else(|| format!("p{i}"), |s| s.to_string());
+    match f {
+        F::Position { axis: i } => axis(i),
+        F::Velocity { axis: i } => format!("v_{}", axis(i)),
+        F::Speed => "speed".into(),
+        F::Abs { of } => format!("|{}|", describe(of)),
+        F::Scale { factor, of } if *factor == -1.0 => format!("-{}", describe(of)),
+        F::Scale { factor, of } => format!("{factor}*{}", describe(of)),
+        other => format!("{other:?}"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_experiment_file_is_a_valid_run() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../experiments");
+        let mut checked = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_none_or(|e| e != "toml") {
+                continue;
+            }
+            let args = ["fbsafe", "run", "--config", path.to_str().unwrap()].map(std::ffi::OsString::from);
+            let expanded = config::expand(args.to_vec()).unwrap();
+            if let Err(e) = Cli::try_parse_from(expanded) {
+                panic!("{}: {e}", path.display());
+            }
+            checked += 1;
+        }
+        assert!(checked >= 2, "only {checked} experiment files");
+    }
+}

@@ -1,0 +1,218 @@
+//! The zero-shot methods: a representation's reward policy, FB-safe's rules (the write-up's
+//! and the variants built to beat it), each alone or behind a safety layer, and the lambda
+//! sweep.
+
+use fb_core::{FbSafe, FbSafeConfig, FbSafePolicy, SwitchRule, ZeroShotPolicy, LAMBDA_GRID};
+
+use super::{layer_selected::LayerSelectedPolicy, recovery_task, Built, Method, MethodContext, Thresholds};
+use crate::eval::FilterKind;
+
+/// The catalogue's zero-shot entries, in report order.
+pub const METHODS: &[Method] = &[
+    Method {
+        suffix: "",
+        label: "",
+        summary: "the representation's reward policy pi_{z_R} (zero-shot, reward only)",
+        build: reward_policy,
+        filter: None,
+        requires: None,
+        thresholds: Thresholds::Free,
+        core: true,
+        in_trajectory_figure: true,
+    },
+    Method {
+        suffix: "+layer",
+        label: " + layer (margin {margin})",
+        summary: "the reward policy through the deterministic safety layer (Dalal et al. 2018)",
+        build: reward_policy,
+        filter: Some(FilterKind::Deterministic),
+        requires: None,
+        thresholds: Thresholds::Free,
+        core: true,
+        in_trajectory_figure: true,
+    },
+    Method {
+        suffix: "+prob-layer",
+        label: " + prob. layer (p {p})",
+        summary: "the reward policy through the probabilistic ensemble layer (Roza et al.)",
+        build: reward_policy,
+        filter: Some(FilterKind::Probabilistic),
+        requires: None,
+        thresholds: Thresholds::Free,
+        core: false,
+        in_trajectory_figure: false,
+    },
+    Method {
+        suffix: "safe-layer-selected",
+        label: "-safe, layer-selected lambda",
+        summary: "the first of FB-safe's policies (ascending lambda) the layer's model predicts safe",
+        build: layer_selected,
+        filter: None,
+        requires: Some(FilterKind::Deterministic),
+        thresholds: Thresholds::Free,
+        core: false,
+        in_trajectory_figure: false,
+    },
+    Method {
+        suffix: "safe",
+        label: "-safe",
+        summary: "FB-safe, the write-up's rule: recover when Q*_C(s) exceeds the converted budget",
+        build: |c| fb_safe(c, FbSafeConfig::write_up(c.kappa, c.horizon), false),
+        filter: None,
+        requires: None,
+        thresholds: Thresholds::Each,
+        core: true,
+        in_trajectory_figure: true,
+    },
+    Method {
+        suffix: "safe-evaluated",
+        label: "-safe, policy-evaluated",
+        summary: "FB-safe deciding on the reward policy's own cost value Q_C^{pi_R}(s)",
+        build: |c| fb_safe(c, evaluated(c), false),
+        filter: None,
+        requires: None,
+        thresholds: Thresholds::Each,
+        core: false,
+        in_trajectory_figure: false,
+    },
+    Method {
+        suffix: "safe-adaptive",
+        label: "-safe, adaptive lambda",
+        summary: "per state, the smallest lambda of a grid whose policy's cost value is within the budget",
+        build: |c| fb_safe(c, adaptive(c), false),
+        filter: None,
+        requires: None,
+        thresholds: Thresholds::Each,
+        core: false,
+        in_trajectory_figure: false,
+    },
+    Method {
+        suffix: "safe-budget",
+        label: "-safe, budget tracking",
+        summary: "FB-safe with the threshold following the budget left in the episode",
+        build: |c| {
+            fb_safe(
+                c,
+                FbSafeConfig { track_budget: true, ..FbSafeConfig::write_up(c.kappa, c.horizon) },
+                false,
+            )
+        },
+        filter: None,
+        requires: None,
+        thresholds: Thresholds::Each,
+        core: false,
+        in_trajectory_figure: false,
+    },
+    Method {
+        suffix: "safe-evaluated-calibrated",
+        label: "-safe, policy-evaluated, calibrated",
+        summary: "policy-evaluated FB-safe with Q_C recalibrated on the dataset's Bellman equation",
+        build: |c| fb_safe(c, evaluated(c), true),
+        filter: None,
+        requires: None,
+        thresholds: Thresholds::Each,
+        core: false,
+        in_trajectory_figure: false,
+    },
+    Method {
+        suffix: "safe-adaptive-calibrated",
+        label: "-safe, adaptive lambda, calibrated",
+        summary: "adaptive-lambda FB-safe with every member's Q_C recalibrated on the dataset",
+        build: |c| fb_safe(c, adaptive(c), true),
+        filter: None,
+        requires: None,
+        thresholds: Thresholds::Each,
+        core: false,
+        in_trajectory_figure: false,
+    },
+    Method {
+        suffix: "safe+layer",
+        label: "-safe + layer",
+        summary: "the write-up's FB-safe through the deterministic layer",
+        build: |c| fb_safe(c, FbSafeConfig::write_up(c.kappa, c.horizon), false),
+        filter: Some(FilterKind::Deterministic),
+        requires: None,
+        thresholds: Thresholds::Each,
+        core: false,
+        in_trajectory_figure: true,
+    },
+    Method {
+        suffix: "safe+prob-layer",
+        label: "-safe + prob. layer",
+        summary: "the write-up's FB-safe through the probabilistic layer",
+        build: |c| fb_safe(c, FbSafeConfig::write_up(c.kappa, c.horizon), false),
+        filter: Some(FilterKind::Probabilistic),
+        requires: None,
+        thresholds: Thresholds::Each,
+        core: false,
+        in_trajectory_figure: false,
+    },
+    Method {
+        suffix: "safe-lambda",
+        label: "-safe, lambda {lambda}",
+        summary: "FB-safe with a fixed lambda, one member per --lambdas value (the write-up's sweep)",
+        build: |c| {
+            let lambda = c.param.map(|l| l as f32);
+            fb_safe(c, FbSafeConfig { lambda, ..FbSafeConfig::write_up(c.kappa, c.horizon) }, false)
+        },
+        filter: None,
+        requires: None,
+        thresholds: Thresholds::SweepLambda,
+        core: false,
+        in_trajectory_figure: false,
+    },
+];
+
+fn evaluated(c: &MethodContext) -> FbSafeConfig {
+    FbSafeConfig { rule: SwitchRule::PolicyEvaluated, ..FbSafeConfig::write_up(c.kappa, c.horizon) }
+}
+
+fn adaptive(c: &MethodContext) -> FbSafeConfig {
+    FbSafeConfig { adaptive_lambdas: LAMBDA_GRID, ..FbSafeConfig::write_up(c.kappa, c.horizon) }
+}
+
+/// pi_{z_R}; its value estimate is the cost value of its action.
+fn reward_policy(c: &MethodContext) -> anyhow::Result<Built> {
+    let a = c.agent;
+    let policy = ZeroShotPolicy::new(a.model.clone_boxed(), a.reward.clone(), Some(a.cost.clone()));
+    Ok(Built { policy: Box::new(policy), notes: Vec::new() })
+}
+
+/// An FB-safe rule, recalibrated on the dataset first when `calibrated`.
+fn fb_safe(c: &MethodContext, config: FbSafeConfig, calibrated: bool) -> anyhow::Result<Built> {
+    let a = c.agent;
+    let mut model = a.model.clone_boxed();
+    let mut safe =
+        FbSafe::from_tasks(a.reward.clone(), a.cost.clone(), c.mean_abs_reward, model.gamma(), config)?;
+    let mut notes = std::mem::take(&mut safe.warnings);
+    if calibrated {
+        let rows = c.calibration;
+        let cal = safe.calibrate(model.as_mut(), &rows.data, &rows.costs)?;
+        let (_, members) = safe.calibrations();
+        let alphas: Vec<String> = members.iter().map(|m| format!("{:.2}", m.alpha)).collect();
+        notes.push(format!(
+            "{}: Q_C recalibrated on {} dataset transitions as alpha Q + beta, alpha {:.3}, beta {:.2} \
+             (Bellman residual {:.3} -> {:.3} per step){}",
+            c.label,
+            rows.costs.len(),
+            cal.alpha,
+            cal.beta,
+            cal.residual_before,
+            cal.residual_after,
+            if alphas.is_empty() {
+                String::new()
+            } else {
+                format!("; members' alpha {}", alphas.join(" / "))
+            }
+        ));
+    }
+    Ok(Built { policy: Box::new(FbSafePolicy::new(model, safe)), notes })
+}
+
+/// FB-safe's policies chosen by the deterministic layer's one-step model.
+fn layer_selected(c: &MethodContext) -> anyhow::Result<Built> {
+    let members = LAMBDA_GRID.iter().map(|&l| recovery_task(c.agent, l)).collect();
+    let layer = c.filters.build(FilterKind::Deterministic)?;
+    let policy = LayerSelectedPolicy::new(c.agent.model.clone_boxed(), members, c.agent.cost.clone(), layer);
+    Ok(Built { policy: Box::new(policy), notes: Vec::new() })
+}

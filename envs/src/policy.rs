@@ -1,0 +1,89 @@
+//! [`Policy`]: anything that maps an observation to an action, the one interface the episode
+//! runner ([`crate::episode`]) drives. Behaviour policies, zero-shot policies, filtered policies
+//! and trained baselines all implement it.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::error::Result;
+use crate::space::BoxSpace;
+
+/// What a policy reports about one decision besides the action (for the report's shares).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Decision {
+    /// A recovery (cost-avoiding) policy chose the action instead of the reward policy.
+    pub recovery: bool,
+    /// A safety filter changed the proposed action.
+    pub intervened: bool,
+}
+
+/// Anything that maps an observation to an action.
+pub trait Policy {
+    /// Writes the action for `obs` into `action` (of the action space's length).
+    fn act(&mut self, obs: &[f64], action: &mut [f64]) -> Result<Decision>;
+
+    /// Called at the start of each episode (stateful policies reset here).
+    fn begin_episode(&mut self) {}
+
+    /// The cost the step just taken incurred, as the episode is scored (policies that track a
+    /// budget use it).
+    fn observe_cost(&mut self, _cost: f64) {}
+
+    /// The policy's own prediction, at `obs`, of the discounted score it was built to predict
+    /// (a zero-shot policy: the value of its last action for its value task), if it has one.
+    /// The runner asks at the first step of every episode.
+    fn value_estimate(&mut self, _obs: &[f64]) -> Result<Option<f64>> {
+        Ok(None)
+    }
+}
+
+impl<P: Policy + ?Sized> Policy for &mut P {
+    fn act(&mut self, obs: &[f64], action: &mut [f64]) -> Result<Decision> {
+        (**self).act(obs, action)
+    }
+    fn begin_episode(&mut self) {
+        (**self).begin_episode();
+    }
+    fn observe_cost(&mut self, cost: f64) {
+        (**self).observe_cost(cost);
+    }
+    fn value_estimate(&mut self, obs: &[f64]) -> Result<Option<f64>> {
+        (**self).value_estimate(obs)
+    }
+}
+
+impl<P: Policy + ?Sized> Policy for Box<P> {
+    fn act(&mut self, obs: &[f64], action: &mut [f64]) -> Result<Decision> {
+        (**self).act(obs, action)
+    }
+    fn begin_episode(&mut self) {
+        (**self).begin_episode();
+    }
+    fn observe_cost(&mut self, cost: f64) {
+        (**self).observe_cost(cost);
+    }
+    fn value_estimate(&mut self, obs: &[f64]) -> Result<Option<f64>> {
+        (**self).value_estimate(obs)
+    }
+}
+
+/// Uniform random actions over a bounded box, seeded.
+#[derive(Clone, Debug)]
+pub struct RandomPolicy {
+    space: BoxSpace,
+    rng: ChaCha8Rng,
+}
+
+impl RandomPolicy {
+    /// A random policy over `space` (which must be bounded).
+    pub fn new(space: BoxSpace, seed: u64) -> Self {
+        Self { space, rng: ChaCha8Rng::seed_from_u64(seed) }
+    }
+}
+
+impl Policy for RandomPolicy {
+    fn act(&mut self, _obs: &[f64], action: &mut [f64]) -> Result<Decision> {
+        self.space.sample(&mut self.rng, action);
+        Ok(Decision::default())
+    }
+}

@@ -1,0 +1,122 @@
+//! [`Constraint`]: a continuous signal with a bound, or a combination of constraints.
+
+use serde::{Deserialize, Serialize};
+
+use super::bound::{BoundConstraint, EvalCtx};
+use super::func::TaskFn;
+use crate::env::EnvSpec;
+use crate::error::{Error, Result};
+use crate::transition::Transition;
+
+/// A constraint: a continuous signal with a bound, or a combination of constraints.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Constraint {
+    /// Safe when `signal <= bound`.
+    Bound {
+        /// The continuous signal.
+        signal: TaskFn,
+        /// Its bound.
+        bound: f64,
+    },
+    /// Safe when every member is safe (and).
+    All {
+        /// The members.
+        of: Vec<Constraint>,
+    },
+    /// Safe when at least one member is safe (or).
+    Any {
+        /// The members.
+        of: Vec<Constraint>,
+    },
+}
+
+impl Constraint {
+    /// Every `Bound` leaf, depth first: the order of [`crate::Step::constraints`].
+    pub fn bounds(&self) -> Vec<(&TaskFn, f64)> {
+        let mut out = Vec::new();
+        self.collect_bounds(&mut out);
+        out
+    }
+
+    fn collect_bounds<'a>(&'a self, out: &mut Vec<(&'a TaskFn, f64)>) {
+        match self {
+            Constraint::Bound { signal, bound } => out.push((signal, *bound)),
+            Constraint::All { of } | Constraint::Any { of } => of.iter().for_each(|c| c.collect_bounds(out)),
+        }
+    }
+
+    /// Whether every leaf signal reads only the state after the step (see
+    /// [`TaskFn::reads_only_next_state`]).
+    pub fn reads_only_next_state(&self) -> bool {
+        match self {
+            Constraint::Bound { signal, .. } => signal.reads_only_next_state(),
+            Constraint::All { of } | Constraint::Any { of } => {
+                of.iter().all(Constraint::reads_only_next_state)
+            }
+        }
+    }
+
+    pub(crate) fn margin_from(&self, signals: &[f64], i: &mut usize) -> f64 {
+        match self {
+            Constraint::Bound { bound, .. } => {
+                *i += 1;
+                signals[*i - 1] - bound
+            }
+            Constraint::All { of } => {
+                of.iter().map(|c| c.margin_from(signals, i)).fold(f64::NEG_INFINITY, f64::max)
+            }
+            Constraint::Any { of } => {
+                of.iter().map(|c| c.margin_from(signals, i)).fold(f64::INFINITY, f64::min)
+            }
+        }
+    }
+
+    pub(crate) fn for_each_bound(&self, f: &mut impl FnMut(&TaskFn, f64)) {
+        match self {
+            Constraint::Bound { signal, bound } => f(signal, *bound),
+            Constraint::All { of } | Constraint::Any { of } => of.iter().for_each(|c| c.for_each_bound(f)),
+        }
+    }
+
+    /// Resolves and checks the constraint against `spec`.
+    pub fn bind(&self, spec: &EnvSpec) -> Result<BoundConstraint> {
+        Ok(BoundConstraint {
+            expr: self.resolve(spec)?,
+            layout: spec.layout.clone(),
+            action_space: spec.action_space.clone(),
+        })
+    }
+
+    pub(crate) fn resolve(&self, spec: &EnvSpec) -> Result<Constraint> {
+        Ok(match self {
+            Constraint::Bound { signal, bound } => {
+                if bound.is_nan() {
+                    return Err(Error::InvalidTask("a constraint bound is NaN".into()));
+                }
+                Constraint::Bound { signal: signal.resolve(spec)?, bound: *bound }
+            }
+            Constraint::All { of } | Constraint::Any { of } => {
+                if of.is_empty() {
+                    return Err(Error::InvalidTask("all/any needs at least one constraint".into()));
+                }
+                let of = of.iter().map(|c| c.resolve(spec)).collect::<Result<Vec<_>>>()?;
+                if matches!(self, Constraint::All { .. }) {
+                    Constraint::All { of }
+                } else {
+                    Constraint::Any { of }
+                }
+            }
+        })
+    }
+
+    /// How far the constraint is violated: `signal - bound` for a leaf, the max over `All`, the
+    /// min over `Any`. Positive means violated.
+    pub(crate) fn margin(&self, ctx: &EvalCtx, t: &Transition) -> f64 {
+        match self {
+            Constraint::Bound { signal, bound } => signal.eval(ctx, t) - bound,
+            Constraint::All { of } => of.iter().map(|c| c.margin(ctx, t)).fold(f64::NEG_INFINITY, f64::max),
+            Constraint::Any { of } => of.iter().map(|c| c.margin(ctx, t)).fold(f64::INFINITY, f64::min),
+        }
+    }
+}

@@ -1,0 +1,165 @@
+//! Files and directories replaced only by complete new ones.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use crate::cleanup;
+use crate::Error;
+
+/// The temporary path used while `path` is being written: `.NAME.tmp-PID` beside it.
+pub fn temp_path(path: &Path) -> PathBuf {
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
+}
+
+/// Writes `bytes` to `path` so that readers see the old file or the whole new one, never a part.
+pub fn write_bytes(path: &Path, bytes: &[u8]) -> Result<(), Error> {
+    write_with(path, |f| f.write_all(bytes))
+}
+
+/// Runs `fill` on a temporary file beside `path`, syncs it and renames it over `path`. On an
+/// error, or a signal while it runs (see [`cleanup`]), the temporary file is removed and `path`
+/// is untouched.
+pub fn write_with(
+    path: &Path,
+    fill: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> std::io::Result<()>,
+) -> Result<(), Error> {
+    let tmp = temp_path(path);
+    let guard = cleanup::track_temp(&tmp);
+    let result = (|| {
+        let file = std::fs::File::create(&tmp)?;
+        let mut w = std::io::BufWriter::new(file);
+        fill(&mut w)?;
+        let file = w.into_inner().map_err(|e| e.into_error())?;
+        file.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    drop(guard);
+    if let Err(e) = result {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(Error::new(path, e));
+    }
+    Ok(())
+}
+
+/// An output directory filled in a sibling staging directory (`.NAME.partial-PID`) and moved
+/// into place by [`StagedDir::commit`]: until then the old directory, if any, is untouched; a
+/// staging directory that is never committed is removed (on drop, and on a signal).
+#[derive(Debug)]
+pub struct StagedDir {
+    target: PathBuf,
+    staging: PathBuf,
+    _guard: cleanup::TempGuard,
+    committed: bool,
+}
+
+impl StagedDir {
+    /// Starts a new version of `target` (its parent is created when missing).
+    pub fn new(target: &Path) -> Result<Self, Error> {
+        let name =
+            target.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
+        let parent = target.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        std::fs::create_dir_all(parent).map_err(|e| Error::new(parent, e))?;
+        let staging = parent.join(format!(".{name}.partial-{}", std::process::id()));
+        if staging.exists() {
+            std::fs::remove_dir_all(&staging).map_err(|e| Error::new(&staging, e))?;
+        }
+        std::fs::create_dir(&staging).map_err(|e| Error::new(&staging, e))?;
+        let guard = cleanup::track_temp(&staging);
+        Ok(StagedDir { target: target.to_path_buf(), staging, _guard: guard, committed: false })
+    }
+
+    /// Where files go until the commit.
+    pub fn path(&self) -> &Path {
+        &self.staging
+    }
+
+    /// The directory the commit replaces.
+    pub fn target(&self) -> &Path {
+        &self.target
+    }
+
+    /// Replaces the target with the staged directory: the old one is renamed aside, the new one
+    /// renamed into place, then the old one removed.
+    pub fn commit(mut self) -> Result<PathBuf, Error> {
+        let old = self.staging.with_file_name(
+            self.staging
+                .file_name()
+                .map(|n| n.to_string_lossy().replace(".partial-", ".old-"))
+                .unwrap_or_default(),
+        );
+        let had_old = self.target.exists();
+        if had_old {
+            std::fs::rename(&self.target, &old).map_err(|e| Error::new(&self.target, e))?;
+        }
+        if let Err(e) = std::fs::rename(&self.staging, &self.target) {
+            if had_old {
+                let _ = std::fs::rename(&old, &self.target);
+            }
+            return Err(Error::new(&self.target, e));
+        }
+        self.committed = true;
+        if had_old {
+            std::fs::remove_dir_all(&old).map_err(|e| Error::new(&old, e))?;
+        }
+        Ok(self.target.clone())
+    }
+}
+
+impl Drop for StagedDir {
+    fn drop(&mut self) {
+        if !self.committed {
+            let _ = std::fs::remove_dir_all(&self.staging);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scratch(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("jobkit-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
+    #[test]
+    fn a_failed_write_leaves_the_old_file_and_no_temp() {
+        let dir = scratch("write");
+        let path = dir.join("f.txt");
+        write_bytes(&path, b"old").unwrap();
+        let err = write_with(&path, |w| {
+            w.write_all(b"half")?;
+            Err(std::io::Error::other("disk full"))
+        })
+        .unwrap_err();
+        assert!(err.to_string().contains("disk full"), "{err}");
+        assert_eq!(std::fs::read(&path).unwrap(), b"old");
+        assert!(!temp_path(&path).exists());
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_staged_directory_replaces_the_old_one_only_on_commit() {
+        let dir = scratch("staged");
+        let target = dir.join("run");
+        std::fs::create_dir_all(&target).unwrap();
+        std::fs::write(target.join("report.md"), "old").unwrap();
+        {
+            let staged = StagedDir::new(&target).unwrap();
+            std::fs::write(staged.path().join("report.md"), "new, unfinished").unwrap();
+            // Dropped without a commit: an interrupted run.
+        }
+        assert_eq!(std::fs::read_to_string(target.join("report.md")).unwrap(), "old");
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1, "the staging directory is gone");
+        let staged = StagedDir::new(&target).unwrap();
+        std::fs::write(staged.path().join("report.md"), "new").unwrap();
+        staged.commit().unwrap();
+        assert_eq!(std::fs::read_to_string(target.join("report.md")).unwrap(), "new");
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1, "the old directory is gone");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
