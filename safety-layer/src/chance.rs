@@ -188,53 +188,34 @@ fn bracket_and_solve(g0: f64, start: f64, mut g: impl FnMut(f64) -> f64) -> Opti
     Some(hi)
 }
 
-/// Eigen-decomposition of a symmetric `n x n` matrix (cyclic Jacobi). Returns the eigenvalues
-/// and the eigenvectors as the columns of a row-major matrix.
+/// Eigen-decomposition of a symmetric `n x n` matrix (row-major) by nalgebra's
+/// `SymmetricEigen` (stack-allocated up to 4 x 4). Returns the eigenvalues and the
+/// eigenvectors as the columns of a row-major matrix.
 pub(crate) fn symmetric_eigen(m: &[f64], n: usize) -> (Vec<f64>, Vec<f64>) {
-    let mut a = m.to_vec();
-    let mut v = vec![0.0; n * n];
-    for i in 0..n {
-        v[i * n + i] = 1.0;
+    fn out<R: nalgebra::Dim, C: nalgebra::Dim, S: nalgebra::storage::Storage<f64, R, C>>(
+        values: impl Iterator<Item = f64>,
+        vectors: &nalgebra::Matrix<f64, R, C, S>,
+        n: usize,
+    ) -> (Vec<f64>, Vec<f64>) {
+        let rows = (0..n).flat_map(|i| (0..n).map(move |j| (i, j))).map(|(i, j)| vectors[(i, j)]).collect();
+        (values.collect(), rows)
     }
-    for _sweep in 0..60 {
-        let off: f64 = (0..n)
-            .flat_map(|i| (0..n).filter(move |&j| j != i).map(move |j| (i, j)))
-            .map(|(i, j)| a[i * n + j].powi(2))
-            .sum();
-        let diag: f64 = (0..n).map(|i| a[i * n + i].powi(2)).sum();
-        if off <= 1e-30 * diag.max(1e-300) {
-            break;
-        }
-        for p in 0..n {
-            for q in p + 1..n {
-                let apq = a[p * n + q];
-                if apq.abs() < 1e-300 {
-                    continue;
-                }
-                let theta = (a[q * n + q] - a[p * n + p]) / (2.0 * apq);
-                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
-                let t = if theta == 0.0 { 1.0 } else { t };
-                let c = 1.0 / (t * t + 1.0).sqrt();
-                let s = t * c;
-                for k in 0..n {
-                    let (akp, akq) = (a[k * n + p], a[k * n + q]);
-                    a[k * n + p] = c * akp - s * akq;
-                    a[k * n + q] = s * akp + c * akq;
-                }
-                for k in 0..n {
-                    let (apk, aqk) = (a[p * n + k], a[q * n + k]);
-                    a[p * n + k] = c * apk - s * aqk;
-                    a[q * n + k] = s * apk + c * aqk;
-                }
-                for k in 0..n {
-                    let (vkp, vkq) = (v[k * n + p], v[k * n + q]);
-                    v[k * n + p] = c * vkp - s * vkq;
-                    v[k * n + q] = s * vkp + c * vkq;
-                }
-            }
+    macro_rules! fixed {
+        ($n:literal) => {{
+            let e = nalgebra::SMatrix::<f64, $n, $n>::from_row_slice(m).symmetric_eigen();
+            out(e.eigenvalues.iter().copied(), &e.eigenvectors, n)
+        }};
+    }
+    match n {
+        1 => fixed!(1),
+        2 => fixed!(2),
+        3 => fixed!(3),
+        4 => fixed!(4),
+        _ => {
+            let e = nalgebra::DMatrix::from_row_slice(n, n, m).symmetric_eigen();
+            out(e.eigenvalues.iter().copied(), &e.eigenvectors, n)
         }
     }
-    ((0..n).map(|i| a[i * n + i]).collect(), v)
 }
 
 /// The proximal map of `rho sqrt(sum s2_j z_j^2 + r2)` at `v`, written into `z`; `hint` is a

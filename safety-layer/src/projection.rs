@@ -177,36 +177,36 @@ fn stacked_row(p: &Polytope, r: usize, out: &mut [f64]) -> f64 {
     }
 }
 
-/// Solves the small SPD-or-singular system `a y = rhs` (Gaussian elimination with partial
-/// pivoting); `None` when singular.
-fn solve(a: &mut [f64], rhs: &mut [f64], m: usize) -> Option<()> {
-    for col in 0..m {
-        let piv = (col..m).max_by(|&i, &j| a[i * m + col].abs().total_cmp(&a[j * m + col].abs()))?;
-        if a[piv * m + col].abs() < 1e-12 {
-            return None;
-        }
-        if piv != col {
-            for c in 0..m {
-                a.swap(piv * m + c, col * m + c);
+/// Solves the small SPD-or-singular system `a y = rhs` (`m x m`, row-major) in place by
+/// nalgebra's LU with partial pivoting (stack-allocated up to 4 x 4); `None` when a pivot is
+/// below 1e-12 (singular).
+fn solve(a: &[f64], rhs: &mut [f64], m: usize) -> Option<()> {
+    macro_rules! lu_solve {
+        ($matrix:expr, $vector:expr) => {{
+            let lu = $matrix.lu();
+            if lu.u().diagonal().iter().any(|d: &f64| d.abs() < 1e-12) {
+                return None;
             }
-            rhs.swap(piv, col);
-        }
-        for r in col + 1..m {
-            let f = a[r * m + col] / a[col * m + col];
-            for c in col..m {
-                a[r * m + c] -= f * a[col * m + c];
-            }
-            rhs[r] -= f * rhs[col];
-        }
+            let y = lu.solve(&$vector)?;
+            rhs.copy_from_slice(y.as_slice());
+            Some(())
+        }};
     }
-    for col in (0..m).rev() {
-        let mut s = rhs[col];
-        for c in col + 1..m {
-            s -= a[col * m + c] * rhs[c];
-        }
-        rhs[col] = s / a[col * m + col];
+    macro_rules! fixed {
+        ($m:literal) => {
+            lu_solve!(
+                nalgebra::SMatrix::<f64, $m, $m>::from_row_slice(a),
+                nalgebra::SVector::<f64, $m>::from_column_slice(rhs)
+            )
+        };
     }
-    Some(())
+    match m {
+        1 => fixed!(1),
+        2 => fixed!(2),
+        3 => fixed!(3),
+        4 => fixed!(4),
+        _ => lu_solve!(nalgebra::DMatrix::from_row_slice(m, m, a), nalgebra::DVector::from_column_slice(rhs)),
+    }
 }
 
 /// Active-set enumeration: the feasible KKT point among all sets of at most n rows.
@@ -220,24 +220,25 @@ fn project_enumerate(x0: &[f64], p: &Polytope) -> Option<Projection> {
     }
     let mut best: Option<(f64, Vec<f64>)> = None;
     let mut set: Vec<usize> = Vec::with_capacity(n);
+    // Buffers reused by every candidate set (at most n rows each).
+    let (mut gram, mut lam, mut x) = (vec![0.0; n * n], vec![0.0; n], vec![0.0; n]);
     let mut visit = |set: &[usize]| {
         let s = set.len();
         // (A_S A_S^T) lambda = A_S x0 - b_S ; x = x0 - A_S^T lambda.
-        let mut gram = vec![0.0; s * s];
-        let mut lam = vec![0.0; s];
+        let (gram, lam) = (&mut gram[..s * s], &mut lam[..s]);
         for (a, &i) in set.iter().enumerate() {
             for (c, &j) in set.iter().enumerate() {
                 gram[a * s + c] = dot(&rows[i * n..(i + 1) * n], &rows[j * n..(j + 1) * n]);
             }
             lam[a] = dot(&rows[i * n..(i + 1) * n], x0) - rhs[i];
         }
-        if s > 0 && solve(&mut gram, &mut lam, s).is_none() {
+        if s > 0 && solve(gram, lam, s).is_none() {
             return;
         }
         if lam.iter().any(|&l| l < -1e-10) {
             return;
         }
-        let mut x = x0.to_vec();
+        x.copy_from_slice(x0);
         for (a, &i) in set.iter().enumerate() {
             for j in 0..n {
                 x[j] -= lam[a] * rows[i * n + j];
@@ -246,7 +247,7 @@ fn project_enumerate(x0: &[f64], p: &Polytope) -> Option<Projection> {
         if p.violation(&x) <= 1e-9 {
             let d: f64 = x.iter().zip(x0).map(|(a, b)| (a - b) * (a - b)).sum();
             if best.as_ref().is_none_or(|(bd, _)| d < *bd) {
-                best = Some((d, x));
+                best = Some((d, x.clone()));
             }
         }
     };
