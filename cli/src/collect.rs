@@ -6,23 +6,24 @@ use anyhow::Context;
 use datasets::{collect, BehaviourKind, CollectConfig, Coverage};
 
 /// Arguments of `fbsafe collect`.
-#[derive(clap::Args)]
+#[derive(clap::Args, Debug, serde::Serialize, serde::Deserialize)]
 pub struct CollectArgs {
     /// Environment name (see `fbsafe envs`).
     #[arg(long, default_value = "BallRun")]
-    env: String,
+    pub(crate) env: String,
     /// Number of transitions to collect.
     #[arg(long, default_value_t = 100_000)]
-    transitions: usize,
+    pub(crate) transitions: usize,
     /// Seed of the behaviour and of the environment resets.
     #[arg(long, default_value_t = 0)]
-    seed: u64,
+    pub(crate) seed: u64,
     /// Behaviour policy: uniform, ou, held, setpoint or mixture.
     #[arg(long, default_value = "mixture")]
-    behaviour: BehaviourKind,
+    #[serde(with = "crate::config::as_str")]
+    pub(crate) behaviour: BehaviourKind,
     /// Output file (.hdf5 / .h5 for DSRL HDF5, .npz for NPZ).
     #[arg(long)]
-    out: PathBuf,
+    pub(crate) out: PathBuf,
 }
 
 pub fn run(args: &CollectArgs) -> anyhow::Result<()> {

@@ -1,137 +1,133 @@
 //! Experiment files: `--config FILE` names a TOML file whose keys are a subcommand's flags
-//! (`updates = 4000`, `kappas = [10, 20, 40]`, `vc = true`). Its flags are inserted right after
-//! the subcommand, except those the command line gives itself: flags on the command line win
-//! (list flags such as `--kappas` replace the file's list rather than extend it).
+//! (`updates = 4000`, `kappas = [10, 20, 40]`, `vc = true`; `train_seeds` or `train-seeds`).
+//! The file is deserialised (serde) into the subcommand's argument struct: every value is
+//! type-checked by the struct's own types, a key the subcommand does not have is refused with
+//! the file's name and the keys it has, and a flag given on the command line wins over the
+//! file (list flags such as `--kappas` replace the file's list).
 
-use std::ffi::OsString;
 use std::path::Path;
 
 use anyhow::{bail, Context};
+use clap::parser::ValueSource;
+use clap::ArgMatches;
+use serde::de::DeserializeOwned;
+use serde::Serialize;
 
 /// Subcommands that take `--config`.
-const WITH_CONFIG: &[&str] = &["run", "collect", "train", "pretrain", "rollout", "fit-cost", "eval", "sweep"];
+pub const WITH_CONFIG: &[&str] = &["run", "collect", "train", "rollout", "fit-cost", "eval", "sweep"];
 
-/// The command line with `--config FILE` replaced by the file's flags (see the module docs).
-pub fn expand(args: Vec<OsString>) -> anyhow::Result<Vec<OsString>> {
-    let pos = args.iter().position(|a| a == "--config" || a.to_string_lossy().starts_with("--config="));
-    let Some(pos) = pos else { return Ok(args) };
-    let arg = args[pos].to_string_lossy().to_string();
-    let (path, consumed) = match arg.strip_prefix("--config=") {
-        Some(p) => (p.to_string(), 1),
-        None => match args.get(pos + 1) {
-            Some(p) => (p.to_string_lossy().to_string(), 2),
-            None => bail!("--config needs a file name"),
-        },
-    };
-    let sub = args
-        .iter()
-        .position(|a| WITH_CONFIG.contains(&a.to_string_lossy().as_ref()))
-        .filter(|&s| s < pos)
-        .with_context(|| format!("--config must follow one of the subcommands {}", WITH_CONFIG.join(", ")))?;
-    let given: Vec<String> = args[sub + 1..]
-        .iter()
-        .map(|a| a.to_string_lossy().split('=').next().unwrap_or_default().to_string())
-        .filter(|a| a.starts_with("--"))
+/// Overrides the fields of `args` (the parsed arguments of the subcommand `command`, whose
+/// matches are `matches`) with the keys of the TOML file at `path`, except those given on the
+/// command line.
+pub fn apply<T: Serialize + DeserializeOwned>(
+    args: &mut T,
+    command: &clap::Command,
+    matches: &ArgMatches,
+    path: &Path,
+) -> anyhow::Result<()> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("reading the config file {}", path.display()))?;
+    let file: toml::Table =
+        text.parse().with_context(|| format!("{}: not a TOML table of flags", path.display()))?;
+    let known: Vec<String> = command
+        .get_arguments()
+        .filter(|a| !a.is_global_set())
+        .map(|a| a.get_id().as_str().to_string())
+        .filter(|id| id != "help")
         .collect();
-    let mut out: Vec<OsString> = args[..=sub].to_vec();
-    for (flag, value) in flags_from_file(Path::new(&path))? {
-        if !given.contains(&flag) {
-            out.push(flag.into());
-            out.extend(value.map(OsString::from));
+    let mut merged = toml::Table::try_from(&*args).context("serialising the arguments")?;
+    for (key, value) in file {
+        let id = key.replace('-', "_");
+        if !known.contains(&id) {
+            bail!("{}: unknown key {key:?}; this subcommand's keys are {}", path.display(), known.join(", "));
         }
+        if matches.value_source(&id) == Some(ValueSource::CommandLine) {
+            continue;
+        }
+        let mut trial = merged.clone();
+        trial.insert(id.clone(), value.clone());
+        if let Err(e) = toml::Value::Table(trial).try_into::<T>() {
+            bail!("{}: {key} = {value}: {}", path.display(), e.to_string().trim());
+        }
+        merged.insert(id, value);
     }
-    out.extend(args[sub + 1..pos].iter().cloned());
-    out.extend(args[pos + consumed..].iter().cloned());
-    Ok(out)
+    *args = toml::Value::Table(merged).try_into().with_context(|| format!("applying {}", path.display()))?;
+    Ok(())
 }
 
-/// `--key` and its value (none for a boolean switch) from a flat TOML table.
-fn flags_from_file(path: &Path) -> anyhow::Result<Vec<(String, Option<String>)>> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let table: toml::Table = text.parse().with_context(|| format!("parsing {} as TOML", path.display()))?;
-    let mut flags = Vec::new();
-    for (key, value) in &table {
-        let flag = format!("--{}", key.replace('_', "-"));
-        let scalar = |v: &toml::Value| -> anyhow::Result<String> {
-            Ok(match v {
-                toml::Value::String(s) => s.clone(),
-                toml::Value::Integer(i) => i.to_string(),
-                toml::Value::Float(f) => f.to_string(),
-                other => bail!(
-                    "{}: {key} = {other}: expected a string, number, boolean or array of those",
-                    path.display()
-                ),
-            })
-        };
-        match value {
-            toml::Value::Boolean(true) => flags.push((flag, None)),
-            toml::Value::Boolean(false) => {}
-            toml::Value::Array(items) => {
-                let items: Vec<String> = items.iter().map(scalar).collect::<anyhow::Result<_>>()?;
-                flags.push((flag, Some(items.join(","))));
-            }
-            other => flags.push((flag, Some(scalar(other)?))),
-        }
+/// Serde through `Display` / `FromStr`, for argument types clap parses from strings.
+pub mod as_str {
+    use std::fmt::Display;
+    use std::str::FromStr;
+
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    /// Writes the value's `Display` form.
+    pub fn serialize<T: Display, S: Serializer>(value: &T, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(value)
     }
-    Ok(flags)
+
+    /// Parses the value with `FromStr`.
+    pub fn deserialize<'de, T: FromStr, D: Deserializer<'de>>(d: D) -> Result<T, D::Error>
+    where
+        T::Err: Display,
+    {
+        let s = String::deserialize(d)?;
+        s.parse().map_err(serde::de::Error::custom)
+    }
 }
 
 #[cfg(test)]
 mod tests {
-    use super::*;
+    use clap::{CommandFactory, FromArgMatches};
 
-    fn os(v: &[&str]) -> Vec<OsString> {
-        v.iter().map(OsString::from).collect()
+    use super::*;
+    use crate::Cli;
+
+    fn parsed(args: &[&str], file: &str) -> anyhow::Result<crate::run::RunArgs> {
+        let dir = std::env::temp_dir().join(format!("fbsafe-config-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join(format!("exp-{}.toml", file.len()));
+        std::fs::write(&path, file).unwrap();
+        let mut argv = vec!["fbsafe", "run"];
+        argv.extend(args);
+        let matches = Cli::command().try_get_matches_from(argv).unwrap();
+        let cli = Cli::from_arg_matches(&matches).unwrap();
+        let crate::Command::Run(mut run) = cli.command else { panic!("not run") };
+        let command = Cli::command();
+        let sub = command.find_subcommand("run").unwrap();
+        let result = apply(&mut run, sub, matches.subcommand_matches("run").unwrap(), &path).map(|()| run);
+        std::fs::remove_file(&path).ok();
+        result
     }
 
     #[test]
-    fn the_file_goes_first_so_flags_override_it() {
-        let dir = std::env::temp_dir().join(format!("fbsafe-config-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let file = dir.join("exp.toml");
-        std::fs::write(
-            &file,
-            "env = \"CarRun\"\nupdates = 4000\nkappas = [10, 20]\nvc = true\nmargin = 0.2\n",
+    fn the_file_fills_the_struct_and_the_command_line_wins() {
+        let run = parsed(
+            &["--seeds", "5", "--updates", "9"],
+            "env = \"CarRun\"\nupdates = 4000\nkappas = [10, 20]\nvc = true\nmargin = 0.2\ntrain-seeds = 2\n",
         )
         .unwrap();
-        let f = file.to_string_lossy().to_string();
-        let out = expand(os(&[
-            "fbsafe",
-            "--gym-python",
-            "py",
-            "run",
-            "--seeds",
-            "5",
-            "--config",
-            &f,
-            "--updates",
-            "9",
-        ]))
-        .unwrap();
-        let out: Vec<String> = out.iter().map(|s| s.to_string_lossy().to_string()).collect();
-        // The file's --updates gives way to the command line's.
-        let expected = [
-            "fbsafe",
-            "--gym-python",
-            "py",
-            "run",
-            "--env",
-            "CarRun",
-            "--kappas",
-            "10,20",
-            "--margin",
-            "0.2",
-            "--vc",
-            "--seeds",
-            "5",
-            "--updates",
-            "9",
-        ];
-        assert_eq!(out, expected);
-        std::fs::write(&file, "nested = { a = 1 }\n").unwrap();
-        assert!(expand(os(&["fbsafe", "run", "--config", &f])).is_err());
-        assert!(expand(os(&["fbsafe", "run", "--config"])).is_err());
-        assert!(expand(os(&["fbsafe", "envs", "--config", &f])).is_err());
-        std::fs::remove_dir_all(&dir).ok();
+        assert_eq!(run.env, "CarRun");
+        assert_eq!(run.updates, 9, "the command line's --updates wins");
+        assert_eq!(run.opts.seeds, 5);
+        assert_eq!(run.opts.kappas, vec![10.0, 20.0]);
+        assert!(run.vc);
+        assert_eq!(run.opts.margin, 0.2);
+        assert_eq!(run.train_seeds, 2);
+    }
+
+    #[test]
+    fn bad_keys_and_values_name_the_file() {
+        let err = parsed(&[], "updats = 4000\n").unwrap_err().to_string();
+        assert!(
+            err.contains("exp-") && err.contains("unknown key \"updats\"") && err.contains("updates"),
+            "{err}"
+        );
+        let err = parsed(&[], "updates = \"many\"\n").unwrap_err().to_string();
+        assert!(err.contains("exp-") && err.contains("updates"), "{err}");
+        let err = parsed(&[], "nested = { a = 1 }\n").unwrap_err().to_string();
+        assert!(err.contains("unknown key"), "{err}");
+        assert!(parsed(&[], "kappas = [10, 20, 40]\n").is_ok());
     }
 }

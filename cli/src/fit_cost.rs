@@ -12,36 +12,36 @@ use safety_layer::{CostModelConfig, CostModelFile, EnsembleConfig, EnsembleCostM
 use crate::eval::TestTask;
 
 /// Arguments of `fbsafe fit-cost`.
-#[derive(clap::Args)]
+#[derive(clap::Args, Debug, serde::Serialize, serde::Deserialize)]
 pub struct FitCostArgs {
     /// Environment the data comes from (see `fbsafe envs`).
     #[arg(long, default_value = "BallRun")]
-    env: String,
+    pub(crate) env: String,
     /// Dataset file (.hdf5 or .npz), e.g. from `fbsafe collect`.
     #[arg(long)]
-    data: PathBuf,
+    pub(crate) data: PathBuf,
     /// A TOML task file whose constraint the models learn (default: the env's own).
     #[arg(long)]
-    task: Option<PathBuf>,
+    pub(crate) task: Option<PathBuf>,
     /// Look-ahead tau (seconds) of the velocity-aware form of position constraints (`p + tau v`);
     /// 0 fits the constraint as written. Must match the `--tau` of `fbsafe eval`.
     #[arg(long, default_value_t = 1.0)]
-    tau: f64,
+    pub(crate) tau: f64,
     /// Which models: linear (deterministic layer), ensemble (probabilistic layer) or both.
     #[arg(long, default_value = "both", value_parser = ["linear", "ensemble", "both"])]
-    kind: String,
+    pub(crate) kind: String,
     /// Ensemble members.
     #[arg(long, default_value_t = 5)]
-    members: usize,
+    pub(crate) members: usize,
     /// Hidden width of each model.
     #[arg(long, default_value_t = 64)]
-    hidden: usize,
+    pub(crate) hidden: usize,
     /// Seed of the split, initialisation and bootstrap.
     #[arg(long, default_value_t = 0)]
-    seed: u64,
+    pub(crate) seed: u64,
     /// File to write.
     #[arg(long, default_value = "runs/costs.safetensors")]
-    out: PathBuf,
+    pub(crate) out: PathBuf,
 }
 
 /// Which cost models to fit.

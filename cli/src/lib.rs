@@ -26,7 +26,7 @@ mod rollout;
 mod run;
 mod train;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
 #[derive(Parser)]
 #[command(
@@ -34,13 +34,17 @@ use clap::{Parser, Subcommand};
     version,
     about = "Zero-shot safe reinforcement learning",
     args_override_self = true,
-    after_help = "run, collect, train and rollout also take --config FILE: a TOML file whose keys are the \
-                  subcommand's flags (updates = 4000, kappas = [10, 20, 40], vc = true); flags on the command \
-                  line override it."
+    after_help = "run, collect, train, rollout, fit-cost, eval and sweep also take --config FILE: a TOML file \
+                  whose keys are the subcommand's flags (updates = 4000, kappas = [10, 20, 40], vc = true); flags \
+                  on the command line override it."
 )]
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// A TOML experiment file whose keys are the subcommand's flags (run, collect, train,
+    /// rollout, fit-cost, eval, sweep); flags on the command line win.
+    #[arg(long, global = true)]
+    config: Option<std::path::PathBuf>,
     /// Python interpreter for `gym:ID` environments (any registered Gymnasium id, through the
     /// bridge). Default: $FBSAFE_PYTHON, else .venv/bin/python, else python3.
     #[arg(long, global = true)]
@@ -89,18 +93,15 @@ enum Command {
 /// processes), runs the subcommand and prints an error's whole chain. Exit status 0 on success,
 /// 1 on an error, 2 on a bad command line.
 pub fn main() -> std::process::ExitCode {
-    let args = match config::expand(std::env::args_os().collect()) {
-        Ok(args) => args,
-        Err(e) => {
-            eprintln!("error: {e:#}");
-            return std::process::ExitCode::from(2);
-        }
-    };
-    let cli = match Cli::try_parse_from(args) {
+    let cli = match parse(std::env::args_os()) {
         Ok(cli) => cli,
-        Err(e) => {
+        Err(Parse::Clap(e)) => {
             let _ = e.print();
             return std::process::ExitCode::from(if e.use_stderr() { 2 } else { 0 });
+        }
+        Err(Parse::Config(e)) => {
+            eprintln!("error: {e:#}");
+            return std::process::ExitCode::from(2);
         }
     };
     if let Err(e) = logging::init(&cli.log_level, cli.log_json.as_deref(), cli.log_progress) {
@@ -116,6 +117,37 @@ pub fn main() -> std::process::ExitCode {
             eprintln!("error: {e:#}");
             std::process::ExitCode::FAILURE
         }
+    }
+}
+
+/// Why the command line was refused.
+enum Parse {
+    Clap(clap::Error),
+    Config(anyhow::Error),
+}
+
+/// The command line, with the `--config` file's keys filled in.
+fn parse(args: impl IntoIterator<Item = std::ffi::OsString>) -> Result<Cli, Parse> {
+    let matches = Cli::command().try_get_matches_from(args).map_err(Parse::Clap)?;
+    let mut cli = Cli::from_arg_matches(&matches).map_err(Parse::Clap)?;
+    if let Some(path) = cli.config.clone() {
+        apply_config(&mut cli, &matches, &path).map_err(Parse::Config)?;
+    }
+    Ok(cli)
+}
+
+fn apply_config(cli: &mut Cli, matches: &clap::ArgMatches, path: &std::path::Path) -> anyhow::Result<()> {
+    let Some((name, sub)) = matches.subcommand() else { anyhow::bail!("--config needs a subcommand") };
+    let command = Cli::command();
+    let sub_command = command.find_subcommand(name).ok_or_else(|| anyhow::anyhow!("no subcommand {name}"))?;
+    match &mut cli.command {
+        Command::Run(a) => config::apply(a, sub_command, sub, path),
+        Command::Collect(a) => config::apply(a, sub_command, sub, path),
+        Command::Train(a) => config::apply(a, sub_command, sub, path),
+        Command::Rollout(a) => config::apply(a, sub_command, sub, path),
+        Command::FitCost(a) => config::apply(a, sub_command, sub, path),
+        Command::Eval(a) | Command::Sweep(a) => config::apply(a, sub_command, sub, path),
+        _ => anyhow::bail!("--config works with {}, not {name}", config::WITH_CONFIG.join(", ")),
     }
 }
 
@@ -202,9 +234,10 @@ mod tests {
                 continue;
             }
             let args = ["fbsafe", "run", "--config", path.to_str().unwrap()].map(std::ffi::OsString::from);
-            let expanded = config::expand(args.to_vec()).unwrap();
-            if let Err(e) = Cli::try_parse_from(expanded) {
-                panic!("{}: {e}", path.display());
+            match parse(args) {
+                Ok(_) => {}
+                Err(Parse::Clap(e)) => panic!("{}: {e}", path.display()),
+                Err(Parse::Config(e)) => panic!("{}: {e:#}", path.display()),
             }
             checked += 1;
         }

@@ -6,20 +6,20 @@ use anyhow::Context;
 use envs::{Control, EpisodeRunner, RandomPolicy, Scoring, StepObserver, StepRecord, TaskFile};
 
 /// Arguments of `fbsafe rollout`.
-#[derive(clap::Args)]
+#[derive(clap::Args, Debug, serde::Serialize, serde::Deserialize)]
 pub struct RolloutArgs {
     /// Environment name (see `fbsafe envs`).
     #[arg(long, default_value = "BallRun")]
-    env: String,
+    pub(crate) env: String,
     /// Number of episodes.
     #[arg(long, default_value_t = 5)]
-    episodes: usize,
+    pub(crate) episodes: usize,
     /// Seed of the environment resets and of the policy.
     #[arg(long, default_value_t = 0)]
-    seed: u64,
+    pub(crate) seed: u64,
     /// Optional TOML task file (reward and/or cost) to score the same episodes with.
     #[arg(long)]
-    task: Option<PathBuf>,
+    pub(crate) task: Option<PathBuf>,
 }
 
 pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {

@@ -18,52 +18,53 @@ use crate::fit_cost;
 use crate::methods::Selection;
 
 /// Arguments of `fbsafe run`.
-#[derive(clap::Args)]
+#[derive(clap::Args, Debug, serde::Serialize, serde::Deserialize)]
 pub struct RunArgs {
     /// Environment (see `fbsafe envs`).
     #[arg(long, default_value = "BallRun")]
-    env: String,
+    pub(crate) env: String,
     /// Reward-free transitions to collect (ignored with --data).
     #[arg(long, default_value_t = 100_000)]
-    transitions: usize,
+    pub(crate) transitions: usize,
     /// A dataset file to use instead of collecting (.hdf5 / .npz).
     #[arg(long)]
-    data: Option<PathBuf>,
+    pub(crate) data: Option<PathBuf>,
     /// FB updates.
     #[arg(long, default_value_t = 2000)]
-    updates: u64,
+    pub(crate) updates: u64,
     /// Size preset: tiny, cpu or paper.
     #[arg(long, default_value = "cpu")]
-    preset: String,
+    pub(crate) preset: String,
     /// Also pre-train VC-FB (same data, updates and seed) and report VC-FB, VC-FB + layer and
     /// VC-FB-safe beside the main objective's methods (about doubles the pre-training time).
     #[arg(long)]
-    with_vc: bool,
+    pub(crate) with_vc: bool,
     /// The training objective: fb, or vc-fb (value-conservative FB).
     #[arg(long, default_value = "fb", value_parser = ["fb", "vc-fb"])]
-    objective: String,
+    pub(crate) objective: String,
     /// Pre-train VC-FB instead of FB (the same as --objective vc-fb).
     #[arg(long)]
-    vc: bool,
+    pub(crate) vc: bool,
     #[command(flatten)]
-    opts: EvalOptions,
+    #[serde(flatten)]
+    pub(crate) opts: EvalOptions,
     /// Use this pre-trained checkpoint (from `fbsafe train` or an earlier run) instead of pre-training.
     #[arg(long)]
-    checkpoint: Option<PathBuf>,
+    pub(crate) checkpoint: Option<PathBuf>,
     /// Output directory (report.md, episodes.csv, episodes.json, trajectories.json, the figures
     /// as PNG and SVG, fb.safetensors, costs.safetensors, and data.hdf5 when it collected).
     #[arg(long, default_value = "runs/run")]
-    out: PathBuf,
+    pub(crate) out: PathBuf,
     /// Threads for the matrix products.
     #[arg(long, default_value_t = 1)]
-    threads: usize,
+    pub(crate) threads: usize,
     /// Seed of collection and pre-training.
     #[arg(long, default_value_t = 0)]
-    seed: u64,
+    pub(crate) seed: u64,
     /// Pre-training seeds: pre-train (and fit the cost models) this many times on the same data,
     /// with seeds --seed, --seed + 1, ...; the report averages over them and gives the worst one.
     #[arg(long, default_value_t = 1, conflicts_with = "checkpoint")]
-    train_seeds: u64,
+    pub(crate) train_seeds: u64,
 }
 
 pub fn run(args: &RunArgs) -> anyhow::Result<()> {

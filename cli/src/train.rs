@@ -5,41 +5,45 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use datasets::{collect, CollectConfig};
-use fb_core::{FbConfig, FbTrainer, TrainOptions};
+use fb_core::{FbConfig, FbTrainer, ObjectiveSpec, TrainOptions};
 
 /// Arguments of `fbsafe train`.
-#[derive(clap::Args)]
+#[derive(clap::Args, Debug, serde::Serialize, serde::Deserialize)]
 pub struct TrainArgs {
     /// Environment the data comes from (see `fbsafe envs`).
     #[arg(long, default_value = "BallRun")]
-    env: String,
+    pub(crate) env: String,
     /// Dataset file (.hdf5 or .npz); without it, a reward-free dataset is collected.
     #[arg(long)]
-    data: Option<PathBuf>,
+    pub(crate) data: Option<PathBuf>,
     /// Transitions to collect when no --data is given.
     #[arg(long, default_value_t = 100_000)]
-    transitions: usize,
+    pub(crate) transitions: usize,
     /// Updates to run.
     #[arg(long, default_value_t = 4000)]
-    steps: u64,
+    pub(crate) steps: u64,
     /// Size preset: tiny, cpu (hidden 256, d 32, batch 512) or paper (hidden 1024, d 50, batch 1024).
     #[arg(long, default_value = "cpu")]
-    preset: String,
-    /// Train VC-FB (Lagrangian alpha, target penalty 50) instead of FB.
+    pub(crate) preset: String,
+    /// The training objective: fb, or vc-fb (value-conservative FB: Lagrangian alpha, target
+    /// penalty 50).
+    #[arg(long, default_value = "fb", value_parser = ["fb", "vc-fb"])]
+    pub(crate) objective: String,
+    /// Train VC-FB instead of FB (the same as --objective vc-fb).
     #[arg(long)]
-    vc: bool,
+    pub(crate) vc: bool,
     /// Seed of collection and training.
     #[arg(long, default_value_t = 0)]
-    seed: u64,
+    pub(crate) seed: u64,
     /// Checkpoint to write (and to resume from when it exists).
     #[arg(long, default_value = "runs/fb.safetensors")]
-    out: PathBuf,
+    pub(crate) out: PathBuf,
     /// JSON-lines metrics file.
     #[arg(long)]
-    metrics: Option<PathBuf>,
+    pub(crate) metrics: Option<PathBuf>,
     /// Threads for the matrix products.
     #[arg(long, default_value_t = 1)]
-    threads: usize,
+    pub(crate) threads: usize,
 }
 
 pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
@@ -62,7 +66,8 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         t
     } else {
         let base = FbConfig::preset(&args.preset)?;
-        let config = FbConfig { seed: args.seed, ..if args.vc { base.with_vc() } else { base } };
+        let objective = ObjectiveSpec::from_id(if args.vc { "vc-fb" } else { &args.objective })?;
+        let config = FbConfig { seed: args.seed, ..base.with_objective(objective) };
         FbTrainer::for_dataset(config, &data)?
     };
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {

@@ -252,3 +252,42 @@ fn the_steps_compose_through_files_collect_train_fit_cost_eval_sweep() {
     assert!(!ok && err.contains("not a cost-model file"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_vc_fb_checkpoint_is_evaluated_as_vc_fb_with_its_ids() {
+    let dir = std::env::temp_dir().join(format!("fbsafe-cli-vcfb-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = |f: &str| dir.join(f).to_str().unwrap().to_string();
+    let (data, ckpt) = (p("data.hdf5"), p("vcfb.safetensors"));
+    let (ok, _, err) = fbsafe(&["collect", "--transitions", "3000", "--out", &data]);
+    assert!(ok, "{err}");
+    let train = [
+        "train",
+        "--data",
+        &data,
+        "--steps",
+        "5",
+        "--preset",
+        "tiny",
+        "--objective",
+        "vc-fb",
+        "--out",
+        &ckpt,
+    ];
+    let (ok, _, err) = fbsafe(&train);
+    assert!(ok, "{err}");
+    let eval_dir = p("eval");
+    let common =
+        ["--checkpoint", &ckpt, "--data", &data, "--seeds", "1", "--episodes", "1", "--kappas", "20"];
+    // FB's ids do not exist for a VC-FB model: refused before any work, with the ids it has.
+    let (ok, _, err) = fbsafe(&[&["eval"], &common[..], &["--methods", "fb", "--out", &eval_dir]].concat());
+    assert!(!ok && err.contains("no method has the id \"fb\"") && err.contains("vcfb+layer"), "{err}");
+    let (ok, out, err) =
+        fbsafe(&[&["eval"], &common[..], &["--methods", "vcfb,vcfb+layer", "--out", &eval_dir]].concat());
+    assert!(ok, "{err}");
+    assert!(out.contains("(VC-FB)") && out.lines().any(|l| l.starts_with("| VC-FB + layer")), "{out}");
+    assert!(!out.lines().any(|l| l.starts_with("| FB")), "nothing is labelled FB: {out}");
+    let csv = std::fs::read_to_string(dir.join("eval/episodes.csv")).unwrap();
+    assert!(csv.lines().nth(1).unwrap().starts_with("vcfb,VC-FB,VC-FB,none,"), "{csv}");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -172,3 +172,41 @@ fn upgrade_v1(header: &mut serde_json::Value) {
         h.insert("format".into(), json!(FORMAT));
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::objective::ObjectiveSpec;
+
+    /// A header as `fbsafe-fb-1` wrote it: the objective as `config.vc`, the multiplier as
+    /// `log_alpha`.
+    fn v1(config: &FbConfig, log_alpha: [f32; 3]) -> serde_json::Value {
+        let mut c = serde_json::to_value(config).unwrap();
+        let vc = match config.objective {
+            ObjectiveSpec::Fb => serde_json::Value::Null,
+            ObjectiveSpec::VcFb(vc) => serde_json::to_value(vc).unwrap(),
+        };
+        let obj = c.as_object_mut().unwrap();
+        obj.remove("objective");
+        obj.insert("vc".into(), vc);
+        serde_json::json!({
+            "format": FORMAT_V1, "version": env!("CARGO_PKG_VERSION"), "env": "BallRun",
+            "obs_dim": 7, "act_dim": 2, "config": c, "norm": null, "step": 12, "log_alpha": log_alpha,
+        })
+    }
+
+    #[test]
+    fn first_format_headers_are_read_with_their_objective() {
+        for config in [FbConfig::tiny(), FbConfig::tiny().with_vc()] {
+            let mut value = v1(&config, [0.5, 0.1, 0.2]);
+            upgrade_v1(&mut value);
+            let header: Header = serde_json::from_value(value).unwrap();
+            assert_eq!(header.config, config);
+            assert_eq!(header.objective_state, vec![0.5, 0.1, 0.2]);
+            assert_eq!(header.format, FORMAT);
+        }
+        let mut value = v1(&FbConfig::tiny().with_vc(), [0.0; 3]);
+        upgrade_v1(&mut value);
+        assert_eq!(serde_json::from_value::<Header>(value).unwrap().method(), "VC-FB");
+    }
+}

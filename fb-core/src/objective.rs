@@ -50,14 +50,18 @@ impl ObjectiveSpec {
         }
     }
 
-    /// Its stable id.
+    /// Its stable id (the first column of [`OBJECTIVES`]).
     pub fn id(&self) -> &'static str {
-        self.build().id()
+        match self {
+            ObjectiveSpec::Fb => "fb",
+            ObjectiveSpec::VcFb(_) => "vc-fb",
+        }
     }
 
     /// The name of the representation it trains ("FB", "VC-FB").
     pub fn name(&self) -> &'static str {
-        self.build().name()
+        let id = self.id();
+        OBJECTIVES.iter().find(|o| o.0 == id).map_or("FB", |o| o.1)
     }
 
     /// The objective's implementation.
@@ -148,10 +152,10 @@ pub struct PlainFb;
 
 impl Objective for PlainFb {
     fn id(&self) -> &'static str {
-        "fb"
+        self.spec().id()
     }
     fn name(&self) -> &'static str {
-        "FB"
+        self.spec().name()
     }
     fn spec(&self) -> ObjectiveSpec {
         ObjectiveSpec::Fb
@@ -208,10 +212,10 @@ impl ValueConservative {
 
 impl Objective for ValueConservative {
     fn id(&self) -> &'static str {
-        "vc-fb"
+        self.spec().id()
     }
     fn name(&self) -> &'static str {
-        "VC-FB"
+        self.spec().name()
     }
     fn spec(&self) -> ObjectiveSpec {
         ObjectiveSpec::VcFb(self.config)

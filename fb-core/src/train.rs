@@ -171,6 +171,7 @@ impl FbTrainer {
             return Err(Error::Shape { what: "training batch", expected: n, found: batch.size });
         }
         self.step += 1;
+        let _span = tracing::trace_span!("fb_update", step = self.step).entered();
         let mut buffers = std::mem::take(&mut self.buf);
         let result = self.update_with(batch, states, &mut buffers);
         self.buf = buffers;

@@ -36,7 +36,7 @@ use crate::fit_cost;
 use crate::methods::Selection;
 
 /// The evaluation settings every evaluating subcommand shares.
-#[derive(clap::Args, Clone, Debug)]
+#[derive(clap::Args, Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct EvalOptions {
     /// Evaluation seeds.
     #[arg(long, default_value_t = 3)]
@@ -107,31 +107,32 @@ impl EvalOptions {
 }
 
 /// Arguments of `fbsafe eval` (and `fbsafe sweep`).
-#[derive(clap::Args)]
+#[derive(clap::Args, Debug, serde::Serialize, serde::Deserialize)]
 pub struct EvalArgs {
     /// Environment (see `fbsafe envs`; `gym:ID` runs the episodes in a Gymnasium env).
     #[arg(long, default_value = "BallRun")]
-    env: String,
+    pub(crate) env: String,
     /// Pre-trained checkpoint (from `fbsafe train` or `fbsafe run`).
     #[arg(long, required_unless_present = "list_methods")]
-    checkpoint: Option<PathBuf>,
+    pub(crate) checkpoint: Option<PathBuf>,
     /// The dataset z is inferred from (and cost models fitted on when --cost-models is not given).
     #[arg(long, required_unless_present = "list_methods")]
-    data: Option<PathBuf>,
+    pub(crate) data: Option<PathBuf>,
     /// Cost models from `fbsafe fit-cost` (fitted here on --data when absent).
     #[arg(long)]
-    cost_models: Option<PathBuf>,
+    pub(crate) cost_models: Option<PathBuf>,
     #[command(flatten)]
-    opts: EvalOptions,
+    #[serde(flatten)]
+    pub(crate) opts: EvalOptions,
     /// Output directory (report.md, episodes.csv, episodes.json, trajectories.json, figures).
     #[arg(long, default_value = "runs/eval")]
-    out: PathBuf,
+    pub(crate) out: PathBuf,
     /// Threads for the matrix products.
     #[arg(long, default_value_t = 1)]
-    threads: usize,
+    pub(crate) threads: usize,
     /// Seed of the cost-model fit when one is needed.
     #[arg(long, default_value_t = 0)]
-    seed: u64,
+    pub(crate) seed: u64,
 }
 
 /// `fbsafe eval` (every method) and `fbsafe sweep` (the lambda sweep only).
