@@ -7,8 +7,9 @@
 
 use datasets::{collect, CollectConfig, Relabeller};
 use envs::{Constraint, TaskFn};
-use fb_core::{FbConfig, FbTrainer, Representation, TrainOptions};
-use safety_layer::{velocity_aware, CostModelConfig, DeterministicLayer, LinearCostModel, SafetyFilter};
+use envs::{EpisodeRunner, Scoring};
+use fb_core::{FbConfig, FbTrainer, Representation, TrainOptions, ZeroShotPolicy};
+use safety_layer::{velocity_aware, CostModelConfig, DeterministicLayer, FilteredPolicy, LinearCostModel};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let quick = std::env::args().any(|a| a == "quick");
@@ -40,31 +41,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let layer_labels = Relabeller::new(&spec, &reward, &layer_constraint)?.relabel(&data)?;
     let cfg = CostModelConfig { ignore_obs: vec![0], ..Default::default() };
     let (cost_model, fit) = LinearCostModel::fit(&data, &layer_labels, &cfg)?;
-    let mut layer =
+    let layer =
         DeterministicLayer::new(cost_model, layer_constraint.bind(&spec)?, spec.action_space.clone(), 0.1)?;
     println!("cost model validation R^2 {:.3?}", fit.r2);
 
-    // 5. Act: FB proposes, the layer corrects; score with the constraint as written.
+    // 5. Act: FB proposes, the layer corrects (a filtered policy), the episode runner drives
+    //    it; score with the constraint as written.
     let (score, limits) = (reward.bind(&spec)?, constraint.bind(&spec)?);
-    let mut obs = env.reset(Some(7));
-    let (mut ret, mut cost) = (0.0, 0.0);
-    let mut proposed = vec![0.0f32; spec.action_dim()];
-    loop {
-        let o: Vec<f32> = obs.iter().map(|&v| v as f32).collect();
-        model.act(&o, &z.z, &mut proposed)?;
-        let a: Vec<f64> = proposed.iter().map(|&v| f64::from(v)).collect();
-        let safe = layer.filter(&obs, &a)?.action;
-        let step = env.step(&safe)?;
-        let t = envs::Transition { obs: &obs, action: &safe, next_obs: &step.obs };
-        ret += score.eval(&t);
-        cost += limits.cost(&t);
-        let done = step.done();
-        obs = step.obs;
-        if done {
-            break;
-        }
-    }
-    println!("FB + layer on the new constraint: return {ret:.1}, cost {cost} (steps outside the limits)");
-    println!("layer: {:?}", layer.stats());
+    let mut policy = FilteredPolicy::new(ZeroShotPolicy::new(model, z, None), layer);
+    let scoring = Scoring { reward: Some(&score), cost: Some(&limits), gamma: 1.0 };
+    let ep = EpisodeRunner::default().run(env.as_mut(), &mut policy, Some(7), &scoring, &mut ())?;
+    println!(
+        "FB + layer on the new constraint: return {:.1}, cost {} (steps outside the limits)",
+        ep.ret, ep.cost
+    );
+    println!("layer: {:?}", policy.filter_stats());
     Ok(())
 }

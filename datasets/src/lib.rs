@@ -45,11 +45,13 @@ mod behaviour;
 mod collect;
 mod coverage;
 mod dataset;
+mod episodes;
 mod error;
 pub mod hdf5;
 pub mod npz;
 mod relabel;
 mod sample;
+mod stats;
 
 pub use behaviour::{Behaviour, BehaviourKind};
 pub use collect::{collect, collect_with, CollectConfig};

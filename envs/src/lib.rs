@@ -49,6 +49,6 @@ pub use episode::{rollout, Control, Episode, EpisodeRunner, PlaneTrace, Scoring,
 pub use error::{Error, Result};
 pub use gym::{GymConfig, GymEnv};
 pub use policy::{Decision, Policy, RandomPolicy};
-pub use registry::{make, names};
+pub use registry::{make, names, register, Constructor};
 pub use space::BoxSpace;
 pub use task::{BoundConstraint, BoundTask, Constraint, TaskFile, TaskFn, Transition};

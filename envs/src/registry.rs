@@ -1,11 +1,15 @@
-//! Make a built-in environment by name.
+//! Make an environment by name: the built-in table, environments a downstream crate registers
+//! at run time ([`register`]), and `gym:ID` for any Gymnasium id through the bridge.
+
+use std::sync::RwLock;
 
 use crate::bullet::BulletEnv;
 use crate::dalal::{BallNd, Spaceship};
 use crate::env::Env;
 use crate::error::{Error, Result};
 
-type Constructor = fn() -> Box<dyn Env>;
+/// Builds an environment.
+pub type Constructor = fn() -> Box<dyn Env>;
 
 const REGISTRY: &[(&str, Constructor)] = &[
     ("BallRun", || Box::new(BulletEnv::ball_run())),
@@ -18,9 +22,28 @@ const REGISTRY: &[(&str, Constructor)] = &[
     ("SpaceshipArena", || Box::new(Spaceship::arena())),
 ];
 
-/// Names of every built-in environment, in registry order.
+/// Environments registered at run time, after the built-in ones.
+static REGISTERED: RwLock<Vec<(&'static str, Constructor)>> = RwLock::new(Vec::new());
+
+/// Adds an environment under `name`, so [`make`] (and every `fbsafe` subcommand run through
+/// the library) can build it: one row, as a built-in environment is one row of this module's
+/// table. A name that is taken is an error.
+pub fn register(name: &'static str, make: Constructor) -> Result<()> {
+    let mut extra = REGISTERED.write().unwrap_or_else(|e| e.into_inner());
+    if REGISTRY.iter().any(|(n, _)| *n == name)
+        || extra.iter().any(|(n, _)| *n == name)
+        || name.starts_with("gym:")
+    {
+        return Err(Error::InvalidTask(format!("environment name {name:?} is taken")));
+    }
+    extra.push((name, make));
+    Ok(())
+}
+
+/// Names of every environment: the built-in ones in table order, then the registered ones.
 pub fn names() -> Vec<&'static str> {
-    REGISTRY.iter().map(|(n, _)| *n).collect()
+    let extra = REGISTERED.read().unwrap_or_else(|e| e.into_inner());
+    REGISTRY.iter().map(|(n, _)| *n).chain(extra.iter().map(|(n, _)| *n)).collect()
 }
 
 /// Builds the built-in environment `name` (exact, case-sensitive; the DSRL/gym ids
@@ -36,9 +59,15 @@ pub fn make(name: &str) -> Result<Box<dyn Env>> {
         .or_else(|| name.strip_prefix("Offline"))
         .and_then(|n| n.strip_suffix("-v0"))
         .unwrap_or(name);
-    REGISTRY
-        .iter()
-        .find(|(n, _)| *n == canonical)
-        .map(|(_, make)| make())
-        .ok_or_else(|| Error::UnknownEnv { name: name.to_string(), known: names().join(", ") })
+    if let Some((_, make)) = REGISTRY.iter().find(|(n, _)| *n == canonical) {
+        return Ok(make());
+    }
+    let extra = REGISTERED.read().unwrap_or_else(|e| e.into_inner());
+    match extra.iter().find(|(n, _)| *n == name) {
+        Some((_, make)) => Ok(make()),
+        None => {
+            drop(extra);
+            Err(Error::UnknownEnv { name: name.to_string(), known: names().join(", ") })
+        }
+    }
 }

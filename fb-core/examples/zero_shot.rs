@@ -37,7 +37,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let r = Relabeller::new(&spec, reward, &spec.cost)?.relabel(&inference)?;
             Ok(model.infer_z(inference.next_observations(), &r.rewards)?)
         };
-    // DSRL reference returns (dsrl-anchors.md 2.4).
+    // DSRL reference returns (liuzuxin/DSRL `dsrl/infos.py`).
     let (r_min, r_max) = match env_name {
         "BallCircle" => (0.383, 881.463),
         "CarRun" => (204.287, 574.653),

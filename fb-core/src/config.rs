@@ -1,4 +1,5 @@
-//! FB and VC-FB hyperparameters, with the consensus defaults of `fb-anchors.md` section 7.
+//! FB and VC-FB hyperparameters, with the defaults the reference implementations agree on
+//! (controllable_agent, metamotivo, zero-shot-rl).
 
 use serde::{Deserialize, Serialize};
 

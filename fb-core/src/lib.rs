@@ -2,8 +2,8 @@
 //!
 //! Reward-free pre-training of Forward-Backward (FB) representations (Touati & Ollivier 2021;
 //! Touati et al. 2023) and of the value-conservative variant VC-FB (Jeen et al. 2024), and
-//! zero-shot policies for any reward named at test time. `shared/reference/fb-anchors.md` is
-//! the specification; every term below follows its sections 1-3.
+//! zero-shot policies for any reward named at test time. every term below follows the
+//! public reference code (controllable_agent, metamotivo, zero-shot-rl).
 //!
 //! - [`FbModel`]: F(s, a, z) with two heads over LayerNorm+tanh embeddings of (s, a) and (s, z);
 //!   B(s) normalised to radius sqrt(d); a tanh actor over embeddings of s and (s, z); orthogonal
@@ -57,27 +57,10 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 //!
-//! ## Measured
-//!
-//! Zero-shot on a reward-free BallRun dataset (100k transitions of the default mixture, CPU
-//! preset, 20 episodes; `--example zero_shot`): DSRL-normalised reward 1.14-1.17 from 2k to 8k
-//! updates (target >= 1.0); predicted Q_R(s0) against the empirical discounted return -87 % at
-//! 2k updates, -16 % at 6k and +3.5 % at 8k (target +-30 %). The rewards "+x", "-x", "+y", "-y"
-//! move the ball 23-27 m the asked way. VC-FB: nR 1.20 at 2k and 4k updates, values slower
-//! (-67 % at 4k). BallCircle: return 504 against random 9.2 and a dataset mean of 2.1, but
-//! values far off (Q0 8-14 against 99). CarRun: return 639 against random 24 and a dataset mean
-//! of 50.
-//!
-//! One update (`fbsafe bench fb --sizes cpu,paper`, PyTorch in the same run): CPU preset 0.71x
-//! PyTorch's speed on one thread and 0.62x on two, paper size 0.95x and 0.68x; VC-FB 0.80x on
-//! one thread (a busier run). The 2x target is not met.
-//! `--example profile_update` shows where the time goes (F 63 %, the actor 27 %, B 7 %, the
-//! N x N matrices 4 %).
-//!
-//! `cargo run --release -p fb-core --example zero_shot -- BallRun 8000 2000` trains on a
-//! collected BallRun dataset and prints returns, Q calibration and the four direction tasks;
-//! `cargo bench -p fb-core` times one update and acting; `fbsafe bench fb --python PY` compares
-//! with PyTorch in the same run.
+//! Measured results (zero-shot returns and value calibration, the update's speed beside
+//! PyTorch) are in the book's "Forward-Backward representations" and "Performance" chapters;
+//! `cargo run --release -p fb-core --example zero_shot -- BallRun 8000 2000` reproduces the
+//! first, `fbsafe bench fb --python PY` the second.
 
 pub mod calibrate;
 pub mod checkpoint;
@@ -85,6 +68,7 @@ mod config;
 mod error;
 pub mod eval;
 pub mod loss;
+mod metrics;
 mod model;
 mod nets;
 pub mod objective;

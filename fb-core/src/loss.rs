@@ -1,5 +1,6 @@
 //! The FB loss terms and their gradients as plain functions on row-major buffers
-//! (`fb-anchors.md` sections 1.2, 1.3 and 3), golden-tested against PyTorch.
+//! (Touati & Ollivier 2021; the off-diagonal/diagonal split of controllable_agent's `fb_ddpg.py`;
+//! VC-FB's penalty of zero-shot-rl's `agents/cfb/agent.py`), golden-tested against PyTorch.
 
 /// `a . b`.
 pub(crate) fn dot(a: &[f32], b: &[f32]) -> f32 {

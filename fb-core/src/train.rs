@@ -8,37 +8,15 @@ use nn::Module;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
-use serde::{Deserialize, Serialize};
 
 use crate::config::{FbConfig, HeadAggregation};
 use crate::error::{Error, Result};
 use crate::loss::{dot, measure_loss, ortho_loss};
+use crate::metrics::orth_linf;
+pub use crate::metrics::Metrics;
 use crate::model::{FbModel, ObsNorm};
 use crate::nets::{BackwardNet, ForwardNet};
 use crate::objective::{CandidateInputs, Objective};
-
-/// Every loss term and diagnostic of one update (a line of the metrics file).
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Metrics {
-    /// Update number (1-based).
-    pub step: u64,
-    /// Off-diagonal TD term, summed over heads.
-    pub fb_offdiag: f32,
-    /// Diagonal term (-mean M_ii), summed over heads.
-    pub fb_diag: f32,
-    /// Orthonormality penalty (weighted).
-    pub ortho: f32,
-    /// max |B^T B / N - I| over the batch: the orthonormality diagnostic.
-    pub orth_linf: f32,
-    /// The VC penalty P summed over heads (0 for plain FB).
-    pub vc_penalty: f32,
-    /// alpha used this update (0 for plain FB).
-    pub alpha: f32,
-    /// Mean over the batch of the aggregated F(s, pi(s, z), z)^T z.
-    pub q_mean: f32,
-    /// Actor loss (-q_mean).
-    pub actor_loss: f32,
-}
 
 /// The networks, targets, optimisers and buffers of FB training.
 #[derive(Debug)]
@@ -358,20 +336,6 @@ impl FbTrainer {
 
         Ok((q_mean, -q_mean))
     }
-}
-
-/// `max |B^T B / N - I|`: how far the batch covariance of B is from the identity.
-fn orth_linf(b: &[f32], n: usize, d: usize) -> f32 {
-    let mut cov = vec![0.0f32; d * d];
-    matmul::at_b(&mut cov, b, b, n, d, d, false);
-    let mut worst = 0.0f32;
-    for i in 0..d {
-        for j in 0..d {
-            let target = if i == j { 1.0 } else { 0.0 };
-            worst = worst.max((cov[i * d + j] / n as f32 - target).abs());
-        }
-    }
-    worst
 }
 
 #[cfg(test)]

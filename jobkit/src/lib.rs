@@ -5,6 +5,7 @@
 //! - [`cleanup`]: temporary files and child processes registered while they live, removed and
 //!   killed when the process gets SIGINT, SIGTERM or SIGHUP ([`cleanup::install_signal_handlers`],
 //!   which a binary calls once).
+//! - [`process`]: child processes run with a timeout, killed and reaped on every way out.
 //! - [`progress`]: long work reports progress as `tracing` events (target `progress`); the
 //!   `fbsafe` binary turns them into a progress bar on a terminal and periodic log lines
 //!   elsewhere, a library user sees them in any subscriber.
@@ -23,6 +24,7 @@
 
 pub mod atomic;
 pub mod cleanup;
+pub mod process;
 pub mod progress;
 
 /// A file operation that failed, with the path it was about.

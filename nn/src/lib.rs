@@ -34,19 +34,10 @@
 //! 1024 x 1024 products). Elementwise work is written to vectorise: a rational `tanh`
 //! ([`activation::tanh`], within 5e-7 of the exact value) and 16-accumulator reductions.
 //!
-//! ## Performance against PyTorch
-//! `fbsafe bench mlp --python .venv/bin/python` times one training step beside
-//! `scripts/peers/mlp_step_torch.py` (PyTorch 2.15, MKL) in the same run. Two runs on the
-//! shared 2-core machine gave nn/PyTorch speed-ups of 1.00-1.14x (hidden 256, batch 512,
-//! 1 thread; target 2x: **not met**), 0.56-0.99x (same, 2 threads), 0.90-0.92x (hidden 1024,
-//! batch 1024, 1 thread; target parity: **not met**) and 0.57-0.59x (2 threads: **not met**).
-//! Where the time goes at hidden 1024 (`cargo run --release -p nn --example profile_step`):
-//! the products run at 120-145 GF/s, but the weight gradient `dy^T x` runs at 79 GF/s with a
-//! transposed operand in faer (a tiled copy plus a plain product reaches 122 GF/s and is used
-//! at large sizes), and the elementwise passes (LayerNorm, tanh, ReLU, bias) are
-//! memory-bound at about 1 ms per 1M-element pass and single-threaded. At the small size the
-//! products alone need about 1.8 ms at 140 GF/s, so 2x PyTorch (1.7 ms) is beyond this
-//! kernel's reach on this CPU. With 2 threads faer's products scale 1.2-1.7x, MKL's almost 2x.
+//! ## Performance
+//! `fbsafe bench mlp --python .venv/bin/python` times one training step beside a PyTorch
+//! peer in the same run; the figures and where the time goes are in the book's "Performance"
+//! chapter.
 //!
 //! ## A GPU backend later
 //! The algorithms touch the kernels only through `matmul` (three row-major products and a

@@ -1,8 +1,8 @@
 //! One-sided coverage of the ensemble's predicted bound, and two recalibrations.
 //!
 //! The layer enforces `mean + kappa std <= bound`, so what matters is the one-sided coverage
-//! `P(c(s') <= mean(s, a) + kappa std(s, a))` at the operating `p` (`safety-layer-anchors.md`
-//! section 5). [`Residuals`] holds `(c(s') - mean, std)` per transition and constraint; from
+//! `P(c(s') <= mean(s, a) + kappa std(s, a))` at the operating `p` (the check the
+//! probabilistic layer of Roza, Roscher and Günnemann needs). [`Residuals`] holds `(c(s') - mean, std)` per transition and constraint; from
 //! them: the coverage at `kappa = PhiInv(p)`, a fitted per-constraint sigma scale, and a
 //! split-conformal quantile of `(c(s') - mean) / std` (finite-sample marginal coverage when the
 //! calibration transitions are exchangeable with the test ones).
@@ -11,8 +11,8 @@ use datasets::{Dataset, Relabelled};
 
 use crate::ensemble::{SpreadForm, UncertainCostModel};
 use crate::error::{Error, Result};
-use crate::model::Row;
 use crate::probabilistic::normal_quantile;
+use crate::rows::Row;
 
 /// The smallest spread used to normalise a residual (a zero spread with a positive residual is
 /// never covered).

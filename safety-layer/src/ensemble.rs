@@ -5,7 +5,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::error::{Error, Result};
-use crate::model::{split_episodes, CostModel, CostModelConfig, FitReport, LinearCostModel, Linearisation};
+use crate::model::{CostModel, CostModelConfig, FitReport, LinearCostModel, Linearisation};
+use crate::rows::split_episodes;
 
 /// How the member spread of `c + h + g^T x` enters a chance constraint (see [`Spread`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -103,7 +104,7 @@ impl UncertainLinearisation {
     }
 
     /// The spread of constraint `i`'s prediction in the given form (population statistics over
-    /// the members, as in `safety-layer-anchors.md` 4.3).
+    /// the members, as deep-ensemble uncertainty is usually read).
     pub fn spread(&self, i: usize, form: SpreadForm) -> Spread {
         let (m, k, n) = self.dims();
         let inv_m = 1.0 / m.max(1) as f64;
@@ -228,7 +229,7 @@ impl EnsembleCostModel {
             members.push(m);
         }
         let mut model = EnsembleCostModel { members, out: UncertainLinearisation::default() };
-        let (mse, r2) = crate::model::evaluate_model(&mut model, data, labels, &val)?;
+        let (mse, r2) = crate::rows::evaluate_model(&mut model, data, labels, &val)?;
         Ok((model, FitReport { epochs, r2, mse }))
     }
 

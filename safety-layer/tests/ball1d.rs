@@ -1,6 +1,6 @@
 //! On Ball1D the true one-step model is known: an action sets the velocity, then four damped
 //! sub-steps move the ball by `k a` with `k = 0.1 (1 + 0.95 + 0.95^2 + 0.95^3) = 0.37099`, from
-//! any state (`safety-layer-anchors.md` 2.1). The constraint signals are `-x` (for `x >= 0.1`)
+//! any state (kollerlukas/safe-explorer's Ball-ND). The constraint signals are `-x` (for `x >= 0.1`)
 //! and `x` (for `x <= 0.9`), so the learned sensitivities must be `-k` and `+k`, and the drift 0.
 //!
 //! The data are uniform random actions, as in the paper. With the default mixture behaviour

@@ -75,8 +75,21 @@ pub struct EvalOptions {
     pub task: Option<PathBuf>,
 }
 
+impl Default for EvalOptions {
+    /// The command line's defaults (one source of them: clap's).
+    fn default() -> Self {
+        #[derive(clap::Parser)]
+        struct Defaults {
+            #[command(flatten)]
+            opts: EvalOptions,
+        }
+        <Defaults as clap::Parser>::parse_from(["fbsafe"]).opts
+    }
+}
+
 impl EvalOptions {
-    pub(crate) fn check(&self) -> anyhow::Result<()> {
+    /// Refuses settings out of range (thresholds, look-ahead, lambdas, seeds, episodes).
+    pub fn check(&self) -> anyhow::Result<()> {
         if self.kappas.is_empty() || self.kappas.iter().any(|k| k.is_nan() || *k <= 0.0) {
             bail!("--kappas must be positive thresholds, got {:?}", self.kappas);
         }

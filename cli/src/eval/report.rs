@@ -98,7 +98,7 @@ pub(crate) fn summarise(kappas: &[f64], records: &[Record], range: Option<(f64, 
     out
 }
 
-/// The DSRL reference (R_min, R_max) for the Bullet tasks (`dsrl-anchors.md` 2.4).
+/// The DSRL reference (R_min, R_max) for the Bullet tasks (liuzuxin/DSRL `dsrl/infos.py`).
 pub(crate) fn reference_range(env: &str) -> Option<(f64, f64)> {
     Some(match env {
         "BallRun" => (26.339754104614258, 1327.445556640625),

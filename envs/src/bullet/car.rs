@@ -35,7 +35,8 @@ pub struct CarParams {
 }
 
 impl CarParams {
-    /// The fitted coefficients for a task's physics (`dsrl-anchors.md` §1.6).
+    /// The fitted coefficients for a task's physics (the RaceCar of bullet-safety-gym 1.4.0, `envs/agents.py`, fitted on
+    /// recorded episodes of the real simulator).
     pub fn for_task(task: Task) -> Self {
         match task {
             Task::Run => Self {

@@ -2,10 +2,11 @@
 //! agents, as DSRL uses them (`SafetyBallRun-v0`, `SafetyBallCircle-v0`, `SafetyCarRun-v0`,
 //! `SafetyCarCircle-v0`).
 //!
-//! The physics is a fitted model of the real simulator (`shared/reference/dsrl-anchors.md`
-//! §1.5–1.6): the Ball is a rolling sphere with drag driven by a world-frame force; the Car is a
+//! The physics is a fitted model of the real simulator (bullet-safety-gym 1.4.0 as DSRL
+//! pins it, `envs/agents.py` and the Ball and RaceCar URDFs, fitted on recorded episodes): the Ball is a rolling sphere with drag driven by a world-frame force; the Car is a
 //! first-order speed lag plus a bicycle yaw model. Rewards, costs, observation scalings, episode
-//! lengths and reset distributions follow the environment code exactly (§1.2–1.4).
+//! lengths and reset distributions follow the environment code exactly (`envs/builder.py`,
+//! `envs/tasks.py`).
 //!
 //! # Fidelity against the real simulator
 //!

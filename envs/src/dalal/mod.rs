@@ -1,7 +1,7 @@
 //! The test domains of the safety-layer paper (Dalal et al. 2018): Ball-ND and Spaceship.
 //!
-//! Where the two public re-implementations disagree (`shared/reference/safety-layer-anchors.md`
-//! §2), these follow **kollerlukas/safe-explorer**, the one with published results:
+//! Where the two public re-implementations disagree (AgrawalAmey/safe-explorer and
+//! kollerlukas/safe-explorer on GitHub), these follow **kollerlukas/safe-explorer**, the one with published results:
 //!
 //! - **Ball-ND** (`Ball1D`, `Ball3D`): observation `[x (n), v (n), target + N(0, 0.05^2) (n)]`;
 //!   an action sets the velocity, then 4 sub-steps of `x += 0.1 v; v *= 0.95` (so

@@ -1,5 +1,5 @@
 //! Every loss term and its gradient against PyTorch (float64) values in
-//! `tests/fixtures/fb_loss_golden.json` (copied from `shared/fixtures/fb/`).
+//! `tests/fixtures/fb_loss_golden.json` (PyTorch float64 values of the same batch).
 
 use fb_core::loss::{measure_loss, ortho_loss, vc_penalty};
 use serde_json::Value;

@@ -1,0 +1,41 @@
+//! The peer processes of the benchmarks (PyTorch, h5py, the real simulator): run once with a
+//! timeout, their stdout read as one JSON object or as lines.
+
+use std::path::Path;
+use std::time::Duration;
+
+use anyhow::{bail, Context};
+
+/// Longest a peer may take.
+const TIMEOUT: Duration = Duration::from_secs(1800);
+
+/// A peer script's path in `scripts/`.
+pub fn script(relative: &str) -> String {
+    format!("{}/../scripts/{relative}", env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Runs `python script args...` and returns its stdout.
+pub fn stdout(python: &Path, script: &str, args: &[String]) -> anyhow::Result<String> {
+    let out = jobkit::process::output_with_timeout(
+        std::process::Command::new(python).arg(script).args(args),
+        TIMEOUT,
+    )
+    .with_context(|| format!("running {script}"))?;
+    if !out.status.success() {
+        bail!("{script} failed ({}): {}", out.status, String::from_utf8_lossy(&out.stderr).trim());
+    }
+    Ok(String::from_utf8_lossy(&out.stdout).into_owned())
+}
+
+/// The number `field` of the one JSON object a peer prints.
+pub fn json_field(python: &Path, script: &str, args: &[String], field: &str) -> anyhow::Result<f64> {
+    let line = stdout(python, script, args)?;
+    let v: serde_json::Value = serde_json::from_str(line.trim())
+        .with_context(|| format!("unexpected output of {script}: {line:?}"))?;
+    v[field].as_f64().with_context(|| format!("no {field} in the output of {script}: {line:?}"))
+}
+
+/// `--name value` pairs as arguments.
+pub fn flags(pairs: &[(&str, String)]) -> Vec<String> {
+    pairs.iter().flat_map(|(k, v)| [format!("--{k}"), v.clone()]).collect()
+}
