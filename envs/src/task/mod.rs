@@ -1,7 +1,7 @@
 //! Test-time task functions: rewards and constraints as values, not code.
 //!
 //! A [`TaskFn`] is a small expression tree evaluated on a transition (s, a, s') in physical
-//! units (through the environment's [`ObsLayout`]). A [`Constraint`] is a continuous signal with
+//! units (through the environment's [`ObsLayout`](crate::ObsLayout)). A [`Constraint`] is a continuous signal with
 //! a bound, safe when `signal <= bound`, and its 0/1 cost is `[signal > bound]`; `All` and `Any`
 //! combine constraints. The same definition serves FB-safe (which consumes costs) and the
 //! safety layer (which consumes the continuous signals, [`BoundConstraint::signals`]).
@@ -30,9 +30,9 @@
 //! assert_eq!(cost.signals(&t), vec![2.0, 0.0]);
 //! ```
 //!
-//! The pieces: [`func`] (the expression tree [`TaskFn`]), [`constraint`] ([`Constraint`]),
-//! [`bound`] (both checked against an environment: [`BoundTask`], [`BoundConstraint`]) and
-//! [`file`] (TOML task files, [`TaskFile`]).
+//! The pieces: `func` (the expression tree [`TaskFn`]), `constraint` ([`Constraint`]),
+//! `bound` (both checked against an environment: [`BoundTask`], [`BoundConstraint`]) and
+//! `file` (TOML task files, [`TaskFile`]).
 
 mod bound;
 mod constraint;
