@@ -28,6 +28,7 @@ pub fn init(level: &str, json: Option<&Path>, lines: bool) -> anyhow::Result<()>
     let not_progress = filter_fn(|m| m.target() != jobkit::progress::TARGET);
     let fmt = tracing_subscriber::fmt::layer()
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
         .with_target(false)
         .without_time()
         .with_filter(not_progress);

@@ -2,7 +2,7 @@
 //!
 //! Reward-free pre-training of Forward-Backward (FB) representations (Touati & Ollivier 2021;
 //! Touati et al. 2023) and of the value-conservative variant VC-FB (Jeen et al. 2024), and
-//! zero-shot policies for any reward named at test time. every term below follows the
+//! zero-shot policies for any reward named at test time. Every term below follows the
 //! public reference code (controllable_agent, metamotivo, zero-shot-rl).
 //!
 //! - [`FbModel`]: F(s, a, z) with two heads over LayerNorm+tanh embeddings of (s, a) and (s, z);
@@ -15,14 +15,19 @@
 //!   the min (or mean) over target heads, the orthonormality penalty
 //!   `mean_{i != j} C_ij^2 - 2 mean_i C_ii` on `C = B B^T`, z on the sphere mixed 50/50 with B of
 //!   dataset states, TD3-smoothed target actions, and the actor loss on min(Q1, Q2) with F held
-//!   fixed; with [`VcConfig`], the VC penalty `mean_i logsumexp_c Q(s_i, a_c) - Q(s_i, a_i)` over
-//!   12 candidates (6 uniform, 2 policy at s, 2 policy at s', 2 copies of the data action) with
-//!   a fixed or Lagrangian alpha. [`loss`] holds the terms as functions, golden-tested against
-//!   PyTorch.
+//!   fixed, plus the term of the training [`Objective`] ([`objective`]: plain FB adds none; VC-FB
+//!   adds the penalty `mean_i logsumexp_c Q(s_i, a_c) - Q(s_i, a_i)` over 12 candidates, 6
+//!   uniform, 2 policy at s, 2 policy at s', 2 copies of the data action, with a fixed or
+//!   Lagrangian alpha). The objective is recorded in the checkpoint ([`ObjectiveSpec`]), so a
+//!   loaded model names its method ([`Representation::name`]). [`loss`] holds the terms as
+//!   functions, golden-tested against PyTorch.
 //! - [`TrainOptions`] / [`FbTrainer::train`]: N updates with progress, a JSON-lines metrics file
 //!   and atomic checkpoints that resume ([`checkpoint`]).
-//! - [`evaluate`]: run pi_z in an environment and score it with any task.
-//! - [`FbSafe`]: the FB-safe switching rule (the write-up's, and a policy-evaluated variant).
+//! - [`ZeroShotPolicy`] and [`FbSafePolicy`]: a representation as an [`envs::Policy`] (pi_z for
+//!   one task; an FB-safe rule), so the episode runner drives it; [`evaluate`] runs pi_z and
+//!   scores it with any task.
+//! - [`FbSafe`]: the FB-safe switching rule (the write-up's, policy-evaluated, adaptive lambda,
+//!   budget tracking) and its value calibration from the dataset ([`calibrate_value`]).
 //!
 //! ## Decisions the references leave open
 //!

@@ -5,6 +5,8 @@
 //! - [`cleanup`]: temporary files and child processes registered while they live, removed and
 //!   killed when the process gets SIGINT, SIGTERM or SIGHUP ([`cleanup::install_signal_handlers`],
 //!   which a binary calls once).
+//! - [`limits`]: settings checked against their allowed ranges, allocations against the
+//!   memory available, with the range or size in the message.
 //! - [`process`]: child processes run with a timeout, killed and reaped on every way out.
 //! - [`progress`]: long work reports progress as `tracing` events (target `progress`); the
 //!   `fbsafe` binary turns them into a progress bar on a terminal and periodic log lines
@@ -24,6 +26,7 @@
 
 pub mod atomic;
 pub mod cleanup;
+pub mod limits;
 pub mod process;
 pub mod progress;
 

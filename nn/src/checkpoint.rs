@@ -192,6 +192,7 @@ impl Checkpoint {
     /// Writes the checkpoint atomically (a temporary file in the same folder, synced, then a
     /// rename: [`jobkit::atomic`]).
     pub fn save(&self, path: impl AsRef<Path>) -> Result<()> {
+        tracing::debug!(path = %path.as_ref().display(), tensors = self.tensors.len(), "writing a checkpoint");
         jobkit::atomic::write_bytes(path.as_ref(), &self.to_bytes()?).map_err(|e| Error::Io(e.to_string()))
     }
 

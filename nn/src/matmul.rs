@@ -14,6 +14,7 @@ static THREADS: AtomicUsize = AtomicUsize::new(1);
 /// Sets the number of threads the matrix products use (0 is taken as 1). More than one runs
 /// the products on rayon's global pool.
 pub fn set_threads(n: usize) {
+    tracing::debug!(threads = n.max(1), "matrix-product threads");
     THREADS.store(n.max(1), Ordering::Relaxed);
 }
 

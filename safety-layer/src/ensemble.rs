@@ -174,6 +174,8 @@ impl EnsembleCostModel {
     /// Fits the members on bootstrap resamples of `data`'s training episodes. The report gives
     /// the validation R^2 and MSE of the members' mean and the largest member epoch count.
     pub fn fit(data: &Dataset, labels: &Relabelled, config: &EnsembleConfig) -> Result<(Self, FitReport)> {
+        let _span =
+            tracing::info_span!("fit_ensemble", rows = data.len(), members = config.members).entered();
         if config.members < 2 {
             return Err(Error::Config(format!(
                 "an ensemble needs at least 2 members, got {}",

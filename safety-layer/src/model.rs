@@ -114,6 +114,7 @@ impl LinearCostModel {
     /// Fits the model on `data` and its relabelled constraint signals (`labels.signals` at s,
     /// `labels.next_signals` at s'), with an episode-level validation split and early stopping.
     pub fn fit(data: &Dataset, labels: &Relabelled, config: &CostModelConfig) -> Result<(Self, FitReport)> {
+        let _span = tracing::info_span!("fit_cost_model", rows = data.len(), seed = config.seed).entered();
         let (k, n, od) = (labels.num_signals, data.act_dim(), data.obs_dim());
         if k == 0 || labels.signals.len() != data.len() * k {
             return Err(Error::Shape {
