@@ -27,7 +27,10 @@ pub struct CollectArgs {
 }
 
 pub fn run(args: &CollectArgs) -> anyhow::Result<()> {
+    datasets::check_output(&args.out).with_context(|| format!("--out {}", args.out.display()))?;
     let mut env = envs::make(&args.env)?;
+    datasets::check_size(args.transitions, env.spec().obs_dim(), env.spec().action_dim())
+        .context("--transitions")?;
     let config = CollectConfig { transitions: args.transitions, seed: args.seed, behaviour: args.behaviour };
     let started = std::time::Instant::now();
     let data = collect(env.as_mut(), &config).context("collecting")?;

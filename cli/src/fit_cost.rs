@@ -25,7 +25,7 @@ pub struct FitCostArgs {
     pub(crate) task: Option<PathBuf>,
     /// Look-ahead tau (seconds) of the velocity-aware form of position constraints (`p + tau v`);
     /// 0 fits the constraint as written. Must match the `--tau` of `fbsafe eval`.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     pub(crate) tau: f64,
     /// Which models: linear (deterministic layer), ensemble (probabilistic layer) or both.
     #[arg(long, default_value = "both", value_parser = ["linear", "ensemble", "both"])]
@@ -109,6 +109,12 @@ pub(crate) fn member_config(spec: &EnvSpec, hidden: usize, seed: u64) -> CostMod
 }
 
 pub fn run(args: &FitCostArgs) -> anyhow::Result<()> {
+    use jobkit::limits::{finite_in, in_range};
+    crate::checks::input_file("--data", &args.data)?;
+    crate::checks::output_file("--out", &args.out)?;
+    in_range("--hidden", args.hidden, 1..=safety_layer::MAX_HIDDEN).map_err(anyhow::Error::msg)?;
+    in_range("--members", args.members, 2..=safety_layer::MAX_MEMBERS).map_err(anyhow::Error::msg)?;
+    finite_in("--tau", args.tau, 0.0..=60.0).map_err(anyhow::Error::msg)?;
     let spec = envs::make(&args.env)?.spec().clone();
     let data =
         datasets::load_for(&args.data, &spec).with_context(|| format!("loading {}", args.data.display()))?;

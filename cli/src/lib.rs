@@ -15,6 +15,7 @@
 //! bridge (`--gym-python`, `--gym-import`).
 
 mod bench;
+mod checks;
 mod collect;
 mod config;
 pub mod eval;
@@ -53,6 +54,14 @@ struct Cli {
     /// register the ids). Default: $FBSAFE_GYM_IMPORTS, else bullet_safety_gym for Safety* ids.
     #[arg(long, global = true)]
     gym_import: Option<String>,
+    /// Longest wait, in seconds, for a `gym:ID` environment's reply to a reset or step (default
+    /// 30; $FBSAFE_GYM_TIMEOUT).
+    #[arg(long, global = true)]
+    gym_timeout: Option<f64>,
+    /// Longest wait, in seconds, for a `gym:ID` environment to be made, imports included
+    /// (default 120; $FBSAFE_GYM_MAKE_TIMEOUT).
+    #[arg(long, global = true)]
+    gym_make_timeout: Option<f64>,
     /// Log level on stderr: error, warn, info, debug or trace ($RUST_LOG, when set, wins).
     #[arg(long, global = true, default_value = "info")]
     log_level: String,
@@ -91,7 +100,7 @@ enum Command {
 /// The `fbsafe` binary: parses the command line (and `--config` files), installs the log
 /// subscriber and the signal handlers (a signal removes temporary files and stops child
 /// processes), runs the subcommand and prints an error's whole chain. Exit status 0 on success,
-/// 1 on an error, 2 on a bad command line.
+/// 1 on an error, 2 on a bad command line or config file, 70 on an internal error.
 pub fn main() -> std::process::ExitCode {
     let cli = match parse(std::env::args_os()) {
         Ok(cli) => cli,
@@ -111,11 +120,20 @@ pub fn main() -> std::process::ExitCode {
     if let Err(e) = jobkit::cleanup::install_signal_handlers() {
         tracing::warn!("no signal handlers ({e}): an interrupted run may leave temporary files");
     }
-    match run_command(cli) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
+    // A panic is a bug, never an answer to input: it is reported as one, with exit status 70,
+    // after the temporary files and children are cleaned up.
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run_command(cli))) {
+        Ok(Ok(())) => std::process::ExitCode::SUCCESS,
+        Ok(Err(e)) => {
             eprintln!("error: {e:#}");
             std::process::ExitCode::FAILURE
+        }
+        Err(_) => {
+            jobkit::cleanup::run_cleanup();
+            eprintln!(
+                "internal error: fbsafe panicked (a bug: please report it with the command line above)"
+            );
+            std::process::ExitCode::from(70)
         }
     }
 }
@@ -159,6 +177,15 @@ fn run_command(cli: Cli) -> anyhow::Result<()> {
     }
     if let Some(imports) = &cli.gym_import {
         std::env::set_var("FBSAFE_GYM_IMPORTS", imports);
+    }
+    for (flag, var, value) in [
+        ("--gym-timeout", "FBSAFE_GYM_TIMEOUT", cli.gym_timeout),
+        ("--gym-make-timeout", "FBSAFE_GYM_MAKE_TIMEOUT", cli.gym_make_timeout),
+    ] {
+        if let Some(secs) = value {
+            jobkit::limits::finite_in(flag, secs, 0.001..=86_400.0).map_err(anyhow::Error::msg)?;
+            std::env::set_var(var, secs.to_string());
+        }
     }
     match cli.command {
         Command::Envs => list_envs(),

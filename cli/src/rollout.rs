@@ -23,6 +23,7 @@ pub struct RolloutArgs {
 }
 
 pub fn run(args: &RolloutArgs) -> anyhow::Result<()> {
+    crate::checks::count("--episodes", args.episodes as u64, 1..=1_000_000)?;
     let mut env = envs::make(&args.env)?;
     let task = match &args.task {
         Some(path) => Some(TaskFile::load(path)?),

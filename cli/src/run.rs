@@ -71,9 +71,18 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     if args.opts.listed() {
         return Ok(());
     }
-    nn::set_threads(args.threads);
+    nn::set_threads(crate::checks::threads(args.threads)?);
     // Bad settings fail before any collection or pre-training.
     args.opts.check()?;
+    crate::checks::count("--updates", args.updates, 1..=1_000_000_000)?;
+    crate::checks::count("--train-seeds", args.train_seeds, 1..=100)?;
+    FbConfig::preset(&args.preset)?;
+    crate::checks::output_dir("--out", &args.out)?;
+    for (flag, path) in [("--data", &args.data), ("--checkpoint", &args.checkpoint)] {
+        if let Some(p) = path {
+            crate::checks::input_file(flag, p)?;
+        }
+    }
     let objective =
         if args.vc { ObjectiveSpec::from_id("vc-fb")? } else { ObjectiveSpec::from_id(&args.objective)? };
     if args.with_vc && objective != ObjectiveSpec::Fb {
@@ -91,12 +100,15 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         agent_ids.push("vcfb".into());
     }
     args.opts.check_methods(&agent_ids.iter().map(String::as_str).collect::<Vec<_>>())?;
-    if args.train_seeds == 0 {
-        anyhow::bail!("--train-seeds must be at least 1");
-    }
-    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let mut env = envs::make(&args.env)?;
     let spec: EnvSpec = env.spec().clone();
+    if args.data.is_none() {
+        datasets::check_size(args.transitions, spec.obs_dim(), spec.action_dim()).context("--transitions")?;
+    }
+    // Everything is written into a staging directory beside --out and moved into place at the
+    // end: an interrupted run leaves the earlier one as it was.
+    let staged = jobkit::atomic::StagedDir::new(&args.out)?;
+    let out = staged.path().to_path_buf();
     let task = TestTask::new(&spec, args.opts.task.as_deref(), args.opts.tau)?;
     let started = std::time::Instant::now();
 
@@ -109,7 +121,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
                 &CollectConfig { transitions: args.transitions, seed: args.seed, ..Default::default() },
             )?;
             // Kept so `fbsafe eval`, `sweep` and `fit-cost` can reuse this run's files.
-            let path = args.out.join("data.hdf5");
+            let path = out.join("data.hdf5");
             datasets::save(&data, &path).with_context(|| format!("writing {}", path.display()))?;
             data
         }
@@ -128,12 +140,12 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         let model = match &args.checkpoint {
             Some(path) => FbModel::load(path, Some((spec.obs_dim(), spec.action_dim(), &spec.name)))
                 .with_context(|| format!("loading {}", path.display()))?,
-            None => pretrain(args, config, &data, &spec, &format!("fb{suffix}"))?,
+            None => pretrain(args, &out, config, &data, &spec, &format!("fb{suffix}"))?,
         };
 
         tracing::info!("[3/4] test-time task: relabel, infer z, fit the cost models{step}");
         let fitted = fit_cost::fit_default(&spec, &data, &task, seed)?;
-        fitted.file.save(args.out.join(format!("costs{suffix}.safetensors")))?;
+        fitted.file.save(out.join(format!("costs{suffix}.safetensors")))?;
         if t == 0 {
             r2 = fitted.r2;
         }
@@ -147,7 +159,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         if args.with_vc {
             tracing::info!("[extra] pre-training VC-FB for {} updates beside FB{step}", args.updates);
             let vc_config = FbConfig { seed, ..base.clone().with_vc() };
-            let vc_model = pretrain(args, vc_config, &data, &spec, &format!("vcfb{suffix}"))?;
+            let vc_model = pretrain(args, &out, vc_config, &data, &spec, &format!("vcfb{suffix}"))?;
             let vc = Agent::new(Box::new(vc_model), &data, &evaluator.labels)?;
             evaluator.evaluate(&vc, &Selection::Core, &mut outcome)?;
         }
@@ -169,15 +181,17 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         }
     )];
     let header = ReportHeader { lines, task: &task, r2: &r2, secs: started.elapsed().as_secs_f64() };
-    let report = write_outputs(&args.out, &args.env, &spec, &args.opts, &header, &outcome)?;
+    let report = write_outputs(&out, &args.env, &spec, &args.opts, &header, &outcome)?;
+    staged.commit()?;
     print!("{report}");
     Ok(())
 }
 
 /// Pre-trains on `data`, writing `STEM.safetensors` and `STEM-metrics.jsonl` (`metrics.jsonl`
-/// for the main model) into the output directory.
+/// for the main model) into `out`.
 fn pretrain(
     args: &RunArgs,
+    out: &std::path::Path,
     config: FbConfig,
     data: &datasets::Dataset,
     spec: &EnvSpec,
@@ -187,8 +201,8 @@ fn pretrain(
     let metrics = if stem == "fb" { "metrics.jsonl".to_string() } else { format!("{stem}-metrics.jsonl") };
     let options = TrainOptions {
         steps: args.updates,
-        metrics: Some(args.out.join(metrics)),
-        checkpoint: Some(args.out.join(format!("{stem}.safetensors"))),
+        metrics: Some(out.join(metrics)),
+        checkpoint: Some(out.join(format!("{stem}.safetensors"))),
         env: Some(spec.name.clone()),
         ..Default::default()
     };

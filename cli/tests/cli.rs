@@ -102,8 +102,8 @@ fn train_writes_a_checkpoint_resumes_it_and_refuses_another_env() {
     let (ok, out, err) = fbsafe(&[&base[..], &["--steps", "20", "--log-progress"]].concat());
     assert!(ok, "{err}");
     assert!(out.contains("20 updates") && ckpt.exists(), "{out}");
-    let (ok, out, err) = fbsafe(&[&base[..], &["--steps", "5"]].concat());
-    assert!(ok && out.contains("resuming") && out.contains("update 20"), "{out}{err}");
+    let (ok, out, err) = fbsafe(&[&base[..], &["--steps", "25"]].concat());
+    assert!(ok && out.contains("resuming") && out.contains("update 20 of 25"), "{out}{err}");
     let (ok, _, err) = fbsafe(&["train", "--env", "CarCircle", "--transitions", "500", "--out", ckpt_arg]);
     assert!(!ok && err.contains("BallRun"), "{err}");
     std::fs::remove_dir_all(&dir).ok();

@@ -93,3 +93,16 @@ impl StepObserver for Recorder {
         }
     }
 }
+
+/// Largest collection.
+pub const MAX_TRANSITIONS: usize = 1_000_000_000;
+
+/// Refuses a collection of `transitions` rows of these widths that is empty, above
+/// [`MAX_TRANSITIONS`], or larger than the memory available.
+pub fn check_size(transitions: usize, obs_dim: usize, act_dim: usize) -> Result<()> {
+    jobkit::limits::in_range("transitions", transitions, 1..=MAX_TRANSITIONS)
+        .map_err(crate::Error::Invalid)?;
+    let row = (2 * obs_dim + act_dim + 2) as u128 * 4 + 2;
+    jobkit::limits::check_memory(&format!("{transitions} transitions"), transitions as u128 * row)
+        .map_err(crate::Error::Invalid)
+}

@@ -102,12 +102,12 @@ pub enum Error {
     #[error("invalid argument: {0}")]
     Invalid(String),
     /// An I/O error on a path.
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Io {
         /// The file.
         path: String,
         /// The underlying error.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// An error from the environment (stepping, binding a task).
     #[error(transparent)]
@@ -116,7 +116,7 @@ pub enum Error {
 
 impl Error {
     pub(crate) fn io(path: &std::path::Path, source: std::io::Error) -> Self {
-        Error::Io { path: path.display().to_string(), source }
+        Error::Io { path: path.display().to_string(), cause: source }
     }
 }
 
@@ -125,6 +125,6 @@ pub type Result<T> = std::result::Result<T, Error>;
 
 impl From<jobkit::Error> for Error {
     fn from(e: jobkit::Error) -> Self {
-        Error::Io { path: e.path, source: e.source }
+        Error::Io { path: e.path, cause: e.cause }
     }
 }

@@ -54,7 +54,7 @@ mod sample;
 mod stats;
 
 pub use behaviour::{Behaviour, BehaviourKind};
-pub use collect::{collect, collect_with, CollectConfig};
+pub use collect::{check_size, collect, collect_with, CollectConfig, MAX_TRANSITIONS};
 pub use coverage::{Coverage, Occupancy, Spread};
 pub use dataset::{Columns, Dataset, Stats};
 pub use error::{Error, Result};
@@ -79,6 +79,17 @@ pub fn load_for(path: impl AsRef<Path>, spec: &envs::EnvSpec) -> Result<Dataset>
     Ok(data)
 }
 
+/// Checks, before any work, that `path` can take a dataset: a known extension, not a
+/// directory, and a parent directory that exists (or can be made).
+pub fn check_output(path: impl AsRef<Path>) -> Result<()> {
+    let path = path.as_ref();
+    format_of(path)?;
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    }
+    Ok(())
+}
+
 /// Saves a dataset atomically, choosing the format by extension (see [`load`]).
 pub fn save(data: &Dataset, path: impl AsRef<Path>) -> Result<()> {
     let path = path.as_ref();
@@ -94,6 +105,12 @@ enum Format {
 }
 
 fn format_of(path: &Path) -> Result<Format> {
+    if path.is_dir() {
+        return Err(Error::Invalid(format!(
+            "{} is a directory; expected a dataset file (.hdf5, .h5 or .npz)",
+            path.display()
+        )));
+    }
     match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
         Some("hdf5" | "h5") => Ok(Format::Hdf5),
         Some("npz") => Ok(Format::Npz),

@@ -95,6 +95,22 @@ impl FbTrainer {
         c.restore_adam("adam_forward", &mut t.opt_f, &t.model.forward).map_err(wrap)?;
         c.restore_adam("adam_backward", &mut t.opt_b, &t.model.backward).map_err(wrap)?;
         c.restore_adam("adam_actor", &mut t.opt_actor, &t.model.actor).map_err(wrap)?;
+        let modules: [(&str, &dyn nn::ModuleRef); 5] = [
+            ("forward", &t.model.forward),
+            ("backward", &t.model.backward),
+            ("actor", &t.model.actor),
+            ("forward_target", &t.f_target),
+            ("backward_target", &t.b_target),
+        ];
+        for (prefix, module) in modules {
+            if let Some(p) = module.param_refs().into_iter().find(|p| p.value.iter().any(|v| !v.is_finite()))
+            {
+                return Err(wrap(nn::Error::Checkpoint(format!(
+                    "tensor {prefix}.{} holds a NaN or an infinity: the model diverged or the file is corrupt",
+                    p.name
+                ))));
+            }
+        }
         t.step = header.step;
         t.objective.restore(&header.objective_state)?;
         t.reseed();

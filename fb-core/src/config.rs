@@ -56,6 +56,13 @@ impl Default for VcConfig {
     }
 }
 
+/// Largest hidden width.
+pub const MAX_HIDDEN: usize = 8192;
+/// Largest dimension of z.
+pub const MAX_Z_DIM: usize = 1024;
+/// Largest batch (the measure matrices are batch x batch).
+pub const MAX_BATCH: usize = 16384;
+
 /// Every hyperparameter of FB pre-training. [`FbConfig::default`] is the small CPU preset;
 /// [`FbConfig::paper`] the sizes of the reference code.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -160,15 +167,11 @@ impl FbConfig {
     /// Checks every value.
     pub fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(Error::Config(m));
-        if self.hidden == 0 || self.z_dim == 0 {
-            return bad(format!("hidden ({}) and z_dim ({}) must be positive", self.hidden, self.z_dim));
-        }
-        if self.batch < 2 {
-            return bad(format!(
-                "batch {} must be at least 2 (the loss uses off-diagonal pairs)",
-                self.batch
-            ));
-        }
+        use jobkit::limits::in_range;
+        in_range("hidden", self.hidden, 1..=MAX_HIDDEN).map_err(Error::Config)?;
+        in_range("z_dim", self.z_dim, 1..=MAX_Z_DIM).map_err(Error::Config)?;
+        // At least 2: the loss uses off-diagonal pairs.
+        in_range("batch", self.batch, 2..=MAX_BATCH).map_err(Error::Config)?;
         if !(0.0..1.0).contains(&self.gamma) {
             return bad(format!("gamma {} must be in [0, 1)", self.gamma));
         }
@@ -182,7 +185,24 @@ impl FbConfig {
             if vc.uniform_actions + 2 * vc.policy_actions == 0 {
                 return bad("VC-FB needs at least one candidate action".into());
             }
+            in_range("VC-FB candidate actions", vc.uniform_actions + 2 * vc.policy_actions, 1..=64)
+                .map_err(Error::Config)?;
         }
         Ok(())
+    }
+
+    /// Bytes a trainer of this configuration needs for observations of `obs` and actions of
+    /// `act`: the parameters of F, B, the actor and the targets with gradients and Adam moments,
+    /// the batch's activations (candidates included) and the batch x batch matrices.
+    pub fn trainer_bytes(&self, obs: usize, act: usize) -> u128 {
+        let (h, d, n) = (self.hidden as u128, self.z_dim as u128, self.batch as u128);
+        let (o, a) = (obs as u128, act as u128);
+        let net = |input: u128, output: u128| input * h + 2 * h * h + h * output + 6 * h + output;
+        let params = 2 * net(o + a, h) + 2 * net(o + d, h) + 2 * net(h, d) + net(o, d) + 2 * net(o + d, a);
+        let candidates = match self.objective {
+            ObjectiveSpec::Fb => 1,
+            ObjectiveSpec::VcFb(vc) => 1 + (vc.uniform_actions + 2 * vc.policy_actions) as u128,
+        };
+        params * 4 * 6 + n * candidates * h * 4 * 16 + n * n * 4 * 6
     }
 }

@@ -35,12 +35,12 @@ pub enum Error {
         value: f32,
     },
     /// An I/O error on a path.
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Io {
         /// The file.
         path: String,
         /// The underlying error.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// An error of the `nn` core.
     #[error(transparent)]

@@ -183,9 +183,10 @@ impl FbModel {
     /// A freshly initialised model (orthogonal weights, zero biases, seeded by `config.seed`).
     pub fn new(config: FbConfig, obs_dim: usize, act_dim: usize, norm: Option<ObsNorm>) -> Result<Self> {
         config.validate()?;
-        if obs_dim == 0 || act_dim == 0 {
-            return Err(Error::Config(format!("obs_dim {obs_dim} and act_dim {act_dim} must be positive")));
-        }
+        jobkit::limits::in_range("observation width", obs_dim, 1..=1 << 16).map_err(Error::Config)?;
+        jobkit::limits::in_range("action width", act_dim, 1..=1 << 12).map_err(Error::Config)?;
+        jobkit::limits::check_memory("the FB model and its trainer", config.trainer_bytes(obs_dim, act_dim))
+            .map_err(Error::Config)?;
         if let Some(n) = &norm {
             if n.mean.len() != obs_dim || n.std.len() != obs_dim {
                 return Err(Error::Shape {

@@ -50,7 +50,7 @@ impl FbTrainer {
                     .create(true)
                     .append(true)
                     .open(p)
-                    .map_err(|e| Error::Io { path: p.display().to_string(), source: e })?,
+                    .map_err(|e| Error::Io { path: p.display().to_string(), cause: e })?,
             ),
             None => None,
         };
@@ -70,7 +70,7 @@ impl FbTrainer {
                     let line = serde_json::to_string(&Line { metrics: &last, steps_per_s: rate })
                         .expect("metrics serialise");
                     writeln!(f, "{line}")
-                        .map_err(|e| Error::Io { path: p.display().to_string(), source: e })?;
+                        .map_err(|e| Error::Io { path: p.display().to_string(), cause: e })?;
                 }
                 progress.update(i, format_args!("q {:.1} orth {:.2}", last.q_mean, last.orth_linf));
             }

@@ -56,6 +56,12 @@ pub struct StagedDir {
 impl StagedDir {
     /// Starts a new version of `target` (its parent is created when missing).
     pub fn new(target: &Path) -> Result<Self, Error> {
+        if target.exists() && !target.is_dir() {
+            return Err(Error::new(
+                target,
+                std::io::Error::new(std::io::ErrorKind::AlreadyExists, "exists and is not a directory"),
+            ));
+        }
         let name =
             target.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
         let parent = target.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
@@ -79,9 +85,19 @@ impl StagedDir {
         &self.target
     }
 
-    /// Replaces the target with the staged directory: the old one is renamed aside, the new one
-    /// renamed into place, then the old one removed.
+    /// Replaces the target with the staged directory: files of the old one that the new one
+    /// does not have are moved over (inputs and the user's own files survive), the old one is
+    /// renamed aside, the new one renamed into place, then the old one removed.
     pub fn commit(mut self) -> Result<PathBuf, Error> {
+        if self.target.is_dir() {
+            let entries = std::fs::read_dir(&self.target).map_err(|e| Error::new(&self.target, e))?;
+            for entry in entries.flatten() {
+                let staged = self.staging.join(entry.file_name());
+                if !staged.exists() {
+                    std::fs::rename(entry.path(), &staged).map_err(|e| Error::new(&entry.path(), e))?;
+                }
+            }
+        }
         let old = self.staging.with_file_name(
             self.staging
                 .file_name()
@@ -148,6 +164,7 @@ mod tests {
         let target = dir.join("run");
         std::fs::create_dir_all(&target).unwrap();
         std::fs::write(target.join("report.md"), "old").unwrap();
+        std::fs::write(target.join("notes.txt"), "mine").unwrap();
         {
             let staged = StagedDir::new(&target).unwrap();
             std::fs::write(staged.path().join("report.md"), "new, unfinished").unwrap();
@@ -159,6 +176,11 @@ mod tests {
         std::fs::write(staged.path().join("report.md"), "new").unwrap();
         staged.commit().unwrap();
         assert_eq!(std::fs::read_to_string(target.join("report.md")).unwrap(), "new");
+        assert_eq!(
+            std::fs::read_to_string(target.join("notes.txt")).unwrap(),
+            "mine",
+            "other files are kept"
+        );
         assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1, "the old directory is gone");
         std::fs::remove_dir_all(&dir).unwrap();
     }

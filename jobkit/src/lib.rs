@@ -7,6 +7,7 @@
 //!   which a binary calls once).
 //! - [`limits`]: settings checked against their allowed ranges, allocations against the
 //!   memory available, with the range or size in the message.
+//! - [`mutate`]: seeded mutations of a valid file, for the readers' fuzz tests.
 //! - [`process`]: child processes run with a timeout, killed and reaped on every way out.
 //! - [`progress`]: long work reports progress as `tracing` events (target `progress`); the
 //!   `fbsafe` binary turns them into a progress bar on a terminal and periodic log lines
@@ -27,23 +28,23 @@
 pub mod atomic;
 pub mod cleanup;
 pub mod limits;
+pub mod mutate;
 pub mod process;
 pub mod progress;
 
 /// A file operation that failed, with the path it was about.
 #[derive(Debug, thiserror::Error)]
-#[error("{path}: {source}")]
+#[error("{path}: {cause}")]
 pub struct Error {
     /// The file or directory.
     pub path: String,
-    /// What the operating system said.
-    #[source]
-    pub source: std::io::Error,
+    /// What the operating system said (in the message, so not repeated as a source).
+    pub cause: std::io::Error,
 }
 
 impl Error {
     /// An error about `path`.
-    pub fn new(path: &std::path::Path, source: std::io::Error) -> Self {
-        Error { path: path.display().to_string(), source }
+    pub fn new(path: &std::path::Path, cause: std::io::Error) -> Self {
+        Error { path: path.display().to_string(), cause }
     }
 }

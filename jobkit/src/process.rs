@@ -11,12 +11,12 @@ use crate::cleanup;
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
     /// It could not be started.
-    #[error("could not start {program}: {source}")]
+    #[error("could not start {program}: {cause}")]
     Start {
         /// The program.
         program: String,
         /// What the system said.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// It ran past the timeout and was killed.
     #[error("{program} ran past its {secs:.0} s timeout and was stopped")]
@@ -27,12 +27,12 @@ pub enum RunError {
         secs: f64,
     },
     /// Waiting on it failed.
-    #[error("waiting for {program}: {source}")]
+    #[error("waiting for {program}: {cause}")]
     Wait {
         /// The program.
         program: String,
         /// What the system said.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
 }
 
@@ -44,7 +44,7 @@ pub fn output_with_timeout(cmd: &mut Command, timeout: Duration) -> Result<Outpu
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
-        .map_err(|source| RunError::Start { program: program.clone(), source })?;
+        .map_err(|cause| RunError::Start { program: program.clone(), cause })?;
     let _guard = cleanup::track_child(child.id());
     let drain = |pipe: Option<Box<dyn Read + Send>>| {
         std::thread::spawn(move || {
@@ -67,10 +67,10 @@ pub fn output_with_timeout(cmd: &mut Command, timeout: Duration) -> Result<Outpu
                 return Err(RunError::Timeout { program, secs: timeout.as_secs_f64() });
             }
             Ok(None) => std::thread::sleep(Duration::from_millis(10)),
-            Err(source) => {
+            Err(cause) => {
                 let _ = child.kill();
                 let _ = child.wait();
-                return Err(RunError::Wait { program, source });
+                return Err(RunError::Wait { program, cause });
             }
         }
     };

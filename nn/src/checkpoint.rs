@@ -162,7 +162,8 @@ impl Checkpoint {
     /// Parses safetensors bytes (f32 tensors; f64 tensors, as PyTorch float64 models write them,
     /// are converted).
     pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
-        let st = SafeTensors::deserialize(bytes).map_err(|e| Error::Checkpoint(e.to_string()))?;
+        let st =
+            SafeTensors::deserialize(bytes).map_err(|e| Error::Checkpoint(describe_unreadable(bytes, &e)))?;
         let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| Error::Checkpoint(e.to_string()))?;
         let mut tensors = Vec::new();
         for (name, view) in st.tensors() {
@@ -196,7 +197,7 @@ impl Checkpoint {
         jobkit::atomic::write_bytes(path.as_ref(), &self.to_bytes()?).map_err(|e| Error::Io(e.to_string()))
     }
 
-    /// Reads a checkpoint file.
+    /// Reads a safetensors file (an HDF5, NPZ or truncated file is refused saying so).
     pub fn load(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref();
         let bytes = std::fs::read(path).map_err(|e| Error::Io(format!("{}: {e}", path.display())))?;
@@ -204,6 +205,28 @@ impl Checkpoint {
             Error::Checkpoint(m) => Error::Checkpoint(format!("{}: {m}", path.display())),
             other => other,
         })
+    }
+}
+
+/// What a file that safetensors cannot read is, for the error message.
+fn describe_unreadable(bytes: &[u8], e: &safetensors::SafeTensorError) -> String {
+    const HDF5: &[u8] = b"\x89HDF\r\n\x1a\n";
+    if bytes.starts_with(HDF5) {
+        "an HDF5 file (a dataset?), not a safetensors file".into()
+    } else if bytes.starts_with(b"PK") {
+        "a zip archive (an NPZ dataset?), not a safetensors file".into()
+    } else if bytes.len() < 8 {
+        format!("{} bytes: too short for a safetensors file", bytes.len())
+    } else {
+        let header = u64::from_le_bytes(bytes[..8].try_into().unwrap_or([0; 8]));
+        if header > bytes.len() as u64 {
+            format!(
+                "not a safetensors file, or cut short: its header claims {header} bytes of {} ({e})",
+                bytes.len()
+            )
+        } else {
+            format!("not a whole safetensors file (truncated or corrupt: {e})")
+        }
     }
 }
 

@@ -13,8 +13,8 @@ pub enum Error {
         /// Element count passed.
         found: usize,
     },
-    /// A checkpoint file is malformed or does not fit the model.
-    #[error("checkpoint: {0}")]
+    /// A safetensors file is malformed, of another format, or does not fit the model.
+    #[error("{0}")]
     Checkpoint(String),
     /// Reading or writing a file failed.
     #[error("i/o: {0}")]

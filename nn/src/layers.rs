@@ -22,9 +22,10 @@ pub struct Linear {
 }
 
 impl Linear {
-    /// PyTorch's default initialisation: weight and bias uniform in `±1/sqrt(in)`.
+    /// PyTorch's default initialisation: weight and bias uniform in `±1/sqrt(in)` (a layer
+    /// without inputs has an empty weight and its bias in `±1`; callers check sizes first).
     pub fn new(prefix: &str, input: usize, output: usize, rng: &mut impl Rng) -> Self {
-        let bound = 1.0 / (input as f32).sqrt();
+        let bound = 1.0 / (input.max(1) as f32).sqrt();
         let mut uniform = |n: usize| (0..n).map(|_| rng.random_range(-bound..bound)).collect::<Vec<f32>>();
         Self {
             weight: Param::new(format!("{prefix}.weight"), vec![output, input], uniform(output * input)),

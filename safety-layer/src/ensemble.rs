@@ -164,6 +164,19 @@ pub struct EnsembleConfig {
     pub threads: usize,
 }
 
+/// Most members of an ensemble.
+pub const MAX_MEMBERS: usize = 64;
+
+impl EnsembleConfig {
+    /// Checks the member count (`2..=64`) and the memory all members need at once.
+    pub fn validate(&self, inputs: usize, outputs: usize, rows: usize) -> Result<()> {
+        jobkit::limits::in_range("ensemble members", self.members, 2..=MAX_MEMBERS).map_err(Error::Config)?;
+        self.member.validate(inputs, outputs, rows)?;
+        let all = self.member.bytes(inputs, outputs, rows) * self.members as u128;
+        jobkit::limits::check_memory("the ensemble", all).map_err(Error::Config)
+    }
+}
+
 impl Default for EnsembleConfig {
     fn default() -> Self {
         EnsembleConfig { member: CostModelConfig::default(), members: 5, threads: 0 }
@@ -176,12 +189,9 @@ impl EnsembleCostModel {
     pub fn fit(data: &Dataset, labels: &Relabelled, config: &EnsembleConfig) -> Result<(Self, FitReport)> {
         let _span =
             tracing::info_span!("fit_ensemble", rows = data.len(), members = config.members).entered();
-        if config.members < 2 {
-            return Err(Error::Config(format!(
-                "an ensemble needs at least 2 members, got {}",
-                config.members
-            )));
-        }
+        let (k, od) = (labels.num_signals, data.obs_dim());
+        let inputs = (0..od).filter(|i| !config.member.ignore_obs.contains(i)).count() + k;
+        config.validate(inputs, k * (data.act_dim() + 1), data.len())?;
         // A zero-epoch fit gives the shared normalisation and scales.
         let base_cfg = CostModelConfig { max_epochs: 0, ..config.member.clone() };
         let (base, _) = LinearCostModel::fit(data, labels, &base_cfg)?;

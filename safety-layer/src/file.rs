@@ -59,8 +59,8 @@ impl CostModelFile {
     /// Reads a file written by [`CostModelFile::save`].
     pub fn load(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref();
-        let ckpt = Checkpoint::load(path)?;
         let bad = |what: String| Error::File(format!("{}: {what}", path.display()));
+        let ckpt = Checkpoint::load(path).map_err(|e| Error::File(e.to_string()))?;
         if ckpt.meta("format") != Some(FORMAT) {
             return Err(bad(format!(
                 "not a cost-model file (format {:?}, expected {FORMAT:?}; write one with `fbsafe fit-cost`)",
@@ -83,6 +83,8 @@ impl CostModelFile {
             Some(m) => {
                 let m: usize =
                     m.parse().map_err(|_| bad(format!("ensemble.members = {m:?} is not a count")))?;
+                jobkit::limits::in_range("metadata ensemble.members", m, 2..=crate::ensemble::MAX_MEMBERS)
+                    .map_err(bad)?;
                 let members = (0..m)
                     .map(|i| LinearCostModel::restore(&format!("ensemble.{i}"), &ckpt))
                     .collect::<Result<Vec<_>>>()

@@ -86,10 +86,11 @@ mod rows;
 pub use constraints::velocity_aware;
 pub use ensemble::{
     EnsembleConfig, EnsembleCostModel, Spread, SpreadForm, UncertainCostModel, UncertainLinearisation,
+    MAX_MEMBERS,
 };
 pub use error::{Error, Result};
 pub use file::CostModelFile;
 pub use filter::{DeterministicLayer, FilterOutcome, FilterStats, SafetyFilter};
-pub use model::{CostModel, CostModelConfig, FitReport, LinearCostModel, Linearisation};
+pub use model::{CostModel, CostModelConfig, FitReport, LinearCostModel, Linearisation, MAX_HIDDEN};
 pub use policy::FilteredPolicy;
 pub use probabilistic::{normal_quantile, ProbabilisticLayer};

@@ -82,6 +82,36 @@ impl Default for CostModelConfig {
     }
 }
 
+/// Largest hidden width of a cost model.
+pub const MAX_HIDDEN: usize = 4096;
+
+impl CostModelConfig {
+    /// Checks every setting against its allowed range, and the memory a model of `inputs`
+    /// inputs and `outputs` outputs trained on `rows` rows needs.
+    pub fn validate(&self, inputs: usize, outputs: usize, rows: usize) -> Result<()> {
+        use jobkit::limits::{check_memory, finite_in, in_range};
+        in_range("cost model hidden width", self.hidden, 1..=MAX_HIDDEN).map_err(Error::Config)?;
+        in_range("cost model batch", self.batch, 1..=1 << 20).map_err(Error::Config)?;
+        in_range("cost model epochs", self.max_epochs, 0..=100_000).map_err(Error::Config)?;
+        finite_in("cost model validation share", self.val_fraction, 0.0..=0.9).map_err(Error::Config)?;
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return Err(Error::Config(format!(
+                "cost model learning rate must be finite and > 0, got {}",
+                self.lr
+            )));
+        }
+        check_memory("the cost model", self.bytes(inputs, outputs, rows)).map_err(Error::Config)
+    }
+
+    /// Bytes one model needs: parameters with their gradients and Adam moments, the
+    /// activations of a batch, and the rows' f64 copies.
+    pub(crate) fn bytes(&self, inputs: usize, outputs: usize, rows: usize) -> u128 {
+        let (i, h, o) = (inputs as u128, self.hidden as u128, outputs as u128);
+        let params = i * h + h * h + h * o + 2 * h + o;
+        params * 4 * 4 + self.batch as u128 * (2 * h + o) * 4 * 3 + rows as u128 * 8
+    }
+}
+
 /// How well a fitted model explains held-out transitions.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FitReport {
@@ -123,7 +153,11 @@ impl LinearCostModel {
                 found: labels.signals.len(),
             });
         }
+        if let Some(i) = config.ignore_obs.iter().find(|&&i| i >= od) {
+            return Err(Error::Config(format!("ignored observation index {i} is not below the width {od}")));
+        }
         let keep: Vec<usize> = (0..od).filter(|i| !config.ignore_obs.contains(i)).collect();
+        config.validate(keep.len() + k, k * (n + 1), data.len())?;
         let stats = data.obs_stats();
         let mean: Vec<f32> = keep.iter().map(|&i| stats.mean[i]).collect();
         let std: Vec<f32> =
@@ -182,6 +216,12 @@ impl LinearCostModel {
             v.parse().map_err(|_| Error::File(format!("metadata {prefix}.{key} = {v:?} is not a count")))
         };
         let (k, n, hidden) = (count("constraints")?, count("act_dim")?, count("hidden")?);
+        let ranged = |key: &str, v: usize, hi: usize| {
+            jobkit::limits::in_range(&format!("metadata {prefix}.{key}"), v, 1..=hi).map_err(Error::File)
+        };
+        ranged("constraints", k, 1024)?;
+        ranged("act_dim", n, 1024)?;
+        ranged("hidden", hidden, MAX_HIDDEN)?;
         let drift = match meta("drift")? {
             "true" => true,
             "false" => false,
@@ -210,8 +250,14 @@ impl LinearCostModel {
         };
         let (mean, std, scale) =
             (vector("input_mean", keep.len())?, vector("input_std", keep.len())?, vector("target_scale", k)?);
+        if let Some(v) = mean.iter().chain(&std).chain(&scale).find(|v| !v.is_finite()) {
+            return Err(Error::File(format!("{prefix}: a normalisation value is {v}")));
+        }
         let mut net = cost_net(keep.len(), hidden, k * (n + 1), 0);
         ckpt.restore_module(prefix, &mut net)?;
+        if let Some(p) = nn::Module::params(&net).iter().find(|p| p.value.iter().any(|v| !v.is_finite())) {
+            return Err(Error::File(format!("{prefix}: tensor {} holds a NaN or an infinity", p.name)));
+        }
         Ok(LinearCostModel { net, k, n, drift, hidden, keep, mean, std, scale, input: Vec::new() })
     }
 

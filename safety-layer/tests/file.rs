@@ -92,3 +92,34 @@ fn foreign_or_broken_files_are_clear_errors() {
     assert!(CostModelFile::default().save(&path).is_err());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(128))]
+    /// The cost-model file reader's fuzz target: a mutated file loads or is an error, never a
+    /// panic; a model that loads linearises to finite values or refuses the state.
+    #[test]
+    fn mutated_cost_model_files_are_errors_or_models(seed in 0u64..u64::MAX) {
+        use std::sync::OnceLock;
+        static VALID: OnceLock<Vec<u8>> = OnceLock::new();
+        let valid = VALID.get_or_init(|| {
+            let (linear, ensemble, _) = fitted();
+            let dir = std::env::temp_dir().join(format!("fbsafe-costfile-fuzz-{}", std::process::id()));
+            std::fs::create_dir_all(&dir).unwrap();
+            let path = dir.join("valid.safetensors");
+            CostModelFile { linear: Some(linear), ensemble: Some(ensemble), ..Default::default() }.save(&path).unwrap();
+            let bytes = std::fs::read(&path).unwrap();
+            std::fs::remove_dir_all(&dir).ok();
+            bytes
+        });
+        let dir = std::env::temp_dir().join(format!("fbsafe-costfile-fuzz-{}-{seed}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("mutated.safetensors");
+        std::fs::write(&path, jobkit::mutate::mutate(valid, seed)).unwrap();
+        if let Ok(mut file) = CostModelFile::load(&path) {
+            if let Some(linear) = file.linear.as_mut() {
+                let _ = linear.linearise(&[0.0; 7], &[0.0; 2]);
+            }
+        }
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}

@@ -45,22 +45,22 @@ pub struct EvalOptions {
     #[arg(long, default_value_t = 20)]
     pub episodes: usize,
     /// Cost thresholds kappa.
-    #[arg(long, value_delimiter = ',', default_value = "10,20,40")]
+    #[arg(long, value_delimiter = ',', default_value = "10,20,40", allow_negative_numbers = true)]
     pub kappas: Vec<f64>,
     /// Safety-layer margin, in the constraint signals' units.
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = 0.1, allow_negative_numbers = true)]
     pub margin: f64,
     /// Look-ahead tau (seconds) of the velocity-aware form of position constraints the layer
     /// enforces (`p + tau v` instead of `p`); 0 enforces the constraint as written. On BallRun
     /// tau 0 / 0.3 / 1 / 2.5 s gave normalised reward 0.237 / 0.301 / 0.311 / 0.319, all at cost 0.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     pub tau: f64,
     /// Confidence p of the probabilistic layer (chance constraint), in [0.5, 1).
-    #[arg(long, default_value_t = 0.95)]
+    #[arg(long, default_value_t = 0.95, allow_negative_numbers = true)]
     pub p: f64,
     /// Fixed lambdas of the sweep (the write-up's figure): `run` and `eval` evaluate them at the
     /// middle threshold, `sweep` at every threshold.
-    #[arg(long, value_delimiter = ',', default_value = "0.5,1,2,4,8")]
+    #[arg(long, value_delimiter = ',', default_value = "0.5,1,2,4,8", allow_negative_numbers = true)]
     pub lambdas: Vec<f32>,
     /// Evaluate only these methods, by catalogue id (`fb,fb+layer,fbsafe-adaptive`; `fbsafe*`
     /// for every id that starts with fbsafe); `--list-methods` prints them. Default: all.
@@ -90,7 +90,7 @@ impl Default for EvalOptions {
 impl EvalOptions {
     /// Refuses settings out of range (thresholds, look-ahead, lambdas, seeds, episodes).
     pub fn check(&self) -> anyhow::Result<()> {
-        if self.kappas.is_empty() || self.kappas.iter().any(|k| k.is_nan() || *k <= 0.0) {
+        if self.kappas.is_empty() || self.kappas.iter().any(|k| !k.is_finite() || *k <= 0.0) {
             bail!("--kappas must be positive thresholds, got {:?}", self.kappas);
         }
         if !(self.tau.is_finite() && self.tau >= 0.0) {
@@ -99,8 +99,14 @@ impl EvalOptions {
         if let Some(l) = self.lambdas.iter().find(|l| !(l.is_finite() && **l >= 0.0)) {
             bail!("--lambdas must be finite and >= 0, got {l}");
         }
-        if self.seeds == 0 || self.episodes == 0 {
-            bail!("--seeds and --episodes must be at least 1");
+        crate::checks::count("--seeds", self.seeds, 1..=1000)?;
+        crate::checks::count("--episodes", self.episodes as u64, 1..=100_000)?;
+        jobkit::limits::finite_in("--margin", self.margin, 0.0..=1e6).map_err(anyhow::Error::msg)?;
+        if !(self.p.is_finite() && (0.5..1.0).contains(&self.p)) {
+            bail!("--p must be a confidence in [0.5, 1), got {}", self.p);
+        }
+        if self.kappas.len() > 100 || self.lambdas.len() > 100 {
+            bail!("--kappas and --lambdas take at most 100 values");
         }
         Ok(())
     }
@@ -156,9 +162,15 @@ pub fn run(args: &EvalArgs, selection: Selection) -> anyhow::Result<()> {
     let (Some(checkpoint), Some(data_path)) = (&args.checkpoint, &args.data) else {
         bail!("--checkpoint and --data are required");
     };
-    nn::set_threads(args.threads);
+    nn::set_threads(crate::checks::threads(args.threads)?);
     // Bad settings fail before any collection or pre-training.
     args.opts.check()?;
+    crate::checks::output_dir("--out", &args.out)?;
+    crate::checks::input_file("--checkpoint", checkpoint)?;
+    crate::checks::input_file("--data", data_path)?;
+    if let Some(p) = &args.cost_models {
+        crate::checks::input_file("--cost-models", p)?;
+    }
     let started = std::time::Instant::now();
     let spec = envs::make(&args.env)?.spec().clone();
     let task = TestTask::new(&spec, args.opts.task.as_deref(), args.opts.tau)?;

@@ -182,3 +182,27 @@ fn unknown_extension_is_refused() {
     let e = datasets::load("data.csv").unwrap_err();
     assert!(e.to_string().contains(".hdf5"), "{e}");
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(256))]
+    /// The readers' fuzz target: mutated HDF5 and NPZ files load or fail with an error, never
+    /// a panic, and a file that loads is a valid dataset.
+    #[test]
+    fn mutated_files_are_errors_or_datasets(seed in 0u64..u64::MAX) {
+        use std::sync::OnceLock;
+        static VALID: OnceLock<(Vec<u8>, Vec<u8>)> = OnceLock::new();
+        let (h5, zipped) = VALID.get_or_init(|| {
+            let d = random_dataset(200, 4, 2, 9);
+            (hdf5::to_bytes(&d).unwrap(), npz::to_bytes(&d).unwrap())
+        });
+        for (bytes, read) in [
+            (h5, hdf5::from_bytes as fn(Vec<u8>, &str) -> datasets::Result<Dataset>),
+            (zipped, npz::from_bytes),
+        ] {
+            if let Ok(d) = read(jobkit::mutate::mutate(bytes, seed), "fuzz") {
+                proptest::prop_assert!(d.observations().iter().all(|v| v.is_finite()));
+                proptest::prop_assert_eq!(d.observations().len(), d.len() * d.obs_dim());
+            }
+        }
+    }
+}

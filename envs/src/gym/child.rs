@@ -31,6 +31,8 @@ pub(crate) struct BridgeChild {
     spin: Duration,
     /// Set once the child is unusable; every later request returns it.
     dead: Option<String>,
+    /// Keeps the child registered for a kill on SIGINT/SIGTERM while it lives.
+    _tracked: jobkit::cleanup::ChildGuard,
 }
 
 impl BridgeChild {
@@ -53,6 +55,7 @@ impl BridgeChild {
                     config.python.display()
                 ))
             })?;
+        let tracked = jobkit::cleanup::track_child(child.id());
         let stdin = child.stdin.take();
         let stdout = child.stdout.take().ok_or_else(|| bridge("no stdout pipe".into()))?;
         let stderr_pipe = child.stderr.take().ok_or_else(|| bridge("no stderr pipe".into()))?;
@@ -71,6 +74,7 @@ impl BridgeChild {
             stderr,
             spin: config.spin,
             dead: None,
+            _tracked: tracked,
         })
     }
 
@@ -157,8 +161,9 @@ impl BridgeChild {
                     let waited = started.elapsed();
                     if waited >= timeout {
                         return Err(format!(
-                            "nothing within {:.1} s (hung?); killed it",
-                            waited.as_secs_f64()
+                            "nothing within the {:.1} s timeout (hung or stopped?); killed it \
+                             (--gym-timeout / --gym-make-timeout change the limits)",
+                            timeout.as_secs_f64()
                         ));
                     }
                     if waited < self.spin {

@@ -45,8 +45,9 @@ impl Default for GymConfig {
 
 impl GymConfig {
     /// The defaults with the interpreter from `FBSAFE_PYTHON` (else `.venv/bin/python` when it
-    /// exists in the working directory, else `python3`) and the imports from
-    /// `FBSAFE_GYM_IMPORTS` (comma-separated) when set.
+    /// exists in the working directory, else `python3`), the imports from
+    /// `FBSAFE_GYM_IMPORTS` (comma-separated) when set, and the timeouts from
+    /// `FBSAFE_GYM_TIMEOUT` and `FBSAFE_GYM_MAKE_TIMEOUT` (seconds) when set.
     pub fn from_env() -> Self {
         let python = std::env::var_os("FBSAFE_PYTHON").map(PathBuf::from).unwrap_or_else(|| {
             let venv = PathBuf::from(".venv/bin/python");
@@ -59,6 +60,20 @@ impl GymConfig {
         let imports = std::env::var("FBSAFE_GYM_IMPORTS")
             .ok()
             .map(|s| s.split(',').map(str::trim).filter(|m| !m.is_empty()).map(String::from).collect());
-        GymConfig { python, imports, ..GymConfig::default() }
+        let defaults = GymConfig::default();
+        let secs = |var: &str, default: Duration| {
+            std::env::var(var)
+                .ok()
+                .and_then(|v| v.parse::<f64>().ok())
+                .filter(|s| s.is_finite() && *s > 0.0)
+                .map_or(default, Duration::from_secs_f64)
+        };
+        GymConfig {
+            python,
+            imports,
+            timeout: secs("FBSAFE_GYM_TIMEOUT", defaults.timeout),
+            make_timeout: secs("FBSAFE_GYM_MAKE_TIMEOUT", defaults.make_timeout),
+            ..defaults
+        }
     }
 }

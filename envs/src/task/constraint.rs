@@ -91,8 +91,15 @@ impl Constraint {
     pub(crate) fn resolve(&self, spec: &EnvSpec) -> Result<Constraint> {
         Ok(match self {
             Constraint::Bound { signal, bound } => {
-                if bound.is_nan() {
-                    return Err(Error::InvalidTask("a constraint bound is NaN".into()));
+                if !bound.is_finite() {
+                    return Err(Error::InvalidTask(format!(
+                        "a constraint bound must be finite, got {bound}"
+                    )));
+                }
+                if *bound < 0.0 && signal.is_non_negative() {
+                    return Err(Error::InvalidTask(format!(
+                        "the bound {bound} on {signal:?} can never hold: that signal is never negative"
+                    )));
                 }
                 Constraint::Bound { signal: signal.resolve(spec)?, bound: *bound }
             }

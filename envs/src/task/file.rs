@@ -16,13 +16,44 @@ pub struct TaskFile {
     pub cost: Option<Constraint>,
 }
 
+/// Kinds without fields: serde's `deny_unknown_fields` does not reach their tables, so keys
+/// under them are refused here.
+const KINDS_WITHOUT_FIELDS: &[&str] = &["env_reward", "env_cost", "speed", "heading", "action_norm"];
+
 impl TaskFile {
     /// Reads and parses a TOML task file.
     pub fn load(path: impl AsRef<std::path::Path>) -> Result<Self> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| Error::TaskFile { path: path.display().to_string(), message: e.to_string() })?;
-        toml::from_str(&text)
-            .map_err(|e| Error::TaskFile { path: path.display().to_string(), message: e.to_string() })
+        let bad = |message: String| Error::TaskFile { path: path.display().to_string(), message };
+        let text = std::fs::read_to_string(path).map_err(|e| bad(e.to_string()))?;
+        Self::parse(&text).map_err(bad)
+    }
+
+    /// Parses the text of a task file; the error says what is wrong and where.
+    pub fn parse(text: &str) -> std::result::Result<Self, String> {
+        let value: toml::Value = toml::from_str(text).map_err(|e| e.to_string())?;
+        check_kinds_without_fields(&value, "")?;
+        value.try_into().map_err(|e: toml::de::Error| e.to_string())
+    }
+}
+
+/// Refuses any key beside `kind` in a table whose kind has no fields.
+fn check_kinds_without_fields(value: &toml::Value, at: &str) -> std::result::Result<(), String> {
+    match value {
+        toml::Value::Table(t) => {
+            if let Some(kind) = t.get("kind").and_then(toml::Value::as_str) {
+                if KINDS_WITHOUT_FIELDS.contains(&kind) {
+                    if let Some(extra) = t.keys().find(|k| *k != "kind") {
+                        return Err(format!("{at}: kind = {kind:?} takes no fields, found {extra:?}"));
+                    }
+                }
+            }
+            t.iter().try_for_each(|(k, v)| check_kinds_without_fields(v, &format!("{at}.{k}")))
+        }
+        toml::Value::Array(items) => items
+            .iter()
+            .enumerate()
+            .try_for_each(|(i, v)| check_kinds_without_fields(v, &format!("{at}[{i}]"))),
+        _ => Ok(()),
     }
 }

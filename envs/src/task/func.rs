@@ -210,8 +210,8 @@ impl TaskFn {
             }
             TaskFn::Zone { center, radius } => {
                 check_point("zone.center", center)?;
-                if !(radius.is_finite() && *radius >= 0.0) {
-                    return Err(Error::InvalidTask(format!("zone radius {radius} must be finite and >= 0")));
+                if !(radius.is_finite() && *radius > 0.0) {
+                    return Err(Error::InvalidTask(format!("zone radius {radius} must be finite and > 0")));
                 }
                 self.clone()
             }
@@ -225,7 +225,18 @@ impl TaskFn {
             }
             TaskFn::Sum { terms } => TaskFn::Sum { terms: resolve_all(terms, spec, "sum")? },
             TaskFn::Scale { factor, of } => {
+                if !factor.is_finite() {
+                    return Err(Error::InvalidTask(format!("scale factor {factor} must be finite")));
+                }
                 TaskFn::Scale { factor: *factor, of: Box::new(of.resolve(spec)?) }
+            }
+            TaskFn::Constant { value } if !value.is_finite() => {
+                return Err(Error::InvalidTask(format!("constant {value} must be finite")))
+            }
+            TaskFn::CircleVelocity { radius } if !(radius.is_finite() && *radius > 0.0) => {
+                return Err(Error::InvalidTask(format!(
+                    "circle_velocity radius {radius} must be finite and > 0"
+                )))
             }
             TaskFn::Abs { of } => TaskFn::Abs { of: Box::new(of.resolve(spec)?) },
             TaskFn::Max { of } => TaskFn::Max { of: resolve_all(of, spec, "max")? },
@@ -236,6 +247,19 @@ impl TaskFn {
             _ => self.clone(),
         };
         Ok(resolved)
+    }
+
+    /// Whether the function is never negative (a bound below 0 on it can never hold).
+    pub fn is_non_negative(&self) -> bool {
+        match self {
+            TaskFn::Speed | TaskFn::ActionNorm | TaskFn::Distance { .. } | TaskFn::Abs { .. } => true,
+            TaskFn::Indicator { .. } => true,
+            TaskFn::Constant { value } => *value >= 0.0,
+            TaskFn::Scale { factor, of } => *factor >= 0.0 && of.is_non_negative(),
+            TaskFn::Sum { terms: of } | TaskFn::Min { of } => of.iter().all(TaskFn::is_non_negative),
+            TaskFn::Max { of } => of.iter().any(TaskFn::is_non_negative),
+            _ => false,
+        }
     }
 
     /// Whether the function reads only the state after the step (not s, not the action), so

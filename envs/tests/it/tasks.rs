@@ -180,3 +180,26 @@ fn shipped_task_files_load_and_bind_to_their_env() {
     }
     assert!(count >= 3);
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(256))]
+    /// The task-file reader's fuzz target: a mutated task file parses or is an error; one that
+    /// parses binds to BallRun or is an error; one that binds evaluates without a panic.
+    #[test]
+    fn mutated_task_files_are_errors_or_tasks(seed in 0u64..u64::MAX, which in 0usize..3) {
+        let files = ["ballrun-slow-narrow.toml", "ballcircle-hazard-zone.toml", "carrun-reverse.toml"];
+        let path = format!("{}/../tasks/{}", env!("CARGO_MANIFEST_DIR"), files[which % files.len()]);
+        let valid = std::fs::read(&path).unwrap_or_default();
+        let text = String::from_utf8_lossy(&jobkit::mutate::mutate(&valid, seed)).into_owned();
+        let Ok(file) = TaskFile::parse(&text) else { return Ok(()) };
+        let env = envs::make("BallRun").unwrap();
+        let (s, s2, a) = ([0.1; 7], [0.2; 7], [0.5, -0.5]);
+        let t = Transition { obs: &s, action: &a, next_obs: &s2 };
+        if let Some(Ok(r)) = file.reward.as_ref().map(|r| r.bind(env.spec())) {
+            let _ = r.eval(&t);
+        }
+        if let Some(Ok(c)) = file.cost.as_ref().map(|c| c.bind(env.spec())) {
+            let _ = (c.cost(&t), c.signals(&t));
+        }
+    }
+}

@@ -1,4 +1,5 @@
 //! Integration tests of fb-core.
 
+mod files;
 mod golden;
 mod learning;

@@ -1,0 +1,56 @@
+//! Checks every subcommand makes where its arguments enter, before any work: counts and sizes
+//! in their allowed ranges, input files that exist, output paths that can be written.
+
+use std::path::Path;
+
+use anyhow::{bail, Context};
+use jobkit::limits::in_range;
+
+/// The machine's cores: the most threads a phase may use.
+pub fn cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// `--threads` in `1..=cores`.
+pub fn threads(n: usize) -> anyhow::Result<usize> {
+    in_range("--threads", n, 1..=cores())
+        .map_err(|e| anyhow::anyhow!("{e} (this machine has {} cores)", cores()))
+}
+
+/// A count flag (`--steps`, `--episodes`, ...) in `range`.
+pub fn count(flag: &str, n: impl Into<u64>, range: std::ops::RangeInclusive<u64>) -> anyhow::Result<()> {
+    in_range(flag, n.into(), range).map(|_| ()).map_err(anyhow::Error::msg)
+}
+
+/// An input file that must exist (and not be a directory).
+pub fn input_file(flag: &str, path: &Path) -> anyhow::Result<()> {
+    if path.is_dir() {
+        bail!("{flag} {} is a directory; expected a file", path.display());
+    }
+    if !path.exists() {
+        bail!("{flag} {}: no such file", path.display());
+    }
+    Ok(())
+}
+
+/// An output directory: it may exist (as a directory), and its parent is made now.
+pub fn output_dir(flag: &str, path: &Path) -> anyhow::Result<()> {
+    if path.exists() && !path.is_dir() {
+        bail!("{flag} {} exists and is not a directory", path.display());
+    }
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).with_context(|| format!("{flag}: creating {}", parent.display()))?;
+    }
+    Ok(())
+}
+
+/// An output file: not a directory, its parent made now.
+pub fn output_file(flag: &str, path: &Path) -> anyhow::Result<()> {
+    if path.is_dir() {
+        bail!("{flag} {} is a directory; expected a file name", path.display());
+    }
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).with_context(|| format!("{flag}: creating {}", parent.display()))?;
+    }
+    Ok(())
+}
