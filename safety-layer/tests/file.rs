@@ -123,3 +123,28 @@ proptest::proptest! {
         std::fs::remove_dir_all(&dir).ok();
     }
 }
+
+#[test]
+fn metadata_claiming_a_zero_or_huge_hidden_width_is_refused() {
+    let (linear, _, _) = fitted();
+    let dir = std::env::temp_dir().join(format!("fbsafe-costfile-meta-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("costs.safetensors");
+    CostModelFile { linear: Some(linear), ..Default::default() }.save(&path).unwrap();
+    let c = nn::Checkpoint::load(&path).unwrap();
+    for hidden in ["0", "4000000000"] {
+        let mut edited = nn::Checkpoint::new();
+        for (k, v) in c.metadata() {
+            edited.set_meta(k, if k == "linear.hidden" { hidden } else { v });
+        }
+        for name in c.names() {
+            let (shape, values) = c.tensor(name).unwrap();
+            edited.add_tensor(name, shape, values.to_vec()).unwrap();
+        }
+        edited.save(&path).unwrap();
+        let e = CostModelFile::load(&path).unwrap_err().to_string();
+        assert!(e.contains("costs.safetensors") && e.contains("linear.hidden") && e.contains("1..="), "{e}");
+        assert!(!e.starts_with("checkpoint"), "labelled as a checkpoint: {e}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -202,7 +202,10 @@ pub fn run(args: &EvalArgs, selection: Selection) -> anyhow::Result<()> {
     let mut outcome = Outcome::default();
     evaluator.evaluate(&agent, &selection, &mut outcome)?;
     let header = ReportHeader { lines, task: &task, r2: &r2, secs: started.elapsed().as_secs_f64() };
-    let report = write_outputs(&args.out, &args.env, &spec, &args.opts, &header, &outcome)?;
+    // The report's files go in together: an interrupted write leaves the earlier ones.
+    let staged = jobkit::atomic::StagedDir::new(&args.out)?;
+    let report = write_outputs(staged.path(), &args.env, &spec, &args.opts, &header, &outcome)?;
+    staged.commit()?;
     print!("{report}");
     Ok(())
 }
