@@ -1,0 +1,32 @@
+//! A trained baseline as an [`envs::Policy`].
+
+use envs::{Decision, Policy};
+
+use crate::Baseline;
+
+/// The deterministic policy of a trained baseline (OSRL evaluates with `deterministic=True`).
+pub struct BaselinePolicy {
+    model: Box<dyn Baseline>,
+    obs: Vec<f32>,
+    action: Vec<f32>,
+}
+
+impl BaselinePolicy {
+    /// Acts with `model`.
+    pub fn new(model: Box<dyn Baseline>) -> Self {
+        BaselinePolicy { model, obs: Vec::new(), action: Vec::new() }
+    }
+}
+
+impl Policy for BaselinePolicy {
+    fn act(&mut self, obs: &[f64], action: &mut [f64]) -> envs::Result<Decision> {
+        self.obs.clear();
+        self.obs.extend(obs.iter().map(|&v| v as f32));
+        self.action.resize(action.len(), 0.0);
+        self.model.act(&self.obs, &mut self.action).map_err(|e| envs::Error::Policy(e.to_string()))?;
+        for (a, &v) in action.iter_mut().zip(&self.action) {
+            *a = f64::from(v);
+        }
+        Ok(Decision::default())
+    }
+}
