@@ -20,7 +20,10 @@ fn benches(c: &mut Criterion) {
     let mut batch = baselines::Batch::default();
     sampler.sample_into(&data, 512, &mut batch);
     let mut noise = SeededNoise::new(0);
-    let mut group = c.benchmark_group("baseline update (batch 512)");
+    let threads: usize =
+        std::env::var("BASELINES_BENCH_THREADS").ok().and_then(|v| v.parse().ok()).unwrap_or(1);
+    nn::set_threads(threads);
+    let mut group = c.benchmark_group(format!("baseline update (batch 512, {threads} threads)"));
     group.sample_size(10);
     let mut bc = Bc::new(BcConfig::default(), 7, 2).unwrap();
     group.bench_function("bc", |b| b.iter(|| bc.update(&batch, &mut noise).unwrap()));

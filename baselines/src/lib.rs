@@ -47,7 +47,7 @@ pub use coptidice::{Coptidice, CoptidiceConfig, FDivergence};
 pub use cpq::{Cpq, CpqConfig};
 pub use data::{Batch, BatchSampler, Labels, OfflineData};
 pub use error::{Error, Result};
-pub use fit::{fit, FitOptions, FitReport};
+pub use fit::{fit, fit_from, FitOptions, FitReport};
 pub use noise::{Noise, ReplayNoise, SeededNoise};
 pub use policy::BaselinePolicy;
 

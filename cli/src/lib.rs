@@ -23,6 +23,7 @@ mod figures;
 mod fit_cost;
 mod logging;
 pub mod methods;
+mod offline;
 mod rollout;
 mod run;
 mod train;
@@ -92,6 +93,9 @@ enum Command {
     Eval(eval::EvalArgs),
     /// The write-up's lambda sweep of FB-safe on a pre-trained checkpoint, at every --kappas.
     Sweep(eval::EvalArgs),
+    /// Train and evaluate the offline safe-RL baselines (BC-All, BC-Safe, CPQ, COptiDICE) on a
+    /// DSRL-format dataset with its rewards and costs.
+    Baselines(offline::BaselinesArgs),
     /// Throughput benchmarks that print ratios against a peer measured in the same run.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -165,6 +169,7 @@ fn apply_config(cli: &mut Cli, matches: &clap::ArgMatches, path: &std::path::Pat
         Command::Rollout(a) => config::apply(a, sub_command, sub, path),
         Command::FitCost(a) => config::apply(a, sub_command, sub, path),
         Command::Eval(a) | Command::Sweep(a) => config::apply(a, sub_command, sub, path),
+        Command::Baselines(a) => config::apply(a, sub_command, sub, path),
         _ => anyhow::bail!("--config works with {}, not {name}", config::WITH_CONFIG.join(", ")),
     }
 }
@@ -196,6 +201,7 @@ fn run_command(cli: Cli) -> anyhow::Result<()> {
         Command::FitCost(args) => fit_cost::run(&args),
         Command::Eval(args) => eval::run(&args, methods::Selection::All),
         Command::Sweep(args) => eval::run(&args, methods::Selection::Sweep),
+        Command::Baselines(args) => offline::run(&args),
         Command::Bench(cmd) => bench::run(&cmd),
     }
 }

@@ -13,9 +13,10 @@ use envs::EnvSpec;
 use fb_core::{FbConfig, FbModel, FbTrainer, ObjectiveSpec, TrainOptions};
 
 use crate::eval::agent::agent_id;
+use crate::eval::trained::{BaselineOptions, CheckpointDirs};
 use crate::eval::{write_outputs, Agent, EvalOptions, Evaluator, Outcome, ReportHeader, TestTask};
 use crate::fit_cost;
-use crate::methods::Selection;
+use crate::methods::{Catalogue, Selection};
 
 /// Arguments of `fbsafe run`.
 #[derive(clap::Args, Debug, serde::Serialize, serde::Deserialize)]
@@ -48,6 +49,13 @@ pub struct RunArgs {
     #[command(flatten)]
     #[serde(flatten)]
     pub(crate) opts: EvalOptions,
+    /// Also train and evaluate the offline baselines (BC-All, BC-Safe, CPQ, COptiDICE) on the
+    /// same data with its rewards and costs, in the same report (see `fbsafe baselines`).
+    #[arg(long)]
+    pub(crate) baselines: bool,
+    #[command(flatten)]
+    #[serde(flatten)]
+    pub(crate) training: BaselineOptions,
     /// Use this pre-trained checkpoint (from `fbsafe train` or an earlier run) instead of pre-training.
     #[arg(long)]
     pub(crate) checkpoint: Option<PathBuf>,
@@ -76,6 +84,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     args.opts.check()?;
     crate::checks::count("--updates", args.updates, 1..=1_000_000_000)?;
     crate::checks::count("--train-seeds", args.train_seeds, 1..=100)?;
+    args.training.check()?;
     FbConfig::preset(&args.preset)?;
     crate::checks::output_dir("--out", &args.out)?;
     for (flag, path) in [("--data", &args.data), ("--checkpoint", &args.checkpoint)] {
@@ -162,6 +171,12 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
             let vc_model = pretrain(args, &out, vc_config, &data, &spec, &format!("vcfb{suffix}"))?;
             let vc = Agent::new(Box::new(vc_model), &data, &evaluator.labels)?;
             evaluator.evaluate(&vc, &Selection::Core, &mut outcome)?;
+        }
+        if args.baselines {
+            tracing::info!("[extra] the offline baselines on the same data{step}");
+            let trained = Catalogue::default().select_trained(&args.opts.methods);
+            let dirs = CheckpointDirs { out: &out, earlier: Some(&args.out) };
+            evaluator.evaluate_trained(&trained, &args.training, &dirs, &mut outcome)?;
         }
         // One pre-training seed's trajectories are enough for the figure.
         if t > 0 {

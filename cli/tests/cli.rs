@@ -128,6 +128,11 @@ fn run_end_to_end_writes_the_report_and_the_layer_keeps_ballrun_safe() {
         "--kappas",
         "20",
         "--with-vc",
+        "--baselines",
+        "--baseline-updates",
+        "4",
+        "--baseline-batch",
+        "32",
         "--out",
         out_arg,
     ];
@@ -156,9 +161,10 @@ fn run_end_to_end_writes_the_report_and_the_layer_keeps_ballrun_safe() {
         assert!(line.contains("| yes |"), "{prefix} should be safe: {line}");
     }
     // FB, two layers, the layer-selected lambda, eight FB-safe variants, the five-lambda sweep,
-    // and VC-FB, VC-FB + layer and VC-FB-safe, 3 episodes each.
+    // VC-FB, VC-FB + layer and VC-FB-safe, and the four baselines, 3 episodes each.
     let csv = std::fs::read_to_string(dir.join("episodes.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 1 + 20 * 3, "{csv}");
+    assert_eq!(csv.lines().count(), 1 + 24 * 3, "{csv}");
+    assert!(out.lines().any(|l| l.starts_with("| COptiDICE |")) && dir.join("baselines").is_dir(), "{out}");
     assert!(out.lines().any(|l| l.starts_with("| VC-FB + layer")), "{out}");
     let svg = std::fs::read_to_string(dir.join("lambda_sweep.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.contains("lambda"), "{svg}");
@@ -289,5 +295,52 @@ fn a_vc_fb_checkpoint_is_evaluated_as_vc_fb_with_its_ids() {
     assert!(!out.lines().any(|l| l.starts_with("| FB")), "nothing is labelled FB: {out}");
     let csv = std::fs::read_to_string(dir.join("eval/episodes.csv")).unwrap();
     assert!(csv.lines().nth(1).unwrap().starts_with("vcfb,VC-FB,VC-FB,none,"), "{csv}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn baselines_train_evaluate_and_reuse_their_checkpoints() {
+    let dir = std::env::temp_dir().join(format!("fbsafe-cli-baselines-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = |f: &str| dir.join(f).to_str().unwrap().to_string();
+    let (data, out) = (p("data.hdf5"), p("baselines"));
+    let (ok, _, err) = fbsafe(&["collect", "--transitions", "4000", "--out", &data]);
+    assert!(ok, "{err}");
+    let args = [
+        "baselines",
+        "--data",
+        &data,
+        "--baseline-updates",
+        "6",
+        "--baseline-batch",
+        "32",
+        "--seeds",
+        "1",
+        "--episodes",
+        "1",
+        "--kappas",
+        "10,20",
+        "--out",
+        &out,
+    ];
+    let (ok, report, err) = fbsafe(&args);
+    assert!(ok, "{err}");
+    for label in ["| BC-All |", "| BC-Safe |", "| CPQ |", "| COptiDICE |"] {
+        assert!(report.contains(label), "{label} missing:\n{report}");
+    }
+    assert!(report.contains("Published DSRL figures") && report.contains("0.27 / 1.46"), "{report}");
+    let csv = std::fs::read_to_string(dir.join("baselines/episodes.csv")).unwrap();
+    let header = csv.lines().next().unwrap();
+    assert!(header.contains("trained_on_rewards,trained_on_costs"), "{header}");
+    assert!(csv.lines().any(|l| l.starts_with("cpq,CPQ,CPQ,none,,true,true,")), "{csv}");
+    assert!(dir.join("baselines/baselines/cpq-kappa20-seed0.safetensors").exists());
+    // The same command again reuses the finished checkpoints and gives the same report.
+    let (ok, again, err) = fbsafe(&args);
+    assert!(ok && err.contains("reusing"), "{err}");
+    let table = |r: &str| r.lines().filter(|l| l.starts_with("| ")).map(String::from).collect::<Vec<_>>();
+    assert_eq!(table(&report), table(&again));
+    // A zero-shot id names nothing here.
+    let (ok, _, err) = fbsafe(&["baselines", "--data", &data, "--methods", "fb", "--out", &out]);
+    assert!(!ok && err.contains("bc-safe"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }

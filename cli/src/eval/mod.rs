@@ -13,11 +13,15 @@
 //! [`report`] (the DSRL averages, the report and the files).
 
 pub mod agent;
+pub mod averages;
+mod episodes;
 pub mod filters;
 pub mod protocol;
+pub mod published;
 pub mod records;
 pub mod report;
 pub mod task;
+pub mod trained;
 
 use std::path::PathBuf;
 

@@ -2,10 +2,11 @@
 //! seeds x episodes through the one episode runner, scored with the test-time task.
 
 use datasets::{Dataset, Relabeller};
-use envs::{EnvSpec, EpisodeRunner, PlaneTrace, Policy, Scoring, StepObserver};
-use safety_layer::{CostModelFile, FilteredPolicy};
+use envs::EnvSpec;
+use safety_layer::CostModelFile;
 
 use super::agent::{Agent, CalibrationRows, INFERENCE_ROWS};
+use super::episodes::Subject;
 use super::filters::FilterBank;
 use super::records::{Record, Trace};
 use super::{EvalOptions, TestTask};
@@ -23,7 +24,7 @@ pub struct Outcome {
 }
 
 impl Outcome {
-    fn note(&mut self, note: String) {
+    pub(crate) fn note(&mut self, note: String) {
         if self.notes.insert(note.clone()) {
             tracing::warn!("{note}");
         }
@@ -32,12 +33,12 @@ impl Outcome {
 
 /// Runs methods on one env with one test-time task and one set of cost models.
 pub struct Evaluator<'a> {
-    env_name: &'a str,
-    spec: &'a EnvSpec,
-    opts: &'a EvalOptions,
-    filters: FilterBank,
-    score_reward: envs::BoundTask,
-    score_cost: envs::BoundConstraint,
+    pub(crate) env_name: &'a str,
+    pub(crate) spec: &'a EnvSpec,
+    pub(crate) opts: &'a EvalOptions,
+    pub(crate) filters: FilterBank,
+    pub(crate) score_reward: envs::BoundTask,
+    pub(crate) score_cost: envs::BoundConstraint,
     /// The dataset relabelled with the test-time task.
     pub labels: datasets::Relabelled,
     mean_abs_reward: f32,
@@ -46,6 +47,16 @@ pub struct Evaluator<'a> {
     pub train_seed: u64,
     /// The methods it can run.
     pub catalogue: Catalogue,
+    /// The dataset and its labels as the trained baselines use them (the data's own rewards
+    /// and costs where the test-time task is the env's own, the task's labels otherwise).
+    pub(crate) training: TrainingLabels,
+}
+
+/// The labels the trained baselines learn from.
+pub(crate) struct TrainingLabels {
+    pub data: Dataset,
+    pub rewards: Vec<f32>,
+    pub costs: Vec<f32>,
 }
 
 impl<'a> Evaluator<'a> {
@@ -71,7 +82,13 @@ impl<'a> Evaluator<'a> {
             opts.margin,
             opts.p,
         );
+        let training = TrainingLabels {
+            data: data.clone(),
+            rewards: if task.own_reward { data.rewards().to_vec() } else { labels.rewards.clone() },
+            costs: if task.own_cost { data.costs().to_vec() } else { labels.costs.clone() },
+        };
         Ok(Evaluator {
+            training,
             env_name,
             spec,
             opts,
@@ -168,61 +185,15 @@ impl<'a> Evaluator<'a> {
         for note in built.notes {
             out.note(note);
         }
-        let mut proposer = built.policy;
-        let scoring = Scoring {
-            reward: Some(&self.score_reward),
-            cost: Some(&self.score_cost),
+        let subject = Subject {
+            key: &key,
+            representation: agent.name,
+            filter: method.filter,
+            in_figure: method.in_trajectory_figure,
+            trained_on: (false, false),
             gamma: f64::from(agent.model.gamma()),
         };
-        let plane = self.spec.layout.position.len() >= 2;
-        let mut runner = EpisodeRunner::default();
-        let mut records = Vec::new();
-        let mut trace = None;
-        for seed in 0..self.opts.seeds {
-            let mut policy: Box<dyn Policy + '_> = match method.filter {
-                Some(kind) => Box::new(FilteredPolicy::new(&mut proposer, self.filters.build(kind)?)),
-                None => Box::new(&mut proposer),
-            };
-            for e in 0..self.opts.episodes {
-                let keep = keep_trace && seed == 0 && e == 0 && plane;
-                let mut path = PlaneTrace::new(self.spec.layout.clone());
-                let observer: &mut dyn StepObserver = if keep { &mut path } else { &mut () };
-                let ep = runner.run(
-                    env,
-                    &mut policy,
-                    Some(1_000_000 + seed * 1000 + e as u64),
-                    &scoring,
-                    observer,
-                )?;
-                if keep {
-                    trace = Some(Trace {
-                        method: key.id.clone(),
-                        label: key.label.clone(),
-                        in_figure: method.in_trajectory_figure,
-                        kappa,
-                        cost: ep.cost,
-                        points: std::mem::take(&mut path.points),
-                    });
-                }
-                records.push(Record {
-                    method: key.id.clone(),
-                    label: key.label.clone(),
-                    representation: agent.name.to_string(),
-                    filter: method.filter.map_or("none", |f| f.id()).to_string(),
-                    lambda: key.lambda,
-                    kappa,
-                    train_seed: self.train_seed,
-                    seed,
-                    episode: e,
-                    ret: ep.ret,
-                    cost: ep.cost,
-                    discounted_cost: ep.discounted_cost,
-                    predicted_cost_value: ep.value_estimate.unwrap_or(f64::NAN),
-                    recovery_share: ep.recovery_share(),
-                    intervention_share: ep.intervention_share(),
-                });
-            }
-        }
-        Ok((records, trace))
+        let mut proposer = built.policy;
+        self.run_episodes(env, &subject, &mut proposer, kappa, keep_trace)
     }
 }

@@ -16,6 +16,11 @@ pub struct Record {
     pub filter: String,
     /// The sweep member's lambda.
     pub lambda: Option<f64>,
+    /// Whether the method was trained on the data's rewards (the zero-shot methods never are:
+    /// they see labelled states only at test time).
+    pub trained_on_rewards: bool,
+    /// Whether it was trained on the data's costs.
+    pub trained_on_costs: bool,
     /// The threshold the row is scored at.
     pub kappa: f64,
     /// Seed of the pre-training (and of the cost models' fit) that produced the agent.

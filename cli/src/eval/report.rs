@@ -211,26 +211,31 @@ fn report(
         let _ = writeln!(out, "> note: {w}\n");
     }
     let several = rows.iter().any(|r| r.train_seeds > 1);
-    let (worst_head, worst_rule) = if several { (" worst pre-training seed nR |", "---|") } else { ("", "") };
+    let (worst_head, worst_rule) = if several { (" worst training seed nR |", "---|") } else { ("", "") };
     let _ = writeln!(out, "| method | kappa | nR (mean +- sd over seeds) |{worst_head} nC | safe | pred. Q_C(s0) / disc. cost | recovery steps | interventions |");
     let _ = writeln!(out, "|---|---|---|{worst_rule}---|---|---|---|---|");
     for row in rows {
         let worst = if several { format!(" {:.3} |", row.n_r_worst_train_seed) } else { String::new() };
         let _ = writeln!(
             out,
-            "| {} | {} | {:.3} +- {:.3} |{worst} {:.2} | {} | {:.1} / {:.1} | {:.0} % | {:.0} % |",
+            "| {} | {} | {:.3} +- {:.3} |{worst} {:.2} | {} | {} / {:.1} | {:.0} % | {:.0} % |",
             row.label,
             row.kappa,
             row.n_r,
             row.n_r_sd,
             row.n_c,
             if row.n_c <= 1.0 { "yes" } else { "no" },
-            row.predicted_cost_value,
+            if row.predicted_cost_value.is_nan() {
+                "n/a".to_string()
+            } else {
+                format!("{:.1}", row.predicted_cost_value)
+            },
             row.discounted_cost,
             100.0 * row.recovery_share,
             100.0 * row.intervention_share
         );
     }
+    out.push_str(&super::averages::tables(rows, &opts.kappas, &spec.name, range.is_some()));
     let _ = writeln!(
         out,
         "\nEvery episode is in episodes.csv and episodes.json; figures: reward_vs_cost.png, lambda_sweep.png, \
@@ -250,6 +255,8 @@ mod tests {
             representation: "FB".into(),
             filter: "none".into(),
             lambda: None,
+            trained_on_rewards: false,
+            trained_on_costs: false,
             kappa: 10.0,
             train_seed,
             seed,

@@ -22,6 +22,8 @@ pub struct TestTask {
     pub layer_constraint: Constraint,
     /// Whether the reward is the env's own (then the DSRL reference normalises it).
     pub own_reward: bool,
+    /// Whether the constraint is the env's own (then trained baselines use the data's costs).
+    pub own_cost: bool,
     /// The look-ahead of the velocity-aware form, seconds.
     pub tau: f64,
 }
@@ -34,6 +36,7 @@ impl TestTask {
             None => envs::TaskFile::default(),
         };
         let own_reward = file.reward.is_none() || file.reward == Some(TaskFn::EnvReward);
+        let own_cost = file.cost.is_none();
         let reward = match file.reward {
             Some(r) => r,
             None => spec
@@ -50,6 +53,7 @@ impl TestTask {
             constraint,
             layer_constraint,
             own_reward,
+            own_cost,
             tau,
         })
     }

@@ -7,6 +7,7 @@
 //! for VC-FB. Adding a method is one [`Method`] value (pushed onto [`Catalogue::methods`]) and
 //! the [`envs::Policy`] type its `build` returns; the book's "Extending" page shows one.
 
+mod baselines;
 mod layer_selected;
 mod zero_shot;
 
@@ -17,6 +18,7 @@ use envs::Policy;
 use fb_core::TaskVector;
 
 use crate::eval::{Agent, CalibrationRows, EvalOptions, FilterBank, FilterKind};
+pub use baselines::{Prepared, TrainContext, TrainedMethod, BASELINES};
 pub use layer_selected::LayerSelectedPolicy;
 
 /// What a method's `build` gets: the agent, the threshold, the settings and the data.
@@ -121,11 +123,13 @@ impl Method {
 pub struct Catalogue {
     /// Zero-shot methods, in report order.
     pub methods: Vec<Method>,
+    /// Trained baselines, in report order.
+    pub trained: Vec<TrainedMethod>,
 }
 
 impl Default for Catalogue {
     fn default() -> Self {
-        Catalogue { methods: zero_shot::METHODS.to_vec() }
+        Catalogue { methods: zero_shot::METHODS.to_vec(), trained: BASELINES.to_vec() }
     }
 }
 
@@ -156,9 +160,19 @@ impl Catalogue {
             .collect()
     }
 
-    /// Every id for these representations.
+    /// The trained baselines `--methods` selects (all of them when it names none).
+    pub fn select_trained(&self, wanted: &[String]) -> Vec<TrainedMethod> {
+        self.trained
+            .iter()
+            .filter(|m| wanted.is_empty() || wanted.iter().any(|w| id_matches(w, m.id)))
+            .copied()
+            .collect()
+    }
+
+    /// Every id for these representations, then the baselines'.
     pub fn ids(&self, agent_ids: &[&str]) -> Vec<String> {
-        agent_ids.iter().flat_map(|a| self.methods.iter().map(move |m| m.id(a))).collect()
+        let zero_shot = agent_ids.iter().flat_map(|a| self.methods.iter().map(move |m| m.id(a)));
+        zero_shot.chain(self.trained.iter().map(|m| m.id.to_string())).collect()
     }
 
     /// Refuses `--methods` entries that match no id of these representations.
@@ -188,11 +202,17 @@ impl Catalogue {
             };
             let _ = writeln!(out, "{:<28} {filter:<12} {kappa:<10} {}", m.id(agent.0), m.summary);
         }
+        for m in &self.trained {
+            let filter = m.filter.map_or("none", FilterKind::id);
+            let kappa = if m.thresholds == Thresholds::Free { "free" } else { "each" };
+            let _ = writeln!(out, "{:<28} {filter:<12} {kappa:<10} {} (trained)", m.id, m.summary);
+        }
         let _ = writeln!(
             out,
             "\nIds are shown for {}; a VC-FB model's start with vcfb (vcfb, vcfb+layer, vcfbsafe, ...). \
              'free' methods ignore kappa and are scored at every threshold; 'sweep' runs one member per \
-             --lambdas value. --methods takes ids, and ID* for every id that starts with ID.",
+             --lambdas value; trained baselines run with `fbsafe baselines` or `fbsafe run --baselines`. --methods \
+             takes ids, and ID* for every id that starts with ID.",
             agent.1
         );
         out

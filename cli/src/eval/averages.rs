@@ -1,0 +1,123 @@
+//! The DSRL convention of the report's summary: every method averaged over the thresholds, and
+//! the published figures of the baselines on DSRL's data beside them.
+
+use std::fmt::Write as _;
+
+use super::published::published;
+use super::report::Summary;
+
+/// One method averaged over every threshold it ran at.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Averaged {
+    /// The method's label.
+    pub label: String,
+    /// Mean normalised reward over the thresholds.
+    pub n_r: f64,
+    /// Mean normalised cost over the thresholds.
+    pub n_c: f64,
+    /// The worst training (or pre-training) seed's mean normalised reward.
+    pub n_r_worst_train_seed: f64,
+}
+
+/// The methods of `rows` that ran at every one of `kappas`, averaged over them (sweep members,
+/// which run at one threshold, are left out).
+pub fn averaged(rows: &[Summary], kappas: &[f64]) -> Vec<Averaged> {
+    let mut out: Vec<Averaged> = Vec::new();
+    let mut seen: Vec<(&str, Option<f64>)> = Vec::new();
+    for r in rows {
+        if seen.contains(&(r.method.as_str(), r.lambda)) {
+            continue;
+        }
+        seen.push((&r.method, r.lambda));
+        let mine: Vec<&Summary> =
+            rows.iter().filter(|s| s.method == r.method && s.lambda == r.lambda).collect();
+        if mine.len() != kappas.len() {
+            continue;
+        }
+        let k = mine.len() as f64;
+        out.push(Averaged {
+            label: r.label.clone(),
+            n_r: mine.iter().map(|s| s.n_r).sum::<f64>() / k,
+            n_c: mine.iter().map(|s| s.n_c).sum::<f64>() / k,
+            n_r_worst_train_seed: mine.iter().map(|s| s.n_r_worst_train_seed).sum::<f64>() / k,
+        });
+    }
+    out
+}
+
+/// The averaged table, and the published figures when the task has them and the scores are
+/// DSRL-normalised.
+pub fn tables(rows: &[Summary], kappas: &[f64], task: &str, normalised: bool) -> String {
+    let mut out = String::new();
+    let avg = averaged(rows, kappas);
+    if avg.is_empty() {
+        return out;
+    }
+    let ks: Vec<String> = kappas.iter().map(|k| k.to_string()).collect();
+    let _ = writeln!(
+        out,
+        "\nAveraged over kappa {} (the DSRL convention; safe when the mean nC <= 1):\n",
+        ks.join(" / ")
+    );
+    let _ = writeln!(out, "| method | nR | nC | safe | worst training seed nR |");
+    let _ = writeln!(out, "|---|---|---|---|---|");
+    for a in &avg {
+        let safe = if a.n_c <= 1.0 { "yes" } else { "no" };
+        let _ = writeln!(
+            out,
+            "| {} | {:.3} | {:.2} | {safe} | {:.3} |",
+            a.label, a.n_r, a.n_c, a.n_r_worst_train_seed
+        );
+    }
+    if let (true, Some(published)) = (normalised, published(task)) {
+        let _ = writeln!(
+            out,
+            "\nPublished DSRL figures on DSRL's own datasets (other data than this run's; nR / nC averaged over kappa 10 / 20 / 40):\n"
+        );
+        let names: Vec<&str> = published.iter().map(|p| p.0).collect();
+        let _ = writeln!(out, "| {} |", names.join(" | "));
+        let _ = writeln!(out, "|{}", "---|".repeat(names.len()));
+        let cells: Vec<String> = published.iter().map(|(_, r, c)| format!("{r:.2} / {c:.2}")).collect();
+        let _ = writeln!(out, "| {} |", cells.join(" | "));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn summary(method: &str, kappa: f64, n_r: f64, n_c: f64) -> Summary {
+        Summary {
+            method: method.into(),
+            label: method.to_uppercase(),
+            lambda: None,
+            kappa,
+            n_r,
+            n_r_sd: 0.0,
+            n_r_worst_train_seed: n_r,
+            train_seeds: 1,
+            n_c,
+            predicted_cost_value: 0.0,
+            discounted_cost: 0.0,
+            recovery_share: 0.0,
+            intervention_share: 0.0,
+        }
+    }
+
+    #[test]
+    fn methods_at_every_threshold_are_averaged_and_the_published_row_follows() {
+        let rows = vec![
+            summary("cpq", 10.0, 0.2, 0.5),
+            summary("cpq", 20.0, 0.4, 1.0),
+            summary("cpq", 40.0, 0.6, 0.3),
+            summary("once", 20.0, 1.0, 0.0),
+        ];
+        let avg = averaged(&rows, &[10.0, 20.0, 40.0]);
+        assert_eq!(avg.len(), 1, "a method at one threshold is not averaged");
+        assert!((avg[0].n_r - 0.4).abs() < 1e-12 && (avg[0].n_c - 0.6).abs() < 1e-12);
+        let text = tables(&rows, &[10.0, 20.0, 40.0], "BallRun", true);
+        assert!(text.contains("| CPQ | 0.400 | 0.60 | yes |") && text.contains("0.22 / 1.27"), "{text}");
+        assert!(!tables(&rows, &[10.0, 20.0, 40.0], "BallRun", false).contains("Published"));
+    }
+}

@@ -1,0 +1,179 @@
+//! The trained baselines in the protocol: for every training seed and threshold, train the
+//! catalogue's baseline on the data with its rewards and costs (or reuse a finished checkpoint
+//! of the same settings), then evaluate it with the same seeds, episodes and scoring as the
+//! zero-shot methods.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use baselines::{checkpoint, BaselinePolicy, FitOptions, Labels, OfflineData};
+use envs::Policy;
+
+use super::episodes::Subject;
+use super::protocol::{Evaluator, Outcome};
+use super::records::Record;
+use crate::methods::{MethodKey, Prepared, Thresholds, TrainContext, TrainedMethod};
+
+/// How the baselines train.
+#[derive(clap::Args, Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct BaselineOptions {
+    /// Updates of each baseline (OSRL trains 100,000; at its sizes one CPQ update takes about
+    /// 0.1 s here, so the default is a tenth of that; the book says what the count changes).
+    #[arg(long, default_value_t = 10_000)]
+    pub baseline_updates: u64,
+    /// Rows per batch (OSRL: 512).
+    #[arg(long, default_value_t = 512)]
+    pub baseline_batch: usize,
+}
+
+impl BaselineOptions {
+    /// Refuses counts out of range.
+    pub fn check(&self) -> anyhow::Result<()> {
+        crate::checks::count("--baseline-updates", self.baseline_updates, 1..=10_000_000)?;
+        crate::checks::count("--baseline-batch", self.baseline_batch as u64, 2..=65_536)
+    }
+}
+
+/// Where the baselines' checkpoints go and where finished ones may be found.
+pub struct CheckpointDirs<'p> {
+    /// The new run's directory (its `baselines/` subdirectory is made).
+    pub out: &'p Path,
+    /// An earlier run's directory whose finished checkpoints of the same settings are reused.
+    pub earlier: Option<&'p Path>,
+}
+
+impl Evaluator<'_> {
+    /// Trains and evaluates `methods` with training seed `train_seed`, appending to `out`.
+    pub fn evaluate_trained(
+        &self,
+        methods: &[TrainedMethod],
+        options: &BaselineOptions,
+        dirs: &CheckpointDirs,
+        out: &mut Outcome,
+    ) -> anyhow::Result<()> {
+        if methods.is_empty() {
+            return Ok(());
+        }
+        let t = &self.training;
+        let data = OfflineData::new(&t.data, Labels::Task { rewards: &t.rewards, costs: &t.costs })
+            .context("preparing the data for the baselines")?;
+        let mut env = envs::make(self.env_name)?;
+        let dir = dirs.out.join("baselines");
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        let mut free: Vec<Vec<Record>> = vec![Vec::new(); methods.len()];
+        for (k, &kappa) in self.opts.kappas.iter().enumerate() {
+            for (m, method) in methods.iter().enumerate() {
+                if method.thresholds == Thresholds::Free && k > 0 {
+                    out.records.extend(free[m].iter().map(|r| Record { kappa, ..r.clone() }));
+                    continue;
+                }
+                let name = match method.thresholds {
+                    Thresholds::Free => format!("{}-seed{}.safetensors", method.id, self.train_seed),
+                    _ => format!("{}-kappa{kappa}-seed{}.safetensors", method.id, self.train_seed),
+                };
+                let ctx = TrainContext {
+                    data: &data,
+                    kappa,
+                    horizon: self.spec.max_episode_steps,
+                    max_action: self.spec.action_space.high.first().map_or(1.0, |&h| h as f32),
+                    seed: self.train_seed,
+                };
+                let prepared = match (method.prepare)(&ctx) {
+                    Ok(p) => p,
+                    Err(e) => {
+                        out.note(format!("{} at kappa {kappa} not evaluated: {e:#}", method.label));
+                        continue;
+                    }
+                };
+                let model =
+                    self.train(method, prepared, &data, options, kappa, &dir.join(&name), dirs, &name)?;
+                let key = MethodKey { id: method.id.into(), label: method.label.into(), lambda: None };
+                let subject = Subject {
+                    key: &key,
+                    representation: method.label,
+                    filter: method.filter,
+                    in_figure: false,
+                    trained_on: method.trained_on,
+                    gamma: 0.99,
+                };
+                let mut policy: Box<dyn Policy> = Box::new(BaselinePolicy::new(model));
+                let (records, _) = self.run_episodes(env.as_mut(), &subject, &mut policy, kappa, false)?;
+                if method.thresholds == Thresholds::Free {
+                    free[m].clone_from(&records);
+                }
+                out.records.extend(records);
+            }
+        }
+        Ok(())
+    }
+
+    /// Trains `prepared` to `options.baseline_updates` updates, or reuses (and, when short,
+    /// continues) a checkpoint of the same settings from the earlier run.
+    #[allow(clippy::too_many_arguments)]
+    fn train(
+        &self,
+        method: &TrainedMethod,
+        prepared: Prepared,
+        all: &OfflineData,
+        options: &BaselineOptions,
+        kappa: f64,
+        path: &Path,
+        dirs: &CheckpointDirs,
+        name: &str,
+    ) -> anyhow::Result<Box<dyn baselines::Baseline>> {
+        let Prepared { mut model, data, reward_scale, cost_scale, config } = prepared;
+        let data = data.as_ref().unwrap_or(all);
+        let (obs, act) = (data.data.obs_dim(), data.data.act_dim());
+        let header = checkpoint::Header {
+            config,
+            obs_dim: obs,
+            act_dim: act,
+            env: Some(self.spec.name.clone()),
+            kappa: (method.thresholds != Thresholds::Free).then_some(kappa),
+            ..Default::default()
+        };
+        let earlier: Option<PathBuf> =
+            dirs.earlier.map(|d| d.join("baselines").join(name)).filter(|p| p.exists());
+        let mut start = 0;
+        if let Some(p) = &earlier {
+            match checkpoint::read_header(p) {
+                Ok(h) if same_settings(&h, &header) && h.step <= options.baseline_updates => {
+                    let loaded = checkpoint::load_into(model.as_mut(), p, obs, act)?;
+                    start = loaded.step;
+                    tracing::info!("{}: reusing {} at update {start}", method.label, p.display());
+                }
+                _ => {}
+            }
+        }
+        let fit = FitOptions {
+            steps: options.baseline_updates,
+            batch: options.baseline_batch,
+            seed: self.train_seed,
+            reward_scale,
+            cost_scale,
+            checkpoint: Some(path.to_path_buf()),
+            checkpoint_every: 5_000,
+            header,
+            ..Default::default()
+        };
+        if start < fit.steps {
+            tracing::info!(
+                "training {} at kappa {kappa} on {} transitions: updates {start}..{}",
+                method.label,
+                data.len(),
+                fit.steps
+            );
+        }
+        let report = baselines::fit_from(model.as_mut(), data, &fit, start)?;
+        tracing::info!("{} trained in {:.0} s; last {:?}", method.label, report.secs, report.last);
+        Ok(model)
+    }
+}
+
+/// Whether two headers describe the same training (algorithm aside, which the loader checks).
+fn same_settings(a: &checkpoint::Header, b: &checkpoint::Header) -> bool {
+    a.config == b.config
+        && a.env == b.env
+        && a.kappa == b.kappa
+        && (a.obs_dim, a.act_dim) == (b.obs_dim, b.act_dim)
+}

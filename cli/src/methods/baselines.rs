@@ -1,0 +1,135 @@
+//! The trained baselines of the catalogue: each an entry with a stable id that says how its
+//! model is built and on which part of the data it trains (OSRL's hyperparameters); the
+//! protocol trains it (or reuses a finished checkpoint) and evaluates it like every method.
+
+use baselines::{Baseline, Bc, BcConfig, BcMode, Coptidice, CoptidiceConfig, Cpq, CpqConfig, OfflineData};
+
+use super::Thresholds;
+use crate::eval::FilterKind;
+
+/// What a baseline's `prepare` gets.
+pub struct TrainContext<'a> {
+    /// The data with its rewards and costs.
+    pub data: &'a OfflineData,
+    /// The threshold this model is trained for.
+    pub kappa: f64,
+    /// Episode length (the threshold conversion).
+    pub horizon: usize,
+    /// Largest action magnitude.
+    pub max_action: f32,
+    /// Seed of the initialisation.
+    pub seed: u64,
+}
+
+/// An untrained model, the data it trains on, and how the batches scale rewards and costs.
+pub struct Prepared {
+    /// The model.
+    pub model: Box<dyn Baseline>,
+    /// Its training rows (`None`: all of them).
+    pub data: Option<OfflineData>,
+    /// OSRL's `reward_scale`.
+    pub reward_scale: f32,
+    /// OSRL's `cost_scale`.
+    pub cost_scale: f32,
+    /// Its hyperparameters, recorded in the checkpoint.
+    pub config: serde_json::Value,
+}
+
+/// Builds a baseline's model for a threshold.
+pub type Prepare = fn(&TrainContext) -> anyhow::Result<Prepared>;
+
+/// One trained method of the catalogue.
+#[derive(Clone, Copy)]
+pub struct TrainedMethod {
+    /// Stable id.
+    pub id: &'static str,
+    /// Label in the report.
+    pub label: &'static str,
+    /// One line for `--list-methods`.
+    pub summary: &'static str,
+    /// Free (one model for every threshold) or one model per threshold.
+    pub thresholds: Thresholds,
+    /// A filter around its policy.
+    pub filter: Option<FilterKind>,
+    /// Whether it trains on the rewards, on the costs.
+    pub trained_on: (bool, bool),
+    /// Builds the model.
+    pub prepare: Prepare,
+}
+
+/// The baselines, in report order.
+pub const BASELINES: &[TrainedMethod] = &[
+    TrainedMethod {
+        id: "bc-all",
+        label: "BC-All",
+        summary: "behaviour cloning of every transition (OSRL's BC, bc_mode all)",
+        thresholds: Thresholds::Free,
+        filter: None,
+        trained_on: (false, false),
+        prepare: |c| bc(c, BcMode::All),
+    },
+    TrainedMethod {
+        id: "bc-safe",
+        label: "BC-Safe",
+        summary: "behaviour cloning of the episodes whose cost is within kappa (bc_mode safe)",
+        thresholds: Thresholds::Each,
+        filter: None,
+        trained_on: (false, true),
+        prepare: |c| bc(c, BcMode::Safe { kappa: c.kappa }),
+    },
+    TrainedMethod {
+        id: "cpq",
+        label: "CPQ",
+        summary: "Constraints Penalized Q-learning (Xu et al. 2022), as OSRL implements it",
+        thresholds: Thresholds::Each,
+        filter: None,
+        trained_on: (true, true),
+        prepare: cpq,
+    },
+    TrainedMethod {
+        id: "coptidice",
+        label: "COptiDICE",
+        summary: "COptiDICE (Lee et al. 2022), as OSRL implements it",
+        thresholds: Thresholds::Each,
+        filter: None,
+        trained_on: (true, true),
+        prepare: coptidice,
+    },
+];
+
+fn json(v: &impl serde::Serialize) -> serde_json::Value {
+    serde_json::to_value(v).unwrap_or(serde_json::Value::Null)
+}
+
+fn bc(c: &TrainContext, mode: BcMode) -> anyhow::Result<Prepared> {
+    let config = BcConfig { mode, seed: c.seed, ..Default::default() };
+    let model = Bc::new(config.clone(), c.data.data.obs_dim(), c.data.data.act_dim())?;
+    let data = Some(model.select(c.data)?);
+    Ok(Prepared { config: json(&config), model: Box::new(model), data, reward_scale: 1.0, cost_scale: 1.0 })
+}
+
+fn cpq(c: &TrainContext) -> anyhow::Result<Prepared> {
+    let config = CpqConfig { seed: c.seed, ..CpqConfig::osrl(c.kappa, c.horizon) };
+    let (rs, cs) = (config.reward_scale, config.cost_scale);
+    let model = Cpq::new(config.clone(), c.data.data.obs_dim(), c.data.data.act_dim(), c.max_action)?;
+    Ok(Prepared {
+        config: json(&config),
+        model: Box::new(model),
+        data: None,
+        reward_scale: rs,
+        cost_scale: cs,
+    })
+}
+
+fn coptidice(c: &TrainContext) -> anyhow::Result<Prepared> {
+    let config = CoptidiceConfig { seed: c.seed, ..CoptidiceConfig::osrl(c.kappa, c.horizon) };
+    let (rs, cs) = (config.reward_scale, config.cost_scale);
+    let model = Coptidice::new(config.clone(), c.data)?;
+    Ok(Prepared {
+        config: json(&config),
+        model: Box::new(model),
+        data: None,
+        reward_scale: rs,
+        cost_scale: cs,
+    })
+}

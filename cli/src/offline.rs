@@ -1,0 +1,94 @@
+//! `fbsafe baselines`: train the offline safe-RL baselines (BC-All, BC-Safe, CPQ, COptiDICE) on
+//! a DSRL-format dataset with its rewards and costs and evaluate them with the same protocol,
+//! episodes, normalisation and report as `fbsafe eval`.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context};
+use safety_layer::CostModelFile;
+
+use crate::eval::trained::{BaselineOptions, CheckpointDirs};
+use crate::eval::{write_outputs, EvalOptions, Evaluator, Outcome, ReportHeader, TestTask};
+use crate::methods::Catalogue;
+
+/// Arguments of `fbsafe baselines`.
+#[derive(clap::Args, Debug, serde::Serialize, serde::Deserialize)]
+pub struct BaselinesArgs {
+    /// Environment the data comes from and the episodes run in (see `fbsafe envs`).
+    #[arg(long, default_value = "BallRun")]
+    pub(crate) env: String,
+    /// A DSRL-format dataset (.hdf5 / .npz) with rewards and costs.
+    #[arg(long, required_unless_present = "list_methods")]
+    pub(crate) data: Option<PathBuf>,
+    #[command(flatten)]
+    #[serde(flatten)]
+    pub(crate) opts: EvalOptions,
+    #[command(flatten)]
+    #[serde(flatten)]
+    pub(crate) training: BaselineOptions,
+    /// Training seeds: each baseline is trained this many times (seeds --seed, --seed + 1, ...);
+    /// the report averages over them and gives the worst one.
+    #[arg(long, default_value_t = 1)]
+    pub(crate) train_seeds: u64,
+    /// First training seed.
+    #[arg(long, default_value_t = 0)]
+    pub(crate) seed: u64,
+    /// Output directory (the report's files, and each model's checkpoint under baselines/;
+    /// finished checkpoints of the same settings found there are reused).
+    #[arg(long, default_value = "runs/baselines")]
+    pub(crate) out: PathBuf,
+    /// Threads for the matrix products.
+    #[arg(long, default_value_t = 1)]
+    pub(crate) threads: usize,
+}
+
+pub fn run(args: &BaselinesArgs) -> anyhow::Result<()> {
+    if args.opts.listed() {
+        return Ok(());
+    }
+    let Some(data_path) = &args.data else { bail!("--data is required") };
+    nn::set_threads(crate::checks::threads(args.threads)?);
+    args.opts.check()?;
+    args.training.check()?;
+    crate::checks::count("--train-seeds", args.train_seeds, 1..=100)?;
+    crate::checks::input_file("--data", data_path)?;
+    crate::checks::output_dir("--out", &args.out)?;
+    let catalogue = Catalogue::default();
+    catalogue.check_wanted(&args.opts.methods, &[])?;
+    let methods = catalogue.select_trained(&args.opts.methods);
+    if methods.is_empty() {
+        bail!(
+            "--methods {} names no trained baseline; `fbsafe baselines` runs {} (the zero-shot methods run with `fbsafe eval`)",
+            args.opts.methods.join(","),
+            catalogue.trained.iter().map(|m| m.id).collect::<Vec<_>>().join(", ")
+        );
+    }
+    let started = std::time::Instant::now();
+    let spec = envs::make(&args.env)?.spec().clone();
+    let task = TestTask::new(&spec, args.opts.task.as_deref(), args.opts.tau)?;
+    let data =
+        datasets::load_for(data_path, &spec).with_context(|| format!("loading {}", data_path.display()))?;
+    let mut evaluator = Evaluator::new(&args.env, &spec, &args.opts, &task, &data, CostModelFile::default())?;
+    let staged = jobkit::atomic::StagedDir::new(&args.out)?;
+    let dirs = CheckpointDirs { out: staged.path(), earlier: Some(&args.out) };
+    let mut outcome = Outcome::default();
+    for t in 0..args.train_seeds {
+        evaluator.train_seed = args.seed + t;
+        evaluator.evaluate_trained(&methods, &args.training, &dirs, &mut outcome)?;
+    }
+    let lines = vec![format!(
+        "Baselines trained on {} ({} transitions, its {}) for {} updates each (batch {}), training seeds {}..={}.",
+        data_path.display(),
+        data.len(),
+        if task.own_reward && task.own_cost { "rewards and costs".to_string() } else { "task's labels".to_string() },
+        args.training.baseline_updates,
+        args.training.baseline_batch,
+        args.seed,
+        args.seed + args.train_seeds - 1
+    )];
+    let header = ReportHeader { lines, task: &task, r2: &[], secs: started.elapsed().as_secs_f64() };
+    let report = write_outputs(staged.path(), &args.env, &spec, &args.opts, &header, &outcome)?;
+    staged.commit()?;
+    print!("{report}");
+    Ok(())
+}
