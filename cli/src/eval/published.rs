@@ -4,8 +4,12 @@
 //! listed beside TraC in Gong et al. 2025, arXiv 2412.15429). Reports show them as published
 //! on other data, never as this run's.
 
-/// (task, [(method, normalised reward, normalised cost)]).
-const PUBLISHED: &[(&str, [(&str, f64, f64); 5])] = &[
+/// (method, normalised reward, normalised cost).
+type Figure = (&'static str, f64, f64);
+
+/// (task, the five baselines' figures).
+#[allow(clippy::approx_constant)] // 3.14 is COptiDICE's published cost on CarCircle, not pi.
+const PUBLISHED: &[(&str, [Figure; 5])] = &[
     (
         "BallRun",
         [
@@ -89,6 +93,6 @@ const PUBLISHED: &[(&str, [(&str, f64, f64); 5])] = &[
 ];
 
 /// The published figures of a task, if DSRL has it.
-pub fn published(task: &str) -> Option<&'static [(&'static str, f64, f64)]> {
+pub fn published(task: &str) -> Option<&'static [Figure]> {
     PUBLISHED.iter().find(|(t, _)| *t == task).map(|(_, rows)| rows.as_slice())
 }
