@@ -1,7 +1,8 @@
 //! `fbsafe bench`: throughput against a peer measured in the same run, one module per thing
-//! measured ([`envs`]: native and real steps, and the bridge; [`datasets`]; [`mlp`]; [`fb`]),
+//! measured ([`envs`]: native and real steps, and the bridge; [`datasets`]; [`mlp`]; [`fb`]; [`baselines`]),
 //! the peer processes run by [`peer`] (with a timeout).
 
+mod baselines;
 mod datasets;
 mod envs;
 mod fb;
@@ -19,6 +20,8 @@ pub enum BenchCommand {
     Mlp(mlp::MlpBenchArgs),
     /// One FB (or VC-FB) update, fb-core beside the PyTorch peer at the same sizes and threads.
     Fb(fb::FbBenchArgs),
+    /// One update of BC, CPQ and COptiDICE, the baselines crate beside OSRL's own code (osrl-lib).
+    Baselines(baselines::BaselinesBenchArgs),
     /// Dataset load (beside h5py on the same file), relabelling and batch sampling at 1M transitions.
     Datasets(datasets::DatasetBenchArgs),
     /// Gymnasium bridge overhead: the real Bullet-Safety-Gym stepped through `gym:` ids beside
@@ -32,6 +35,7 @@ pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Mlp(args) => mlp::bench_mlp(args),
         BenchCommand::Datasets(args) => datasets::bench_datasets(args),
         BenchCommand::Fb(args) => fb::bench_fb(args),
+        BenchCommand::Baselines(args) => baselines::bench_baselines(args),
         BenchCommand::Bridge(args) => envs::bench_bridge(args),
     }
 }

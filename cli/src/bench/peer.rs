@@ -27,12 +27,17 @@ pub fn stdout(python: &Path, script: &str, args: &[String]) -> anyhow::Result<St
     Ok(String::from_utf8_lossy(&out.stdout).into_owned())
 }
 
-/// The number `field` of the one JSON object a peer prints.
+/// The JSON object a peer prints as its last line (a library may print notices before it).
+pub fn json_line(python: &Path, script: &str, args: &[String]) -> anyhow::Result<serde_json::Value> {
+    let out = stdout(python, script, args)?;
+    let line = out.lines().rev().find(|l| !l.trim().is_empty()).unwrap_or_default();
+    serde_json::from_str(line.trim()).with_context(|| format!("unexpected output of {script}: {out:?}"))
+}
+
+/// The number `field` of the JSON object a peer prints.
 pub fn json_field(python: &Path, script: &str, args: &[String], field: &str) -> anyhow::Result<f64> {
-    let line = stdout(python, script, args)?;
-    let v: serde_json::Value = serde_json::from_str(line.trim())
-        .with_context(|| format!("unexpected output of {script}: {line:?}"))?;
-    v[field].as_f64().with_context(|| format!("no {field} in the output of {script}: {line:?}"))
+    let v = json_line(python, script, args)?;
+    v[field].as_f64().with_context(|| format!("no {field} in the output of {script}: {v}"))
 }
 
 /// `--name value` pairs as arguments.
