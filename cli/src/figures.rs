@@ -49,38 +49,45 @@ impl Figures<'_> {
         draw_svg(SVGBackend::new(&svg, size).into_drawing_area(), &svg)
     }
 
-    /// reward_vs_cost.png / .svg.
-    pub fn reward_vs_cost(&self, rows: &[Summary]) -> anyhow::Result<()> {
+    /// reward_vs_cost.png / .svg; returns the stem drawn.
+    pub fn reward_vs_cost(&self, rows: &[Summary]) -> anyhow::Result<Option<&'static str>> {
         let title = format!("{}: reward vs cost", self.env);
         self.both(
             "reward_vs_cost",
             WIDE,
             |root, path| reward_vs_cost(root, path, &title, rows),
             |root, path| reward_vs_cost(root, path, &title, rows),
-        )
+        )?;
+        Ok(Some("reward_vs_cost"))
     }
 
-    /// lambda_sweep.png / .svg (nothing when no sweep was run at `kappa`).
-    pub fn lambda_sweep(&self, rows: &[Summary], kappa: f64) -> anyhow::Result<()> {
+    /// lambda_sweep.png / .svg (nothing when no sweep was run at `kappa`); returns the stem drawn.
+    pub fn lambda_sweep(&self, rows: &[Summary], kappa: f64) -> anyhow::Result<Option<&'static str>> {
         let rows: Vec<Summary> = rows.iter().filter(|r| r.kappa == kappa).cloned().collect();
         let title = format!("{}: FB-safe lambda sweep (kappa {kappa})", self.env);
         if sweep_points(&rows).is_empty() {
-            return Ok(());
+            return Ok(None);
         }
         self.both(
             "lambda_sweep",
             SIZE,
             |root, path| lambda_sweep(root, path, &title, &rows),
             |root, path| lambda_sweep(root, path, &title, &rows),
-        )
+        )?;
+        Ok(Some("lambda_sweep"))
     }
 
     /// trajectories.png / .svg: seed 0's first episode of the plain and layered methods in the
-    /// plane, with the constraint's walls and zones (nothing when no trace was kept).
-    pub fn trajectories(&self, traces: &[Trace], constraint: &Constraint) -> anyhow::Result<()> {
+    /// plane, with the constraint's walls and zones (nothing when no trace was kept); returns
+    /// the stem drawn.
+    pub fn trajectories(
+        &self,
+        traces: &[Trace],
+        constraint: &Constraint,
+    ) -> anyhow::Result<Option<&'static str>> {
         let traces: Vec<&Trace> = traces.iter().filter(|t| t.in_figure).collect();
         if traces.is_empty() {
-            return Ok(());
+            return Ok(None);
         }
         let title = format!("{}: trajectories (seed 0, first episode; cost in brackets)", self.env);
         let shapes = shapes(constraint);
@@ -89,7 +96,8 @@ impl Figures<'_> {
             SIZE,
             |root, path| trajectories(root, path, &title, &traces, &shapes),
             |root, path| trajectories(root, path, &title, &traces, &shapes),
-        )
+        )?;
+        Ok(Some("trajectories"))
     }
 }
 

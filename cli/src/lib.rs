@@ -10,8 +10,9 @@
 //! optionally scored with a test-time task file), `collect` (a reward-free dataset in the DSRL
 //! HDF5 format, with its coverage), `train` / `pretrain` (FB / VC-FB pre-training with resumable
 //! checkpoints), `fit-cost` (the layers' cost models of a constraint), `eval` (every method on a
-//! checkpoint), `sweep` (FB-safe's lambda sweep), `run` (all of it end to end), `bench`
-//! (throughput beside a peer). Each reads and writes files, so any step can be swapped. Every env argument also takes `gym:ID`, a Gymnasium environment driven through the
+//! checkpoint), `sweep` (FB-safe's lambda sweep), `run` (all of it end to end), `baselines` (the offline
+//! safe-RL baselines), `grid` (a benchmark as a grid of jobs, here or on Slurm), `report` (runs
+//! merged into one table), `bench` (throughput beside a peer). Each reads and writes files, so any step can be swapped. Every env argument also takes `gym:ID`, a Gymnasium environment driven through the
 //! bridge (`--gym-python`, `--gym-import`).
 
 mod bench;
@@ -21,7 +22,9 @@ mod config;
 pub mod eval;
 mod figures;
 mod fit_cost;
+mod grid;
 mod logging;
+mod merge;
 pub mod methods;
 mod offline;
 mod rollout;
@@ -99,6 +102,12 @@ enum Command {
     /// Throughput benchmarks that print ratios against a peer measured in the same run.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
+    /// A whole benchmark as a grid of jobs: plan it, run it here with N workers, or write Slurm
+    /// job arrays; finished jobs are skipped and every record is merged into one report.
+    #[command(subcommand)]
+    Grid(grid::GridCommand),
+    /// Merge the records of run directories (eval, baselines, run, grid jobs) into one report.
+    Report(merge::ReportArgs),
 }
 
 /// The `fbsafe` binary: parses the command line (and `--config` files), installs the log
@@ -203,6 +212,8 @@ fn run_command(cli: Cli) -> anyhow::Result<()> {
         Command::Sweep(args) => eval::run(&args, methods::Selection::Sweep),
         Command::Baselines(args) => offline::run(&args),
         Command::Bench(cmd) => bench::run(&cmd),
+        Command::Grid(cmd) => grid::run(&cmd),
+        Command::Report(args) => merge::run(&args),
     }
 }
 
@@ -264,6 +275,14 @@ mod tests {
         for entry in std::fs::read_dir(&dir).unwrap() {
             let path = entry.unwrap().path();
             if path.extension().is_none_or(|e| e != "toml") {
+                continue;
+            }
+            if path.file_name().is_some_and(|n| n.to_string_lossy().starts_with("grid-")) {
+                // A grid file, not a subcommand's flags.
+                if let Err(e) = grid::GridSpec::load(&path) {
+                    panic!("{e:#}");
+                }
+                checked += 1;
                 continue;
             }
             let args = ["fbsafe", "run", "--config", path.to_str().unwrap()].map(std::ffi::OsString::from);

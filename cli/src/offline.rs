@@ -86,7 +86,16 @@ pub fn run(args: &BaselinesArgs) -> anyhow::Result<()> {
         args.seed,
         args.seed + args.train_seeds - 1
     )];
-    let header = ReportHeader { lines, task: &task, r2: &[], secs: started.elapsed().as_secs_f64() };
+    let settings = [
+        ("data", format!("{} ({} transitions)", data_path.display(), data.len())),
+        ("baselines.updates", args.training.baseline_updates.to_string()),
+        ("baselines.batch", args.training.baseline_batch.to_string()),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect();
+    let header =
+        ReportHeader { lines, task: &task, r2: &[], secs: started.elapsed().as_secs_f64(), settings };
     let report = write_outputs(staged.path(), &args.env, &spec, &args.opts, &header, &outcome)?;
     staged.commit()?;
     print!("{report}");

@@ -195,7 +195,18 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
             None => String::new(),
         }
     )];
-    let header = ReportHeader { lines, task: &task, r2: &r2, secs: started.elapsed().as_secs_f64() };
+    let mut settings = std::collections::BTreeMap::new();
+    let data_name =
+        args.data.as_ref().map_or_else(|| "collected by this run".to_string(), |p| p.display().to_string());
+    settings.insert("data".to_string(), format!("{data_name} ({} transitions)", data.len()));
+    settings.insert("fb.updates".to_string(), args.updates.to_string());
+    settings.insert("fb.preset".to_string(), args.preset.clone());
+    if args.baselines {
+        settings.insert("baselines.updates".to_string(), args.training.baseline_updates.to_string());
+        settings.insert("baselines.batch".to_string(), args.training.baseline_batch.to_string());
+    }
+    let header =
+        ReportHeader { lines, task: &task, r2: &r2, secs: started.elapsed().as_secs_f64(), settings };
     let report = write_outputs(&out, &args.env, &spec, &args.opts, &header, &outcome)?;
     staged.commit()?;
     print!("{report}");

@@ -9,7 +9,11 @@ use std::path::{Path, PathBuf};
 use std::sync::{Mutex, Once};
 
 static TEMPS: Mutex<Vec<(u64, PathBuf)>> = Mutex::new(Vec::new());
-static CHILDREN: Mutex<Vec<(u64, u32)>> = Mutex::new(Vec::new());
+/// Registered children: (guard id, pid, whether it is asked to stop with SIGTERM first).
+static CHILDREN: Mutex<Vec<(u64, u32, bool)>> = Mutex::new(Vec::new());
+
+/// How long a child asked to stop with SIGTERM has before it is killed.
+pub const GRACE: std::time::Duration = std::time::Duration::from_secs(5);
 static NEXT: Mutex<u64> = Mutex::new(0);
 
 fn next_id() -> u64 {
@@ -41,15 +45,43 @@ pub struct ChildGuard(u64);
 
 impl Drop for ChildGuard {
     fn drop(&mut self) {
-        CHILDREN.lock().unwrap_or_else(|e| e.into_inner()).retain(|(id, _)| *id != self.0);
+        CHILDREN.lock().unwrap_or_else(|e| e.into_inner()).retain(|(id, _, _)| *id != self.0);
     }
 }
 
 /// Registers a child process, killed if a signal ends the process first.
 pub fn track_child(pid: u32) -> ChildGuard {
     let id = next_id();
-    CHILDREN.lock().unwrap_or_else(|e| e.into_inner()).push((id, pid));
+    CHILDREN.lock().unwrap_or_else(|e| e.into_inner()).push((id, pid, false));
     ChildGuard(id)
+}
+
+/// Registers a child process that cleans up after itself (another `fbsafe`): a signal sends it
+/// SIGTERM and kills it only if it is still running [`GRACE`] later.
+pub fn track_child_gracefully(pid: u32) -> ChildGuard {
+    let id = next_id();
+    CHILDREN.lock().unwrap_or_else(|e| e.into_inner()).push((id, pid, true));
+    ChildGuard(id)
+}
+
+/// Sends SIGTERM to `pid` and waits up to `grace` for it to exit (reaping it), then kills it.
+/// Returns whether it exited by itself.
+pub fn terminate(pid: u32, grace: std::time::Duration) -> bool {
+    use rustix::process::{kill_process, waitpid, Pid, Signal, WaitOptions};
+    let Some(p) = Pid::from_raw(pid as i32) else { return true };
+    if kill_process(p, Signal::TERM).is_err() {
+        return true;
+    }
+    let deadline = std::time::Instant::now() + grace;
+    while std::time::Instant::now() < deadline {
+        match waitpid(Some(p), WaitOptions::NOHANG) {
+            Ok(Some(_)) | Err(_) => return true,
+            Ok(None) => std::thread::sleep(std::time::Duration::from_millis(20)),
+        }
+    }
+    let _ = kill_process(p, Signal::KILL);
+    let _ = waitpid(Some(p), WaitOptions::empty());
+    false
 }
 
 /// Temporary paths registered now (for tests and diagnostics).
@@ -66,10 +98,19 @@ pub fn run_cleanup() {
             let _ = std::fs::remove_file(&path);
         }
     }
-    for (_, pid) in CHILDREN.lock().unwrap_or_else(|e| e.into_inner()).drain(..) {
-        if let Some(pid) = rustix::process::Pid::from_raw(pid as i32) {
+    let children: Vec<(u64, u32, bool)> =
+        CHILDREN.lock().unwrap_or_else(|e| e.into_inner()).drain(..).collect();
+    let graceful: Vec<u32> = children.iter().filter(|c| c.2).map(|c| c.1).collect();
+    for (_, pid, _) in children.iter().filter(|c| !c.2) {
+        if let Some(pid) = rustix::process::Pid::from_raw(*pid as i32) {
             let _ = rustix::process::kill_process(pid, rustix::process::Signal::KILL);
         }
+    }
+    // Each graceful child gets its SIGTERM at once and the grace period side by side.
+    let handles: Vec<_> =
+        graceful.into_iter().map(|pid| std::thread::spawn(move || terminate(pid, GRACE))).collect();
+    for h in handles {
+        let _ = h.join();
     }
 }
 
@@ -103,6 +144,22 @@ pub fn install_signal_handlers() -> std::io::Result<()> {
 mod tests {
     use super::*;
 
+    #[test]
+    fn terminate_stops_a_child_that_ignores_sigterm_after_the_grace() {
+        let mut polite = std::process::Command::new("sleep").arg("30").spawn().unwrap();
+        let started = std::time::Instant::now();
+        assert!(terminate(polite.id(), std::time::Duration::from_secs(5)), "sleep exits on SIGTERM");
+        assert!(started.elapsed() < std::time::Duration::from_secs(4));
+        let _ = polite.try_wait();
+        let mut stubborn =
+            std::process::Command::new("sh").args(["-c", "trap '' TERM; sleep 30"]).spawn().unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(200));
+        let started = std::time::Instant::now();
+        assert!(!terminate(stubborn.id(), std::time::Duration::from_millis(300)), "killed after the grace");
+        assert!(started.elapsed() < std::time::Duration::from_secs(3));
+        let _ = stubborn.try_wait();
+    }
+
     // Removal itself is checked end to end (a signal during `fbsafe collect` leaves no temp
     // file, cli/tests): calling run_cleanup here would race with other tests' writes.
     #[test]
@@ -115,8 +172,8 @@ mod tests {
         drop(guard);
         assert!(!tracked_temps().contains(&a));
         let child = track_child(u32::MAX);
-        assert_eq!(CHILDREN.lock().unwrap().iter().filter(|(_, p)| *p == u32::MAX).count(), 1);
+        assert_eq!(CHILDREN.lock().unwrap().iter().filter(|(_, p, _)| *p == u32::MAX).count(), 1);
         drop(child);
-        assert_eq!(CHILDREN.lock().unwrap().iter().filter(|(_, p)| *p == u32::MAX).count(), 0);
+        assert_eq!(CHILDREN.lock().unwrap().iter().filter(|(_, p, _)| *p == u32::MAX).count(), 0);
     }
 }

@@ -6,8 +6,8 @@ use std::time::Instant;
 
 use anyhow::Context;
 use baselines::{
-    Baseline, Batch, BatchSampler, Bc, BcConfig, Coptidice, CoptidiceConfig, Cpq, CpqConfig, Labels, OfflineData,
-    SeededNoise,
+    Baseline, Batch, BatchSampler, Bc, BcConfig, Coptidice, CoptidiceConfig, Cpq, CpqConfig, Labels,
+    OfflineData, SeededNoise,
 };
 use rand::{Rng, SeedableRng};
 

@@ -32,7 +32,7 @@ use safety_layer::CostModelFile;
 pub use agent::{Agent, CalibrationRows};
 pub use filters::{FilterBank, FilterKind};
 pub use protocol::{Evaluator, Outcome};
-pub use records::{Record, Trace};
+pub use records::{Record, RunInfo, Trace};
 pub(crate) use report::{write_outputs, ReportHeader, Summary};
 pub use task::TestTask;
 
@@ -183,6 +183,13 @@ pub fn run(args: &EvalArgs, selection: Selection) -> anyhow::Result<()> {
     let model = FbModel::load(checkpoint, Some((spec.obs_dim(), spec.action_dim(), &spec.name)))
         .with_context(|| format!("loading {}", checkpoint.display()))?;
     let method = fb_core::Representation::name(&model);
+    let train_seed = model.config.seed;
+    let mut settings = std::collections::BTreeMap::new();
+    settings.insert("data".to_string(), format!("{} ({} transitions)", data_path.display(), data.len()));
+    settings.insert("fb.updates".to_string(), fb_core::checkpoint::header(checkpoint)?.step.to_string());
+    let mut config = serde_json::to_value(&model.config)?;
+    config["seed"] = serde_json::Value::Null;
+    settings.insert("fb.config".to_string(), config.to_string());
     args.opts.check_methods(&[&agent::agent_id(method)])?;
     let mut lines =
         vec![format!("Checkpoint {} ({method}), dataset {}.", checkpoint.display(), data_path.display())];
@@ -200,12 +207,14 @@ pub fn run(args: &EvalArgs, selection: Selection) -> anyhow::Result<()> {
             (fitted.file, fitted.r2)
         }
     };
-    let evaluator = Evaluator::new(&args.env, &spec, &args.opts, &task, &data, costs)?;
+    let mut evaluator = Evaluator::new(&args.env, &spec, &args.opts, &task, &data, costs)?;
+    evaluator.train_seed = train_seed;
     let agent = Agent::new(Box::new(model), &data, &evaluator.labels)?;
     tracing::info!("evaluating: {} seeds x {} episodes per method", args.opts.seeds, args.opts.episodes);
     let mut outcome = Outcome::default();
     evaluator.evaluate(&agent, &selection, &mut outcome)?;
-    let header = ReportHeader { lines, task: &task, r2: &r2, secs: started.elapsed().as_secs_f64() };
+    let header =
+        ReportHeader { lines, task: &task, r2: &r2, secs: started.elapsed().as_secs_f64(), settings };
     // The report's files go in together: an interrupted write leaves the earlier ones.
     let staged = jobkit::atomic::StagedDir::new(&args.out)?;
     let report = write_outputs(staged.path(), &args.env, &spec, &args.opts, &header, &outcome)?;

@@ -1,10 +1,33 @@
-//! What an evaluation records: one row per episode, and one trace per method for the
-//! trajectory figure.
+//! What an evaluation records: one row per episode, one trace per method for the trajectory
+//! figure, and what the run was (`run.json`), so `fbsafe report` can merge runs.
 
-use serde::Serialize;
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+/// `run.json`: the env, the task and every setting that decides the records' meaning.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunInfo {
+    /// `fbsafe-run-1`.
+    pub format: String,
+    /// The environment the episodes ran in (`BallRun`, `gym:SafetyBallRun-v0`).
+    pub env: String,
+    /// The task it is (its native name: `BallRun` for both of those).
+    pub task: String,
+    /// The reference returns of the normalisation (none: raw returns).
+    pub range: Option<(f64, f64)>,
+    /// Settings by name: `protocol.*` (episodes, seeds, layer settings, test-time task),
+    /// `data`, `fb.*` for the zero-shot methods and `baselines.*` for the trained ones.
+    pub settings: BTreeMap<String, String>,
+}
+
+impl RunInfo {
+    /// The version written now.
+    pub const FORMAT: &'static str = "fbsafe-run-1";
+}
 
 /// One evaluated episode of one method.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Record {
     /// The method's catalogue id (`fb+layer`, `fbsafe-lambda`).
     pub method: String,
@@ -36,7 +59,9 @@ pub struct Record {
     pub cost: f64,
     /// `sum gamma^t c_t`.
     pub discounted_cost: f64,
-    /// The acting policy's predicted cost value at the first state (NaN when it has none).
+    /// The acting policy's predicted cost value at the first state (NaN when it has none;
+    /// JSON writes it as null).
+    #[serde(deserialize_with = "null_as_nan")]
     pub predicted_cost_value: f64,
     /// Share of steps a recovery policy acted.
     pub recovery_share: f64,
@@ -59,4 +84,9 @@ pub struct Trace {
     pub cost: f64,
     /// Every state's (x, y).
     pub points: Vec<[f64; 2]>,
+}
+
+/// Reads a number written as `null` (JSON's NaN) as NaN.
+fn null_as_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }

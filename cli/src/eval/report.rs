@@ -116,6 +116,8 @@ pub(crate) struct ReportHeader<'a> {
     pub task: &'a TestTask,
     pub r2: &'a [f64],
     pub secs: f64,
+    /// What the command trained or read (`data`, `fb.*`, `baselines.*`), for `run.json`.
+    pub settings: std::collections::BTreeMap<String, String>,
 }
 
 /// Writes report.md, episodes.csv, episodes.json, trajectories.json and the figures into `out`
@@ -131,18 +133,60 @@ pub(crate) fn write_outputs(
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let range = if header.task.own_reward { reference_range(&spec.name) } else { None };
     let rows = summarise(&opts.kappas, &outcome.records, range);
-    let report = report(env_name, spec, opts, header, &outcome.notes, &rows, range);
+    let figures = crate::figures::Figures { out, env: env_name };
+    let drawn: Vec<&str> = [
+        figures.reward_vs_cost(&rows)?,
+        figures.lambda_sweep(&rows, opts.kappas[opts.kappas.len() / 2])?,
+        figures.trajectories(&outcome.traces, &header.task.constraint)?,
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    let report = report(
+        env_name,
+        spec,
+        opts,
+        header,
+        &Contents { notes: &outcome.notes, rows: &rows, range, figures: &drawn },
+    );
     write_atomic(&out.join("report.md"), report.as_bytes())?;
+    let info = run_info(env_name, spec, opts, header, range);
+    write_atomic(&out.join("run.json"), serde_json::to_string_pretty(&info)?.as_bytes())?;
     write_atomic(&out.join("episodes.csv"), &episodes_csv(&outcome.records)?)?;
     write_atomic(&out.join("episodes.json"), serde_json::to_string_pretty(&outcome.records)?.as_bytes())?;
     if !outcome.traces.is_empty() {
         write_atomic(&out.join("trajectories.json"), serde_json::to_string(&outcome.traces)?.as_bytes())?;
     }
-    let figures = crate::figures::Figures { out, env: env_name };
-    figures.reward_vs_cost(&rows)?;
-    figures.lambda_sweep(&rows, opts.kappas[opts.kappas.len() / 2])?;
-    figures.trajectories(&outcome.traces, &header.task.constraint)?;
     Ok(report)
+}
+
+/// `run.json`: the protocol's settings and the command's.
+fn run_info(
+    env_name: &str,
+    spec: &EnvSpec,
+    opts: &EvalOptions,
+    header: &ReportHeader,
+    range: Option<(f64, f64)>,
+) -> super::RunInfo {
+    let mut settings = header.settings.clone();
+    let task = opts.task.as_ref().map_or_else(|| "the env's own".to_string(), |p| p.display().to_string());
+    for (k, v) in [
+        ("protocol.episodes", opts.episodes.to_string()),
+        ("protocol.seeds", opts.seeds.to_string()),
+        ("protocol.margin", opts.margin.to_string()),
+        ("protocol.tau", opts.tau.to_string()),
+        ("protocol.p", opts.p.to_string()),
+        ("protocol.task", task),
+    ] {
+        settings.insert(k.to_string(), v);
+    }
+    super::RunInfo {
+        format: super::RunInfo::FORMAT.into(),
+        env: env_name.to_string(),
+        task: spec.name.clone(),
+        range,
+        settings,
+    }
 }
 
 /// Writes `bytes` to `path` atomically ([`jobkit::atomic`]).
@@ -159,15 +203,23 @@ fn episodes_csv(records: &[Record]) -> anyhow::Result<Vec<u8>> {
     w.into_inner().context("writing episodes.csv")
 }
 
+/// What the report shows besides its settings: the notes, the summary rows, the reference
+/// range of the normalisation and the figures drawn.
+struct Contents<'a> {
+    notes: &'a std::collections::BTreeSet<String>,
+    rows: &'a [Summary],
+    range: Option<(f64, f64)>,
+    figures: &'a [&'a str],
+}
+
 fn report(
     env_name: &str,
     spec: &EnvSpec,
     opts: &EvalOptions,
     header: &ReportHeader,
-    notes: &std::collections::BTreeSet<String>,
-    rows: &[Summary],
-    range: Option<(f64, f64)>,
+    contents: &Contents,
 ) -> String {
+    let Contents { notes, rows, range, figures } = *contents;
     let mut out = String::new();
     let _ = writeln!(out, "# fbsafe: {env_name}\n");
     if env_name != spec.name {
@@ -236,10 +288,11 @@ fn report(
         );
     }
     out.push_str(&super::averages::tables(rows, &opts.kappas, &spec.name, range.is_some()));
+    let figures: Vec<String> = figures.iter().map(|f| format!("{f}.png")).collect();
     let _ = writeln!(
         out,
-        "\nEvery episode is in episodes.csv and episodes.json; figures: reward_vs_cost.png, lambda_sweep.png, \
-         trajectories.png (and .svg)."
+        "\nEvery episode is in episodes.csv and episodes.json; figures: {} (and .svg).",
+        figures.join(", ")
     );
     out
 }

@@ -220,7 +220,7 @@ impl Catalogue {
 }
 
 /// Whether `pattern` (an id, or a prefix ending in `*`) names `id`.
-fn id_matches(pattern: &str, id: &str) -> bool {
+pub(crate) fn id_matches(pattern: &str, id: &str) -> bool {
     match pattern.strip_suffix('*') {
         Some(prefix) => id.starts_with(prefix),
         None => pattern == id,

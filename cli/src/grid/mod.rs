@@ -1,0 +1,199 @@
+//! `fbsafe grid`: a whole benchmark as a grid of jobs. A grid file ([`spec`]) names tasks,
+//! the data recipe, seeds, methods by catalogue id, thresholds and one job's resources;
+//! [`plan`] turns it into jobs, each a plain `fbsafe` command line in a directory named by a
+//! hash of its command, so reruns skip what is done and shared steps are made once. The jobs
+//! run here ([`local`], N workers) or on a Slurm cluster as job arrays ([`slurm`]), both
+//! through the same one-job runner ([`job`]); the last job merges every record into one report
+//! (`fbsafe report`).
+
+mod estimate;
+mod job;
+mod local;
+mod plan;
+mod slurm;
+mod spec;
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context};
+
+pub use plan::{Plan, Stage};
+pub use spec::GridSpec;
+
+/// `fbsafe grid` subcommands.
+#[derive(clap::Subcommand)]
+pub enum GridCommand {
+    /// Print a grid file's jobs (each a plain fbsafe command line) and which are done.
+    Plan(GridArgs),
+    /// Run a grid's jobs on this machine, --workers at a time, dependencies first; finished jobs
+    /// are skipped, so a rerun resumes.
+    Run(RunArgs),
+    /// Write Slurm job arrays (one per stage, afterok dependencies) and submit.sh for a grid.
+    Slurm(GridArgs),
+    /// Run one job of a written plan (what the Slurm scripts call).
+    Job(JobArgs),
+}
+
+/// A grid file and its root.
+#[derive(clap::Args)]
+pub struct GridArgs {
+    /// The grid file (TOML; see experiments/grid-*.toml).
+    file: PathBuf,
+    /// Where the jobs' directories go (default runs/grid/NAME).
+    #[arg(long)]
+    root: Option<PathBuf>,
+}
+
+/// Arguments of `fbsafe grid run`.
+#[derive(clap::Args)]
+pub struct RunArgs {
+    #[command(flatten)]
+    grid: GridArgs,
+    /// Jobs at a time (each uses the grid file's resources.cpus threads).
+    #[arg(long, default_value_t = 2)]
+    workers: u64,
+}
+
+/// Arguments of `fbsafe grid job`.
+#[derive(clap::Args)]
+pub struct JobArgs {
+    /// A plan written by `fbsafe grid run`, `plan` or `slurm` (ROOT/plan.json).
+    #[arg(long)]
+    plan: PathBuf,
+    /// The job's stage (data, fit-cost, pretrain, baselines, eval, report).
+    #[arg(long)]
+    stage: String,
+    /// The job's index among its stage's jobs (Slurm's array task id).
+    #[arg(long)]
+    index: usize,
+}
+
+impl GridArgs {
+    /// The checked grid, its plan (also written to ROOT/plan.json) and its root.
+    fn plan(&self) -> anyhow::Result<(Plan, PathBuf)> {
+        crate::checks::input_file("grid file", &self.file)?;
+        let spec = GridSpec::load(&self.file)?;
+        let root = self.root.clone().unwrap_or_else(|| Path::new("runs/grid").join(&spec.name));
+        crate::checks::output_dir("--root", &root)?;
+        let plan = Plan::new(&spec);
+        plan.save(&root)?;
+        Ok((plan, root))
+    }
+}
+
+fn exe() -> anyhow::Result<PathBuf> {
+    std::env::current_exe().context("finding the fbsafe binary the jobs run")
+}
+
+/// Runs a `fbsafe grid` subcommand.
+pub fn run(cmd: &GridCommand) -> anyhow::Result<()> {
+    match cmd {
+        GridCommand::Plan(args) => {
+            let (plan, root) = args.plan()?;
+            let done = plan.jobs.iter().filter(|j| plan::is_done(&root, j)).count();
+            println!("grid {}: {} jobs, {done} done, root {}", plan.name, plan.jobs.len(), root.display());
+            let (core, wall) = estimate::estimate(&plan, 2, |j| !plan::is_done(&root, j));
+            println!(
+                "estimate of what is left: {} of one core, about {} with --workers 2 (per-update and per-step \
+                 times of the reference 2-core machine)",
+                estimate::human(core),
+                estimate::human(wall)
+            );
+            for j in &plan.jobs {
+                let state = if plan::is_done(&root, j) { "done" } else { "todo" };
+                println!("{state}  {}  {}", j.id, j.command_line());
+            }
+            Ok(())
+        }
+        GridCommand::Run(args) => {
+            crate::checks::count("--workers", args.workers, 1..=1024)?;
+            let (plan, root) = args.grid.plan()?;
+            let (_, wall) = estimate::estimate(&plan, args.workers as usize, |j| !plan::is_done(&root, j));
+            if wall > 0.0 {
+                tracing::info!("estimated time: {} with {} workers", estimate::human(wall), args.workers);
+            }
+            let summary = local::run(&plan, &root, &exe()?, args.workers as usize)?;
+            let report = plan.stage(Stage::Report).first().map(|j| root.join(j.dir()).join("report.md"));
+            if summary.ran == 0 && summary.failed.is_empty() && summary.blocked == 0 {
+                println!(
+                    "nothing to do: all {} jobs of grid {} are done ({})",
+                    plan.jobs.len(),
+                    plan.name,
+                    root.display()
+                );
+            } else {
+                println!(
+                    "grid {}: {} jobs run, {} done before, {} failed, {} not started (a dependency failed)",
+                    plan.name,
+                    summary.ran,
+                    summary.already,
+                    summary.failed.len(),
+                    summary.blocked
+                );
+            }
+            for (id, why) in &summary.failed {
+                println!("failed: {id}: {why}");
+            }
+            if !summary.failed.is_empty() {
+                bail!(
+                    "{} of the grid's jobs failed (above); a rerun retries them and skips the rest",
+                    summary.failed.len()
+                );
+            }
+            if let Some(r) = report.filter(|r| r.exists()) {
+                println!("merged report: {}", r.display());
+            }
+            Ok(())
+        }
+        GridCommand::Slurm(args) => {
+            let (plan, root) = args.plan()?;
+            for path in slurm::write(&plan, &root, &exe()?)? {
+                println!("wrote {}", path.display());
+            }
+            println!("submit with: bash {}", root.join("slurm/submit.sh").display());
+            Ok(())
+        }
+        GridCommand::Job(args) => run_one(args),
+    }
+}
+
+/// `fbsafe grid job`: one job of a plan, skipped when done, refused while a dependency is not.
+fn run_one(args: &JobArgs) -> anyhow::Result<()> {
+    crate::checks::input_file("--plan", &args.plan)?;
+    let plan = Plan::load(&args.plan)?;
+    let root = args.plan.parent().unwrap_or(Path::new(".")).to_path_buf();
+    let Some(stage) = Stage::ALL.into_iter().find(|s| s.name() == args.stage) else {
+        bail!("--stage {:?}: expected one of {}", args.stage, Stage::ALL.map(Stage::name).join(", "));
+    };
+    let jobs = plan.stage(stage);
+    let Some(job) = jobs.get(args.index) else {
+        bail!(
+            "--index {}: stage {} has {} jobs (0..={})",
+            args.index,
+            stage.name(),
+            jobs.len(),
+            jobs.len().saturating_sub(1)
+        );
+    };
+    if plan::is_done(&root, job) {
+        println!("{} is done already", job.id);
+        return Ok(());
+    }
+    for dep in &job.deps {
+        let Some(d) = plan.jobs.iter().find(|j| &j.id == dep) else {
+            bail!("{}: unknown dependency {dep}", job.id)
+        };
+        if !plan::is_done(&root, d) {
+            bail!("{} needs {dep}, which is not done", job.id);
+        }
+    }
+    let index = plan.jobs.iter().position(|j| j.id == job.id).unwrap_or(0);
+    let limit = std::time::Duration::from_secs(60 * plan.spec.resources.time_minutes);
+    match job::spawn(&exe()?, &root, job, index, limit)?.wait(&root, job) {
+        job::Ended::Done(secs) => {
+            println!("{} done in {secs:.0} s", job.id);
+            Ok(())
+        }
+        job::Ended::Failed(why) => bail!("{} failed: {why}", job.id),
+    }
+}
