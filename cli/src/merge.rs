@@ -233,16 +233,27 @@ fn write(runs: &[Run], groups: &[Group], group_by: &[String], out: &Path) -> any
             g.runs.iter().map(|&i| runs[i].dir.display().to_string()).collect::<Vec<_>>().join(", "),
             match g.range {
                 Some((lo, hi)) =>
-                    format!("nR = (R - {lo}) / ({hi} - {lo}) (DSRL reference); nC = C / kappa."),
+                    format!("nR = (R - {lo:.2}) / ({hi:.2} - {lo:.2}) (DSRL reference); nC = C / kappa."),
                 None => "nR is the raw return (no DSRL reference for this task); nC = C / kappa.".into(),
             }
         );
-        let _ = writeln!(md, "\n| method | kappa | nR (mean +- sd over seeds) | nC | training seeds |");
-        let _ = writeln!(md, "|---|---|---|---|---|");
+        let _ = writeln!(
+            md,
+            "\n| method | trained on the data's | kappa | nR (mean +- sd over seeds) | nC | training seeds |"
+        );
+        let _ = writeln!(md, "|---|---|---|---|---|---|");
         for r in &rows {
+            let labels = records.iter().find(|x| x.method == r.method).map_or("", |x| {
+                match (x.trained_on_rewards, x.trained_on_costs) {
+                    (true, true) => "rewards and costs",
+                    (true, false) => "rewards",
+                    (false, true) => "costs",
+                    (false, false) => "neither",
+                }
+            });
             let _ = writeln!(
                 md,
-                "| {} | {} | {:.3} +- {:.3} | {:.2} | {} |",
+                "| {} | {labels} | {} | {:.3} +- {:.3} | {:.2} | {} |",
                 r.label, r.kappa, r.n_r, r.n_r_sd, r.n_c, r.train_seeds
             );
             summary_rows.push((title.clone(), r.clone()));

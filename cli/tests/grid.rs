@@ -85,11 +85,11 @@ fn a_grid_runs_with_two_workers_merges_and_a_rerun_does_nothing() {
         assert!(text.contains(label), "{label} missing from\n{text}");
     }
     assert!(text.contains("Averaged over kappa 20 / 40"), "{text}");
-    // Both pre-training seeds are in each row.
-    assert!(
-        text.lines().filter(|l| l.starts_with("| FB | 20 |")).all(|l| l.trim_end().ends_with("| 2 |")),
-        "{text}"
-    );
+    // Both pre-training seeds are in each row, and the rows say what each method trained on.
+    let rows: Vec<&str> = text.lines().filter(|l| l.starts_with("| FB | neither | ")).collect();
+    assert_eq!(rows.len(), 2, "FB at kappa 20 and 40:\n{text}");
+    assert!(rows.iter().all(|l| l.trim_end().ends_with("| 2 |")), "{text}");
+    assert!(text.contains("| BC-Safe | costs | 20 |"), "{text}");
     let (code, again, _, secs) = fbsafe(&["grid", "run", &file, "--root", &groot, "--workers", "2"]);
     assert_eq!(code, 0);
     assert!(again.contains("nothing to do: all 14 jobs"), "{again}");
@@ -208,10 +208,18 @@ fn slurm_scripts_are_job_arrays_with_afterok_dependencies() {
     assert!(out.contains("is done already"), "{out}");
     let (code, _, err, _) = fbsafe(&["grid", "job", "--plan", &plan, "--stage", "data", "--index", "7"]);
     assert!(code == 1 && err.contains("stage data has 1 jobs"), "{err}");
-    if which("sbatch") {
+    // Submitted for real only where asked (CI starts a single-node Slurm with
+    // scripts/slurm-local.sh and sets FBSAFE_SLURM_TEST), never to a cluster by surprise.
+    let ci = std::env::var("CI").is_ok_and(|v| v == "true");
+    if std::env::var("FBSAFE_SLURM_TEST").is_ok_and(|v| v == "1") {
+        assert!(which("sbatch"), "FBSAFE_SLURM_TEST=1 but sbatch is not on PATH");
         submit_to_slurm(&groot);
-    } else if std::env::var("FBSAFE_SLURM_TEST").is_ok() {
-        panic!("FBSAFE_SLURM_TEST is set but sbatch is not on PATH");
+    } else if ci {
+        panic!(
+            "under CI=true the Slurm path must run: start scripts/slurm-local.sh and set FBSAFE_SLURM_TEST=1"
+        );
+    } else {
+        eprintln!("skipping the submission to Slurm: set FBSAFE_SLURM_TEST=1 after scripts/slurm-local.sh");
     }
     std::fs::remove_dir_all(&dir).ok();
 }
@@ -286,5 +294,53 @@ fn bad_grids_and_reports_are_refused_before_anything_starts() {
     assert!(code == 1 && err.contains("no records under"), "{err}");
     let (code, _, err, _) = fbsafe(&["report", &s(&dir.join("missing"))]);
     assert!(code == 1 && err.contains("no such directory"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn runs_that_differ_in_a_setting_are_merged_only_when_grouped() {
+    let dir = scratch("group");
+    let data = s(&dir.join("d.hdf5"));
+    let (code, _, err, _) = fbsafe(&["collect", "--transitions", "2000", "--out", &data]);
+    assert_eq!(code, 0, "{err}");
+    for (seed, updates) in [("0", "4"), ("1", "6")] {
+        let out = s(&dir.join(format!("bc-{seed}")));
+        let args = ["baselines", "--data", &data, "--methods", "bc-all", "--kappas", "20", "--seeds", "1"];
+        let more = [
+            "--episodes",
+            "1",
+            "--baseline-updates",
+            updates,
+            "--baseline-batch",
+            "16",
+            "--seed",
+            seed,
+            "--out",
+            &out,
+        ];
+        let (code, _, err, _) = fbsafe(&[&args[..], &more[..]].concat());
+        assert_eq!(code, 0, "{err}");
+    }
+    let (a, b) = (s(&dir.join("bc-0")), s(&dir.join("bc-1")));
+    let merged = s(&dir.join("merged"));
+    let (code, _, err, _) = fbsafe(&["report", &a, &b, "--out", &merged]);
+    assert_eq!(code, 1);
+    assert!(
+        err.contains("differ in baselines.updates (4 vs 6)") && err.contains("--group-by baselines.updates"),
+        "{err}"
+    );
+    let (code, out, err, _) =
+        fbsafe(&["report", &a, &b, "--out", &merged, "--group-by", "baselines.updates"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        out.contains("## BallRun (baselines.updates = 4)")
+            && out.contains("## BallRun (baselines.updates = 6)"),
+        "{out}"
+    );
+    let (code, _, err, _) = fbsafe(&["report", &a, "--group-by", "no.such", "--out", &merged]);
+    assert!(code == 1 && err.contains("no run has that setting"), "{err}");
+    // The same run twice would count its episodes twice.
+    let (code, _, err, _) = fbsafe(&["report", &a, &a, "--out", &merged]);
+    assert!(code == 1 && err.contains("the same run twice"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
