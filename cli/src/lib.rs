@@ -133,6 +133,15 @@ pub fn main() -> std::process::ExitCode {
     if let Err(e) = jobkit::cleanup::install_signal_handlers() {
         tracing::warn!("no signal handlers ({e}): an interrupted run may leave temporary files");
     }
+    // A reader that stops reading (`fbsafe grid plan F | head`) ends the output, quietly: the
+    // standard library reports a closed stdout by panicking in `print!`, so that one panic is
+    // not shown and exits like a tool killed by SIGPIPE.
+    let default_hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        if !is_closed_stdout(info.payload()) {
+            default_hook(info);
+        }
+    }));
     // A panic is a bug, never an answer to input: it is reported as one, with exit status 70,
     // after the temporary files and children are cleaned up.
     match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run_command(cli))) {
@@ -140,6 +149,10 @@ pub fn main() -> std::process::ExitCode {
         Ok(Err(e)) => {
             eprintln!("error: {e:#}");
             std::process::ExitCode::FAILURE
+        }
+        Err(payload) if is_closed_stdout(payload.as_ref()) => {
+            jobkit::cleanup::run_cleanup();
+            std::process::ExitCode::from(141)
         }
         Err(_) => {
             jobkit::cleanup::run_cleanup();
@@ -149,6 +162,16 @@ pub fn main() -> std::process::ExitCode {
             std::process::ExitCode::from(70)
         }
     }
+}
+
+/// Whether a panic is `print!` finding stdout closed by its reader.
+fn is_closed_stdout(payload: &(dyn std::any::Any + Send)) -> bool {
+    let message = payload
+        .downcast_ref::<String>()
+        .map(String::as_str)
+        .or_else(|| payload.downcast_ref::<&str>().copied())
+        .unwrap_or("");
+    message.starts_with("failed printing to stdout") && message.contains("Broken pipe")
 }
 
 /// Why the command line was refused.

@@ -289,3 +289,14 @@ fn an_interrupted_run_keeps_the_earlier_one() {
     assert_eq!(left.len(), 1, "a staging directory was left: {left:?}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_reader_that_stops_reading_ends_the_output_without_a_panic() {
+    // `fbsafe envs | head -0`: the pipe is closed before fbsafe writes.
+    let mut child = bin().arg("envs").stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("panicked") && !err.contains("internal error"), "{err}");
+    assert_eq!(out.status.code(), Some(141), "the exit status of a tool stopped by SIGPIPE: {err}");
+}

@@ -99,6 +99,19 @@ pub fn run(cmd: &GridCommand) -> anyhow::Result<()> {
                 estimate::human(core),
                 estimate::human(wall)
             );
+            let stages: Vec<String> = Stage::ALL
+                .into_iter()
+                .map(|st| {
+                    let secs: f64 = plan
+                        .stage(st)
+                        .iter()
+                        .filter(|j| !plan::is_done(&root, j))
+                        .map(|j| estimate::job_secs(&plan, j))
+                        .sum();
+                    format!("{} {}", st.name(), estimate::human(secs))
+                })
+                .collect();
+            println!("by stage: {}", stages.join(", "));
             for j in &plan.jobs {
                 let state = if plan::is_done(&root, j) { "done" } else { "todo" };
                 println!("{state}  {}  {}", j.id, j.command_line());
