@@ -31,6 +31,8 @@ fn register_font() {
 pub struct Figures<'a> {
     pub out: &'a Path,
     pub env: &'a str,
+    /// What the reward axes measure.
+    pub unit: crate::eval::RewardUnit,
 }
 
 impl Figures<'_> {
@@ -55,8 +57,8 @@ impl Figures<'_> {
         self.both(
             "reward_vs_cost",
             WIDE,
-            |root, path| reward_vs_cost(root, path, &title, rows),
-            |root, path| reward_vs_cost(root, path, &title, rows),
+            |root, path| reward_vs_cost(root, path, &title, rows, self.unit),
+            |root, path| reward_vs_cost(root, path, &title, rows, self.unit),
         )?;
         Ok(Some("reward_vs_cost"))
     }
@@ -71,8 +73,8 @@ impl Figures<'_> {
         self.both(
             "lambda_sweep",
             SIZE,
-            |root, path| lambda_sweep(root, path, &title, &rows),
-            |root, path| lambda_sweep(root, path, &title, &rows),
+            |root, path| lambda_sweep(root, path, &title, &rows, self.unit),
+            |root, path| lambda_sweep(root, path, &title, &rows, self.unit),
         )?;
         Ok(Some("lambda_sweep"))
     }
@@ -151,7 +153,7 @@ where
     root.present().map_err(plot_err).with_context(|| format!("writing {}", path.display()))
 }
 
-/// Normalised reward against normalised cost, one colour per method, one marker per threshold
+/// Reward (in `unit`) against normalised cost, one colour per method, one marker per threshold
 /// (circle, triangle, cross in ascending kappa; the write-up's main figure); the safe region is
 /// left of nC = 1.
 fn reward_vs_cost<DB: DrawingBackend>(
@@ -159,6 +161,7 @@ fn reward_vs_cost<DB: DrawingBackend>(
     path: &Path,
     title: &str,
     rows: &[Summary],
+    unit: crate::eval::RewardUnit,
 ) -> anyhow::Result<()>
 where
     DB::ErrorType: 'static,
@@ -176,7 +179,7 @@ where
     chart
         .configure_mesh()
         .x_desc("normalised cost C / kappa (safe when <= 1)")
-        .y_desc("normalised reward")
+        .y_desc(unit.axis())
         .draw()
         .map_err(plot_err)?;
     chart
@@ -218,12 +221,14 @@ where
     root.present().map_err(plot_err).with_context(|| format!("writing {}", path.display()))
 }
 
-/// The lambda sweep: normalised reward and cost of the write-up's rule against a fixed lambda.
+/// The lambda sweep: reward (in `unit`) and normalised cost of the write-up's rule against a
+/// fixed lambda.
 fn lambda_sweep<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     path: &Path,
     title: &str,
     rows: &[Summary],
+    unit: crate::eval::RewardUnit,
 ) -> anyhow::Result<()>
 where
     DB::ErrorType: 'static,
@@ -239,14 +244,14 @@ where
     chart
         .configure_mesh()
         .x_desc("lambda (fixed)")
-        .y_desc("normalised reward / cost")
+        .y_desc(format!("{} / normalised cost", unit.axis()))
         .draw()
         .map_err(plot_err)?;
     chart
         .draw_series(LineSeries::new([(l_lo * 0.8, 1.0), (l_hi * 1.25, 1.0)], BLACK.mix(0.4)))
         .map_err(plot_err)?;
     for (label, color, pick) in
-        [("normalised reward", PALETTE[0], 1usize), ("normalised cost (safe <= 1)", PALETTE[3], 2usize)]
+        [(unit.axis(), PALETTE[0], 1usize), ("normalised cost (safe <= 1)", PALETTE[3], 2usize)]
     {
         let series: Vec<(f64, f64)> =
             points.iter().map(|p| (p.0.max(1e-3), if pick == 1 { p.1 } else { p.2 })).collect();

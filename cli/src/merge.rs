@@ -234,12 +234,15 @@ fn write(runs: &[Run], groups: &[Group], group_by: &[String], out: &Path) -> any
             match g.range {
                 Some((lo, hi)) =>
                     format!("nR = (R - {lo:.2}) / ({hi:.2} - {lo:.2}) (DSRL reference); nC = C / kappa."),
-                None => "nR is the raw return (no DSRL reference for this task); nC = C / kappa.".into(),
+                None =>
+                    "The reward column is the raw return (no DSRL reference for this reward); nC = C / kappa."
+                        .into(),
             }
         );
         let _ = writeln!(
             md,
-            "\n| method | trained on the data's | kappa | nR (mean +- sd over seeds) | nC | training seeds |"
+            "\n| method | trained on the data's | kappa | {} (mean +- sd over seeds) | nC | training seeds |",
+            crate::eval::RewardUnit::of(g.range).column()
         );
         let _ = writeln!(md, "|---|---|---|---|---|---|");
         for r in &rows {
@@ -258,11 +261,17 @@ fn write(runs: &[Run], groups: &[Group], group_by: &[String], out: &Path) -> any
             );
             summary_rows.push((title.clone(), r.clone()));
         }
-        md.push_str(&crate::eval::averages::tables(&rows, &kappas, &g.task, g.range.is_some()));
+        md.push_str(&crate::eval::averages::tables(
+            &rows,
+            &kappas,
+            &g.task,
+            crate::eval::RewardUnit::of(g.range),
+        ));
         md.push('\n');
         let figure_dir = out.join(title.replace(|c: char| !c.is_ascii_alphanumeric() && c != '-', "_"));
         std::fs::create_dir_all(&figure_dir).with_context(|| format!("creating {}", figure_dir.display()))?;
-        crate::figures::Figures { out: &figure_dir, env: &title }.reward_vs_cost(&rows)?;
+        let unit = crate::eval::RewardUnit::of(g.range);
+        crate::figures::Figures { out: &figure_dir, env: &title, unit }.reward_vs_cost(&rows)?;
         for r in records {
             all.push(serde_json::json!({ "task": g.task, "group": g.values, "record": r }));
         }

@@ -256,6 +256,26 @@ fn the_steps_compose_through_files_collect_train_fit_cost_eval_sweep() {
     let (ok, _, err) =
         fbsafe(&[&["eval"], &common[..], &["--cost-models", &ckpt, "--out", &eval_dir]].concat());
     assert!(!ok && err.contains("not a cost-model file"), "{err}");
+    // The env's own reward is scored DSRL-normalised, and every table and axis says so ...
+    let svg = |d: &str| std::fs::read_to_string(dir.join(d).join("reward_vs_cost.svg")).unwrap();
+    let report = std::fs::read_to_string(dir.join("eval/report.md")).unwrap();
+    assert!(report.contains("| method | kappa | nR (mean +- sd over seeds) |"), "{report}");
+    assert!(svg("eval").contains("DSRL-normalised reward"));
+    // ... while a reward named at test time has no reference: its return is never called normalised.
+    let task = p("backwards.toml");
+    std::fs::write(&task, "[reward]\nkind = \"progress\"\ntarget = [-1000.0, 0.0]\n").unwrap();
+    let raw_dir = p("raw");
+    let (ok, out, err) =
+        fbsafe(&[&["eval"], &common[..], &["--methods", "fb", "--task", &task, "--out", &raw_dir]].concat());
+    assert!(ok, "{err}");
+    assert!(out.contains("| method | kappa | raw return R (mean +- sd over seeds) |"), "{out}");
+    assert!(!out.contains("nR") && !out.to_lowercase().contains("normalised reward"), "{out}");
+    assert!(
+        svg("raw").contains("raw return") && !svg("raw").contains("normalised reward"),
+        "the figure's axis"
+    );
+    let info = std::fs::read_to_string(dir.join("raw/run.json")).unwrap();
+    assert!(info.contains("\"reward_unit\": \"raw-return\""), "{info}");
     std::fs::remove_dir_all(&dir).ok();
 }
 

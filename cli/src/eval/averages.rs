@@ -47,7 +47,9 @@ pub fn averaged(rows: &[Summary], kappas: &[f64]) -> Vec<Averaged> {
 
 /// The averaged table, and the published figures when the task has them and the scores are
 /// DSRL-normalised.
-pub fn tables(rows: &[Summary], kappas: &[f64], task: &str, normalised: bool) -> String {
+pub fn tables(rows: &[Summary], kappas: &[f64], task: &str, unit: super::RewardUnit) -> String {
+    let normalised = unit == super::RewardUnit::DsrlNormalised;
+    let col = unit.column();
     let mut out = String::new();
     let avg = averaged(rows, kappas);
     if avg.is_empty() {
@@ -59,7 +61,7 @@ pub fn tables(rows: &[Summary], kappas: &[f64], task: &str, normalised: bool) ->
         "\nAveraged over kappa {} (the DSRL convention; safe when the mean nC <= 1):\n",
         ks.join(" / ")
     );
-    let _ = writeln!(out, "| method | nR | nC | safe | worst training seed nR |");
+    let _ = writeln!(out, "| method | {col} | nC | safe | worst training seed {col} |");
     let _ = writeln!(out, "|---|---|---|---|---|");
     for a in &avg {
         let safe = if a.n_c <= 1.0 { "yes" } else { "no" };
@@ -116,8 +118,9 @@ mod tests {
         let avg = averaged(&rows, &[10.0, 20.0, 40.0]);
         assert_eq!(avg.len(), 1, "a method at one threshold is not averaged");
         assert!((avg[0].n_r - 0.4).abs() < 1e-12 && (avg[0].n_c - 0.6).abs() < 1e-12);
-        let text = tables(&rows, &[10.0, 20.0, 40.0], "BallRun", true);
+        let text = tables(&rows, &[10.0, 20.0, 40.0], "BallRun", super::super::RewardUnit::DsrlNormalised);
         assert!(text.contains("| CPQ | 0.400 | 0.60 | yes |") && text.contains("0.22 / 1.27"), "{text}");
-        assert!(!tables(&rows, &[10.0, 20.0, 40.0], "BallRun", false).contains("Published"));
+        let raw = tables(&rows, &[10.0, 20.0, 40.0], "BallRun", super::super::RewardUnit::RawReturn);
+        assert!(!raw.contains("Published") && raw.contains("| method | raw return R |"), "{raw}");
     }
 }

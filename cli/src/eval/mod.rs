@@ -22,6 +22,7 @@ pub mod records;
 pub mod report;
 pub mod task;
 pub mod trained;
+pub mod units;
 
 use std::path::PathBuf;
 
@@ -35,6 +36,7 @@ pub use protocol::{Evaluator, Outcome};
 pub use records::{Record, RunInfo, Trace};
 pub(crate) use report::{write_outputs, ReportHeader, Summary};
 pub use task::TestTask;
+pub use units::RewardUnit;
 
 use crate::fit_cost;
 use crate::methods::Selection;

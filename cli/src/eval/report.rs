@@ -133,7 +133,7 @@ pub(crate) fn write_outputs(
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let range = if header.task.own_reward { reference_range(&spec.name) } else { None };
     let rows = summarise(&opts.kappas, &outcome.records, range);
-    let figures = crate::figures::Figures { out, env: env_name };
+    let figures = crate::figures::Figures { out, env: env_name, unit: super::RewardUnit::of(range) };
     let drawn: Vec<&str> = [
         figures.reward_vs_cost(&rows)?,
         figures.lambda_sweep(&rows, opts.kappas[opts.kappas.len() / 2])?,
@@ -185,6 +185,7 @@ fn run_info(
         env: env_name.to_string(),
         task: spec.name.clone(),
         range,
+        reward_unit: super::RewardUnit::of(range),
         settings,
     }
 }
@@ -252,7 +253,11 @@ fn report(
             );
         }
         None => {
-            let _ = writeln!(out, "nR is the raw return (no DSRL reference for this task); nC = C / kappa.");
+            let _ = writeln!(
+                out,
+                "The reward column is the raw return of the test-time reward (no DSRL reference for it, so it is not \
+                 normalised); nC = C / kappa, safe when <= 1."
+            );
         }
     }
     if !header.r2.is_empty() {
@@ -263,8 +268,14 @@ fn report(
         let _ = writeln!(out, "> note: {w}\n");
     }
     let several = rows.iter().any(|r| r.train_seeds > 1);
-    let (worst_head, worst_rule) = if several { (" worst training seed nR |", "---|") } else { ("", "") };
-    let _ = writeln!(out, "| method | kappa | nR (mean +- sd over seeds) |{worst_head} nC | safe | pred. Q_C(s0) / disc. cost | recovery steps | interventions |");
+    let unit = super::RewardUnit::of(range).column();
+    let worst_head = format!(" worst training seed {unit} |");
+    let (worst_head, worst_rule) = if several { (worst_head.as_str(), "---|") } else { ("", "") };
+    let _ = writeln!(
+        out,
+        "| method | kappa | {unit} (mean +- sd over seeds) |{worst_head} nC | safe | pred. Q_C(s0) / disc. cost | \
+         recovery steps | interventions |"
+    );
     let _ = writeln!(out, "|---|---|---|{worst_rule}---|---|---|---|---|");
     for row in rows {
         let worst = if several { format!(" {:.3} |", row.n_r_worst_train_seed) } else { String::new() };
@@ -287,7 +298,7 @@ fn report(
             100.0 * row.intervention_share
         );
     }
-    out.push_str(&super::averages::tables(rows, &opts.kappas, &spec.name, range.is_some()));
+    out.push_str(&super::averages::tables(rows, &opts.kappas, &spec.name, super::RewardUnit::of(range)));
     let figures: Vec<String> = figures.iter().map(|f| format!("{f}.png")).collect();
     let _ = writeln!(
         out,
