@@ -15,32 +15,13 @@ needs torch, safetensors, numpy, scipy, pyyaml, tqdm, gymnasium and osrl-lib (in
 
 import json
 import sys
-import types
 from pathlib import Path
 
 import numpy as np
 import torch
 from safetensors.torch import save_file
 
-# OSRL imports its logger from fsrl; the algorithms only call .store on it.
-fsrl = types.ModuleType("fsrl")
-fsrl_utils = types.ModuleType("fsrl.utils")
-
-
-class _Logger:
-    def __init__(self, *a, **k):
-        pass
-
-    def store(self, *a, **k):
-        pass
-
-
-fsrl_utils.DummyLogger = _Logger
-fsrl_utils.WandbLogger = _Logger
-fsrl.utils = fsrl_utils
-sys.modules["fsrl"] = fsrl
-sys.modules["fsrl.utils"] = fsrl_utils
-
+import osrl_import  # noqa: E402,F401  (stubs fsrl, which OSRL imports its logger from)
 from osrl.algorithms import BC, COptiDICE, CPQ  # noqa: E402
 from osrl.algorithms.bc import BCTrainer  # noqa: E402
 from osrl.algorithms.coptidice import COptiDICETrainer  # noqa: E402
