@@ -15,6 +15,9 @@
 //! - [`Sampler`]: seeded mini-batches into reusable contiguous buffers, random dataset states,
 //!   and future states of the same episode.
 //!
+//! `cargo run --release -p datasets --example dsrl_file` runs the whole path on 100k BallRun
+//! transitions (collect, coverage, HDF5 out and back, relabel with a new task).
+//!
 //! ```
 //! use datasets::{collect, BehaviourKind, CollectConfig, Coverage, Relabeller, Sampler};
 //! use envs::{TaskFn, Constraint};

@@ -34,7 +34,7 @@ pub use agent::{Agent, CalibrationRows};
 pub use filters::{FilterBank, FilterKind};
 pub use protocol::{Evaluator, Outcome};
 pub use records::{Record, RunInfo, Trace};
-pub(crate) use report::{write_outputs, ReportHeader, Summary};
+pub use report::{write_outputs, ReportHeader, Summary};
 pub use task::TestTask;
 pub use units::RewardUnit;
 

@@ -42,7 +42,7 @@ pub struct Summary {
 
 /// Every (method, kappa) of `records`, in the order the methods were first evaluated (a sweep
 /// member is a method of its own).
-pub(crate) fn summarise(kappas: &[f64], records: &[Record], range: Option<(f64, f64)>) -> Vec<Summary> {
+pub fn summarise(kappas: &[f64], records: &[Record], range: Option<(f64, f64)>) -> Vec<Summary> {
     let same = |r: &Record, m: &Record| r.method == m.method && r.lambda == m.lambda;
     let mut methods: Vec<&Record> = Vec::new();
     for r in records {
@@ -110,11 +110,14 @@ pub(crate) fn reference_range(env: &str) -> Option<(f64, f64)> {
 }
 
 /// What the report's header says besides the settings in `EvalOptions`.
-pub(crate) struct ReportHeader<'a> {
+pub struct ReportHeader<'a> {
     /// The command and what it ran ("2000 FB updates (FB)", "checkpoint runs/fb.safetensors").
     pub lines: Vec<String>,
+    /// The test-time task.
     pub task: &'a TestTask,
+    /// The cost models' validation R^2 per constraint, when they were fitted here.
     pub r2: &'a [f64],
+    /// Seconds the command took.
     pub secs: f64,
     /// What the command trained or read (`data`, `fb.*`, `baselines.*`), for `run.json`.
     pub settings: std::collections::BTreeMap<String, String>,
@@ -122,7 +125,7 @@ pub(crate) struct ReportHeader<'a> {
 
 /// Writes report.md, episodes.csv, episodes.json, trajectories.json and the figures into `out`
 /// and returns the report.
-pub(crate) fn write_outputs(
+pub fn write_outputs(
     out: &Path,
     env_name: &str,
     spec: &EnvSpec,
