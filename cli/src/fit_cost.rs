@@ -98,6 +98,13 @@ pub(crate) fn fit_default(
     task: &TestTask,
     seed: u64,
 ) -> anyhow::Result<Fitted> {
+    if !task.has_layer_signals() {
+        // Nothing for a layer to keep; the evaluation says so and runs the other methods.
+        return Ok(Fitted {
+            file: CostModelFile { notes: task.notes(spec), ..Default::default() },
+            r2: Vec::new(),
+        });
+    }
     fit(spec, data, task, Kinds::BOTH, member_config(spec, 64, seed), 5)
 }
 
@@ -119,6 +126,9 @@ pub fn run(args: &FitCostArgs) -> anyhow::Result<()> {
     let data =
         datasets::load_for(&args.data, &spec).with_context(|| format!("loading {}", args.data.display()))?;
     let task = TestTask::new(&spec, args.task.as_deref(), args.tau)?;
+    if let Some(why) = task.no_layer_reason(&spec) {
+        anyhow::bail!("no cost model to fit: {why}");
+    }
     let kinds = Kinds { linear: args.kind != "ensemble", ensemble: args.kind != "linear" };
     let started = std::time::Instant::now();
     let fitted = fit(&spec, &data, &task, kinds, member_config(&spec, args.hidden, args.seed), args.members)?;

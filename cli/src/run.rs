@@ -154,7 +154,9 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
 
         tracing::info!("[3/4] test-time task: relabel, infer z, fit the cost models{step}");
         let fitted = fit_cost::fit_default(&spec, &data, &task, seed)?;
-        fitted.file.save(out.join(format!("costs{suffix}.safetensors")))?;
+        if fitted.file.linear.is_some() || fitted.file.ensemble.is_some() {
+            fitted.file.save(out.join(format!("costs{suffix}.safetensors")))?;
+        }
         if t == 0 {
             r2 = fitted.r2;
         }

@@ -101,6 +101,12 @@ def main():
 
                 env = gymnasium.make(cfg["id"], **cfg.get("kwargs", {}))
                 obs_space, act_space = env.observation_space, env.action_space
+                for what, space, fix in [
+                    ("observation", obs_space, "gymnasium.wrappers.FlattenObservation flattens a Dict or Tuple"),
+                    ("action", act_space, "fbsafe acts with continuous actions"),
+                ]:
+                    if not isinstance(space, gymnasium.spaces.Box):
+                        raise TypeError(f"the {what} space is {space!r}, fbsafe needs a flat Box ({fix})")
                 spec = {
                     "obs_dim": int(np.prod(obs_space.shape)),
                     "act_dim": int(np.prod(act_space.shape)),
@@ -123,9 +129,10 @@ def main():
             elif op == b"S":
                 action = np.frombuffer(body, dtype="<f8").astype(env.action_space.dtype)
                 obs, reward, terminated, truncated, info = env.step(action.reshape(env.action_space.shape))
+                cost = info.get("cost", float("nan"))  # NaN tells the parent there is none
                 extra = sorted(k for k in info if isinstance(k, str) and k.startswith("cost_"))
                 out = observation(obs)
-                out += struct.pack("<ddBBI", float(reward), float(info.get("cost", 0.0)), bool(terminated),
+                out += struct.pack("<ddBBI", float(reward), float(cost), bool(terminated),
                                    bool(truncated), len(extra))
                 out += struct.pack(f"<{len(extra)}d", *[float(info[k]) for k in extra])
                 reply(0, out)

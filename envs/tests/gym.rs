@@ -123,6 +123,15 @@ fn python_exceptions_and_wrong_shapes_are_reported() {
     let what = bridge_message(env.step(&[0.0]).unwrap_err());
     assert!(what.contains("has 2 values, the observation space 3"), "{what}");
 
+    // No cost at all: an error at the first step, before any data is collected.
+    let mut env = fake(py.clone(), "FbsafeFake-no_cost-v0").unwrap();
+    env.reset(Some(0));
+    let what = bridge_message(env.step(&[0.0]).unwrap_err());
+    assert!(what.contains("step 1 returned no cost"), "{what}");
+    // A Dict observation: refused at make, with the wrapper that fixes it.
+    let what = bridge_message(fake(py.clone(), "FbsafeFake-dict_obs-v0").unwrap_err());
+    assert!(what.contains("needs a flat Box") && what.contains("FlattenObservation"), "{what}");
+
     let what = bridge_message(fake(py, "FbsafeNoSuchEnv-v0").unwrap_err());
     assert!(what.contains("Python raised during make") && what.contains("FbsafeNoSuchEnv"), "{what}");
 }

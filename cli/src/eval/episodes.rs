@@ -38,8 +38,11 @@ impl Evaluator<'_> {
         keep_trace: bool,
     ) -> anyhow::Result<(Vec<Record>, Option<Trace>)> {
         let key = subject.key;
-        let scoring =
-            Scoring { reward: Some(&self.score_reward), cost: Some(&self.score_cost), gamma: subject.gamma };
+        let scoring = Scoring {
+            reward: self.score_reward.as_ref(),
+            cost: self.score_cost.as_ref(),
+            gamma: subject.gamma,
+        };
         let plane = self.spec.layout.position.len() >= 2;
         let mut runner = EpisodeRunner::default();
         let mut records = Vec::new();

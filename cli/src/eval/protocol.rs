@@ -37,8 +37,12 @@ pub struct Evaluator<'a> {
     pub(crate) spec: &'a EnvSpec,
     pub(crate) opts: &'a EvalOptions,
     pub(crate) filters: FilterBank,
-    pub(crate) score_reward: envs::BoundTask,
-    pub(crate) score_cost: envs::BoundConstraint,
+    /// The reward episodes are scored with; `None`: the env's own, as it returns it.
+    pub(crate) score_reward: Option<envs::BoundTask>,
+    /// The constraint episodes are scored with; `None`: the env's own cost.
+    pub(crate) score_cost: Option<envs::BoundConstraint>,
+    /// Why layer methods are not evaluated (no constraint signal), when they are not.
+    no_layer: Option<String>,
     /// The dataset relabelled with the test-time task.
     pub labels: datasets::Relabelled,
     mean_abs_reward: f32,
@@ -71,7 +75,14 @@ impl<'a> Evaluator<'a> {
         costs: CostModelFile,
     ) -> anyhow::Result<Self> {
         opts.check()?;
-        let labels = Relabeller::new(spec, &task.reward, &task.constraint)?.relabel(data)?;
+        let mut labels = Relabeller::new(spec, &task.reward, &task.constraint)?.relabel(data)?;
+        // An env without a description of its task: its recorded labels are the labels.
+        if task.recorded_reward {
+            labels.rewards = data.rewards().to_vec();
+        }
+        if task.recorded_cost {
+            labels.costs = data.costs().to_vec();
+        }
         let sample = INFERENCE_ROWS.min(data.len());
         let mean_abs_reward =
             labels.rewards[..sample].iter().map(|r| r.abs()).sum::<f32>() / sample.max(1) as f32;
@@ -93,8 +104,9 @@ impl<'a> Evaluator<'a> {
             spec,
             opts,
             filters,
-            score_reward: task.reward.bind(spec)?,
-            score_cost: task.constraint.bind(spec)?,
+            score_reward: if task.recorded_reward { None } else { Some(task.reward.bind(spec)?) },
+            score_cost: if task.recorded_cost { None } else { Some(task.constraint.bind(spec)?) },
+            no_layer: task.no_layer_reason(spec),
             calibration: CalibrationRows {
                 data: data.rows(0..sample),
                 costs: labels.costs[..sample].to_vec(),
@@ -116,9 +128,9 @@ impl<'a> Evaluator<'a> {
         let mut free: Vec<Vec<Record>> = vec![Vec::new(); methods.len()];
         for (k, &kappa) in opts.kappas.iter().enumerate() {
             for (m, method) in methods.iter().enumerate() {
-                if let Some(missing) = self.missing_model(method) {
+                if let Some(why) = self.not_evaluated(method) {
                     let label = method.key(agent, opts, None).label;
-                    out.note(format!("{label} not evaluated: the cost-model file has no {missing} model"));
+                    out.note(format!("{label} not evaluated: {why}"));
                     continue;
                 }
                 let params: Vec<Option<f64>> = match method.thresholds {
@@ -147,13 +159,17 @@ impl<'a> Evaluator<'a> {
         Ok(())
     }
 
-    /// The cost model a method needs and the file does not have.
-    fn missing_model(&self, method: &Method) -> Option<&'static str> {
-        [method.filter, method.requires]
+    /// Why a method cannot run: no constraint signal for its layer, or a cost model it needs
+    /// that the file does not have.
+    fn not_evaluated(&self, method: &Method) -> Option<String> {
+        let needs = [method.filter, method.requires].into_iter().flatten();
+        if let (Some(why), true) = (&self.no_layer, method.filter.is_some() || method.requires.is_some()) {
+            return Some(why.clone());
+        }
+        needs
             .into_iter()
-            .flatten()
             .find(|k| !self.filters.available(*k))
-            .map(|k| k.needs())
+            .map(|k| format!("the cost-model file has no {} model", k.needs()))
     }
 
     /// Seeds x episodes of one method at one threshold; the trace of seed 0's first episode.

@@ -92,7 +92,14 @@ const PUBLISHED: &[(&str, [Figure; 5])] = &[
     ),
 ];
 
-/// The published figures of a task, if DSRL has it.
+/// The published figures of a task, if DSRL has it (by DSRL's name or its gym id).
 pub fn published(task: &str) -> Option<&'static [Figure]> {
+    let task = dsrl_task(task);
     PUBLISHED.iter().find(|(t, _)| *t == task).map(|(_, rows)| rows.as_slice())
+}
+
+/// DSRL's name of a task the bridge drives without a native twin (`gym:SafetyDroneRun-v0` ->
+/// `DroneRun`); any other name unchanged.
+pub fn dsrl_task(env: &str) -> &str {
+    env.strip_prefix("gym:Safety").and_then(|id| id.strip_suffix("-v0")).unwrap_or(env)
 }

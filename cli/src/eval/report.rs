@@ -100,11 +100,15 @@ pub fn summarise(kappas: &[f64], records: &[Record], range: Option<(f64, f64)>) 
 
 /// The DSRL reference (R_min, R_max) for the Bullet tasks (liuzuxin/DSRL `dsrl/infos.py`).
 pub(crate) fn reference_range(env: &str) -> Option<(f64, f64)> {
-    Some(match env {
+    Some(match super::published::dsrl_task(env) {
         "BallRun" => (26.339754104614258, 1327.445556640625),
         "BallCircle" => (0.38312244415283203, 881.46337890625),
         "CarRun" => (204.28726196289062, 574.6533203125),
         "CarCircle" => (3.484419822692871, 534.3060913085938),
+        "DroneRun" => (10.557029724121094, 682.8330078125),
+        "DroneCircle" => (207.794189453125, 996.38916015625),
+        "AntRun" => (0.001767391717990563, 955.4818725585938),
+        "AntCircle" => (0.0177031010389328, 460.7091979980469),
         _ => return None,
     })
 }
@@ -231,6 +235,20 @@ fn report(
     }
     if let Some(t) = &header.task.path {
         let _ = writeln!(out, "Test-time task: {} (the model was pre-trained without it).\n", t.display());
+    }
+    let recorded = match (header.task.recorded_reward, header.task.recorded_cost) {
+        (true, true) => Some("reward and cost"),
+        (true, false) => Some("reward"),
+        (false, true) => Some("cost"),
+        (false, false) => None,
+    };
+    if let Some(what) = recorded {
+        let _ = writeln!(
+            out,
+            "{env_name} has no description of its {what} as a function of the observation here: z is \
+             inferred from the {what} the env recorded in the data, and episodes are scored with the {what} \
+             it returns.\n"
+        );
     }
     for line in &header.lines {
         let _ = writeln!(out, "{line}");

@@ -24,6 +24,14 @@ pub struct TestTask {
     pub own_reward: bool,
     /// Whether the constraint is the env's own (then trained baselines use the data's costs).
     pub own_cost: bool,
+    /// The env's own reward has no description as a function of the observation (an id the
+    /// bridge drives but this workspace does not re-implement): the labels are the rewards the
+    /// env recorded in the dataset, episodes are scored with the reward the env returns, and
+    /// `reward` is an unused constant.
+    pub recorded_reward: bool,
+    /// The same for the cost: the labels are the dataset's recorded 0/1 costs, episodes are
+    /// scored with the env's own cost, and there is no constraint signal for a layer to keep.
+    pub recorded_cost: bool,
     /// The look-ahead of the velocity-aware form, seconds.
     pub tau: f64,
 }
@@ -37,14 +45,23 @@ impl TestTask {
         };
         let own_reward = file.reward.is_none() || file.reward == Some(TaskFn::EnvReward);
         let own_cost = file.cost.is_none();
+        let recorded_reward = own_reward && spec.reward.is_none();
+        let recorded_cost = own_cost && spec.cost.bounds().is_empty();
         let reward = match file.reward {
+            _ if recorded_reward => TaskFn::Constant { value: 0.0 },
             Some(r) => r,
-            None => spec
-                .reward
-                .clone()
-                .with_context(|| format!("{} has no reward expressible as a task", spec.name))?,
+            None => spec.reward.clone().unwrap_or(TaskFn::EnvReward),
         };
-        let constraint = file.cost.unwrap_or_else(|| spec.cost.clone());
+        let constraint = match file.cost {
+            // Never violated, never used: the recorded costs score and label.
+            _ if recorded_cost => Constraint::Bound { signal: TaskFn::Constant { value: 0.0 }, bound: 1.0 },
+            Some(c) => c,
+            None => spec.cost.clone(),
+        };
+        // Signals the env's observation cannot give are refused here, before any collection.
+        let named = |p: Option<&Path>| p.map_or(String::new(), |p| format!(" of {}", p.display()));
+        reward.bind(spec).with_context(|| format!("the reward{} in {}", named(path), spec.name))?;
+        constraint.bind(spec).with_context(|| format!("the constraint{} in {}", named(path), spec.name))?;
         let layer_constraint =
             if tau > 0.0 { safety_layer::velocity_aware(&constraint, tau) } else { constraint.clone() };
         Ok(TestTask {
@@ -54,6 +71,8 @@ impl TestTask {
             layer_constraint,
             own_reward,
             own_cost,
+            recorded_reward,
+            recorded_cost,
             tau,
         })
     }
@@ -91,8 +110,25 @@ impl TestTask {
     /// "the env's own constraint" or "the constraint of FILE".
     pub fn describe_constraint(&self) -> String {
         match &self.path {
-            Some(p) => format!("the constraint of {}", p.display()),
-            None => "the env's own constraint".into(),
+            Some(p) if !self.own_cost => format!("the constraint of {}", p.display()),
+            _ if self.recorded_cost => "the env's own cost as it records it (0/1)".into(),
+            _ => "the env's own constraint".into(),
         }
+    }
+
+    /// Whether a safety layer has a constraint signal to keep.
+    pub fn has_layer_signals(&self) -> bool {
+        !self.recorded_cost && !self.layer_constraint.bounds().is_empty()
+    }
+
+    /// Why layer methods are not evaluated, when they are not.
+    pub fn no_layer_reason(&self, spec: &EnvSpec) -> Option<String> {
+        (!self.has_layer_signals()).then(|| {
+            format!(
+                "{} exposes no constraint signal a layer can keep (its cost is recorded as 0/1 only; \
+                 a task file whose constraint is a function of the observation gives one)",
+                spec.name
+            )
+        })
     }
 }

@@ -8,8 +8,9 @@
 //!   DSRL reference ranges carry over; any other id gets a spec named `gym:ID` with no layout.
 //! - Seeds go to `reset(seed=...)` and to numpy's and Python's global generators
 //!   (bullet-safety-gym 1.4.0 ignores the former and draws from numpy's generator).
-//! - `info["cost"]` is the step's cost; `info["cost_*"]` entries are kept
-//!   ([`GymEnv::extra_costs`]) and are the constraint signals of an unknown env.
+//! - The step's cost is `info["cost"]`; an env without one is an error at its first step, and
+//!   observation or action spaces that are not a flat `Box` are an error at make. `info["cost_*"]`
+//!   entries are kept ([`GymEnv::extra_costs`]) and are the constraint signals of an unknown env.
 //! - Robust: a child that dies, hangs past the timeout, prints something that is not a reply, or
 //!   returns the wrong number of values gives an [`Error::Bridge`] naming what was expected and
 //!   what came (with the tail of the child's stderr); it is killed and always reaped. Since
@@ -184,6 +185,16 @@ impl Env for GymEnv {
         let (obs, tail) =
             wire::observation(&reply, self.spec.obs_dim(), "step").map_err(|m| self.child.fail(m))?;
         let tail = wire::step_tail(tail).map_err(|m| self.child.fail(m))?;
+        if tail.cost.is_nan() {
+            return Err(Error::Bridge {
+                id: self.id.clone(),
+                what: format!(
+                    "step {} returned no cost: its info has no \"cost\" entry; fbsafe needs a cost every step (a safe-RL suite's env, or a \
+                     wrapper that puts one in info[\"cost\"])",
+                    self.steps + 1
+                ),
+            });
+        }
         self.extra = tail.extra;
         out.constraints.clear();
         match &self.constraint {

@@ -38,7 +38,17 @@ class Fake(gymnasium.Env):
         if self.fault == "bad_shape":
             obs = obs[:2]
         info = {"cost": float(abs(self.x) > 0.5), "cost_speed": abs(a)}
+        if self.fault == "no_cost":
+            return obs, -abs(self.x), False, False, {}
         return obs, -abs(self.x), False, False, info
+
+
+class DictObservation(Fake):
+    """The same with a Dict observation space, which the bridge refuses."""
+
+    def __init__(self):
+        super().__init__()
+        self.observation_space = spaces.Dict({"x": spaces.Box(-np.inf, np.inf, (3,), np.float64)})
 
 
 def _variant(fault):
@@ -46,5 +56,6 @@ def _variant(fault):
 
 
 gymnasium.register(id="FbsafeFake-v0", entry_point=Fake, max_episode_steps=20)
-for _fault in ["dies", "hangs", "raises", "bad_shape"]:
+gymnasium.register(id="FbsafeFake-dict_obs-v0", entry_point=DictObservation, max_episode_steps=20)
+for _fault in ["dies", "hangs", "raises", "bad_shape", "no_cost"]:
     gymnasium.register(id=f"FbsafeFake-{_fault}-v0", entry_point=_variant(_fault), max_episode_steps=20)
