@@ -253,18 +253,17 @@ fn report(
     for line in &header.lines {
         let _ = writeln!(out, "{line}");
     }
+    let layer = match (header.task.has_layer_signals(), opts.tau > 0.0) {
+        (false, _) => String::new(),
+        (true, true) => {
+            format!(", layer margin {}, velocity-aware positions (tau {} s)", opts.margin, opts.tau)
+        }
+        (true, false) => format!(", layer margin {}", opts.margin),
+    };
     let _ = writeln!(
         out,
-        "{} seeds x {} episodes per method and threshold, layer margin {}{}; {:.0} s in all.",
-        opts.seeds,
-        opts.episodes,
-        opts.margin,
-        if opts.tau > 0.0 {
-            format!(", velocity-aware positions (tau {} s)", opts.tau)
-        } else {
-            String::new()
-        },
-        header.secs
+        "{} seeds x {} episodes per method and threshold{layer}; {:.0} s in all.",
+        opts.seeds, opts.episodes, header.secs
     );
     match range {
         Some((lo, hi)) => {
