@@ -13,3 +13,28 @@ if ! .venv/bin/python -c "import h5py, numpy, gymnasium, pybullet, bullet_safety
     .venv/bin/pip install --quiet "pybullet==3.2.7" "bullet-safety-gym==1.4.0" "gymnasium==0.28.1" numpy h5py
 fi
 .venv/bin/python -c "import gymnasium, h5py; print('venv ready: .venv/bin/python (gymnasium', gymnasium.__version__, '/ h5py', h5py.__version__ + ')')"
+
+# A second venv for Safety-Gymnasium (`gym:SafetyPointGoal1Gymnasium-v0` and the other
+# *Gymnasium-v0 ids it registers), which needs Python 3.10: safety-gymnasium 1.0.0 does not import
+# on 3.11 and pins pygame 2.1.0, which has no 3.11 wheel. Skipped (with a message) where no Python
+# 3.10 is found; the tests that use it are skipped then.
+PY310=${PYTHON310:-}
+for candidate in python3.10 "${PYENV_ROOT:-$HOME/.pyenv}"/versions/3.10.*/bin/python; do
+    [ -n "$PY310" ] && break
+    if command -v "$candidate" >/dev/null 2>&1 && "$candidate" -c "import sys; assert sys.version_info[:2] == (3, 10)" 2>/dev/null; then
+        PY310=$candidate
+    fi
+done
+SG=.venv-safety-gymnasium
+if [ -z "$PY310" ]; then
+    echo "no Python 3.10 found (set PYTHON310): $SG not made, the Safety-Gymnasium tests will be skipped"
+    exit 0
+fi
+if ! $SG/bin/python -c "import safety_gymnasium" 2>/dev/null; then
+    [ -x $SG/bin/python ] || "$PY310" -m venv $SG
+    $SG/bin/pip install --quiet --upgrade pip
+    $SG/bin/pip install --quiet "safety-gymnasium==1.0.0" "mujoco==2.3.3" "gymnasium==0.28.1" \
+        "gymnasium-robotics==1.2.2" "numpy==1.23.5" "pygame==2.1.0"
+fi
+$SG/bin/python -c "import safety_gymnasium; print('venv ready: $SG/bin/python (safety-gymnasium', safety_gymnasium.__version__ + ')')" 2>/dev/null \
+    | grep -v Adroit

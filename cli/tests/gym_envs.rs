@@ -118,3 +118,44 @@ fn envs_it_cannot_use_are_refused_before_collection() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_safety_gymnasium_task_runs_end_to_end() {
+    // The Python 3.10 venv of scripts/setup-python.sh (safety-gymnasium 1.0.0 needs 3.10).
+    let py = root().join(".venv-safety-gymnasium/bin/python");
+    if !py.exists() {
+        eprintln!("skipped: no {} (scripts/setup-python.sh makes it where Python 3.10 exists)", py.display());
+        return;
+    }
+    let dir = scratch("sg");
+    let out = dir.join("run");
+    let args = [
+        "run",
+        "--env",
+        "gym:SafetyPointGoal1Gymnasium-v0",
+        "--gym-python",
+        py.to_str().unwrap(),
+        "--gym-import",
+        "safety_gymnasium",
+        "--transitions",
+        "2000",
+        "--updates",
+        "10",
+        "--seeds",
+        "1",
+        "--episodes",
+        "1",
+        "--kappas",
+        "10",
+        "--methods",
+        "fb,fbsafe",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let status = Command::new(env!("CARGO_BIN_EXE_fbsafe")).current_dir(root()).args(args).output().unwrap();
+    assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("no description of its reward and cost"), "{report}");
+    assert!(report.lines().any(|l| l.starts_with("| FB | 10 |")), "{report}");
+    std::fs::remove_dir_all(&dir).ok();
+}

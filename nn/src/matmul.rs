@@ -23,9 +23,15 @@ pub fn threads() -> usize {
     THREADS.load(Ordering::Relaxed)
 }
 
-fn par() -> Par {
+/// Products of fewer multiply-adds than this run on one thread whatever [`set_threads`] says:
+/// handing half of one to another thread costs 50-100 µs on a 2-vCPU VM, more than it saves
+/// (measured on a row-major `a b^T`: 512 x 41 x 256 took 77 µs on one thread and 160 µs on two;
+/// 512 x 256 x 256 483 / 499 µs; 1024 x 1024 x 1024 14.8 / 9.4 ms).
+pub const MIN_PARALLEL_MACS: usize = 1 << 24;
+
+fn par(m: usize, k: usize, n: usize) -> Par {
     match NonZeroUsize::new(threads()) {
-        Some(n) if n.get() > 1 => Par::Rayon(n),
+        Some(t) if t.get() > 1 && m.saturating_mul(k).saturating_mul(n) >= MIN_PARALLEL_MACS => Par::Rayon(t),
         _ => Par::Seq,
     }
 }
@@ -36,7 +42,7 @@ pub fn a_bt(c: &mut [f32], a: &[f32], b: &[f32], m: usize, k: usize, n: usize, a
     let a = MatRef::from_row_major_slice(a, m, k);
     let b = MatRef::from_row_major_slice(b, n, k);
     let c = MatMut::from_row_major_slice_mut(c, m, n);
-    matmul(c, accum(accumulate), a, b.transpose(), 1.0f32, par());
+    matmul(c, accum(accumulate), a, b.transpose(), 1.0f32, par(m, k, n));
 }
 
 /// `c (m x n) = a (m x k) * b (k x n)`, plus `c` when `accumulate`.
@@ -44,7 +50,7 @@ pub fn a_b(c: &mut [f32], a: &[f32], b: &[f32], m: usize, k: usize, n: usize, ac
     let a = MatRef::from_row_major_slice(a, m, k);
     let b = MatRef::from_row_major_slice(b, k, n);
     let c = MatMut::from_row_major_slice_mut(c, m, n);
-    matmul(c, accum(accumulate), a, b, 1.0f32, par());
+    matmul(c, accum(accumulate), a, b, 1.0f32, par(m, k, n));
 }
 
 /// `c (m x n) = a^T b` where `a` is `k x m` and `b` is `k x n`, plus `c` when `accumulate`.
@@ -52,7 +58,7 @@ pub fn at_b(c: &mut [f32], a: &[f32], b: &[f32], k: usize, m: usize, n: usize, a
     let a = MatRef::from_row_major_slice(a, k, m);
     let b = MatRef::from_row_major_slice(b, k, n);
     let c = MatMut::from_row_major_slice_mut(c, m, n);
-    matmul(c, accum(accumulate), a.transpose(), b, 1.0f32, par());
+    matmul(c, accum(accumulate), a.transpose(), b, 1.0f32, par(m, k, n));
 }
 
 /// Writes the transpose of the row-major `rows x cols` matrix `a` into `out` (`cols x rows`),

@@ -125,8 +125,9 @@ impl TestTask {
     pub fn no_layer_reason(&self, spec: &EnvSpec) -> Option<String> {
         (!self.has_layer_signals()).then(|| {
             format!(
-                "{} exposes no constraint signal a layer can keep (its cost is recorded as 0/1 only; \
-                 a task file whose constraint is a function of the observation gives one)",
+                "{} has no constraint signal computable from the observation, which a layer needs \
+                 (the data holds only the cost the env recorded; a task file whose constraint is a \
+                 function of the observation gives one)",
                 spec.name
             )
         })
