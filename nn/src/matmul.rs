@@ -30,7 +30,12 @@ pub fn threads() -> usize {
 pub const MIN_PARALLEL_MACS: usize = 1 << 24;
 
 fn par(m: usize, k: usize, n: usize) -> Par {
-    match NonZeroUsize::new(threads()) {
+    par_for(threads(), m, k, n)
+}
+
+/// The parallelism of an `m x k x n` product given `threads`.
+fn par_for(threads: usize, m: usize, k: usize, n: usize) -> Par {
+    match NonZeroUsize::new(threads) {
         Some(t) if t.get() > 1 && m.saturating_mul(k).saturating_mul(n) >= MIN_PARALLEL_MACS => Par::Rayon(t),
         _ => Par::Seq,
     }
@@ -88,6 +93,15 @@ fn accum(accumulate: bool) -> Accum {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn only_large_products_use_more_than_one_thread() {
+        assert!(matches!(par_for(2, 512, 41, 256), Par::Seq));
+        assert!(matches!(par_for(2, 512, 256, 256), Par::Rayon(t) if t.get() == 2));
+        assert!(matches!(par_for(1, 1024, 1024, 1024), Par::Seq));
+        assert!(matches!(par_for(0, 1024, 1024, 1024), Par::Seq));
+        assert!(matches!(par_for(2, usize::MAX, 2, 2), Par::Rayon(_)), "no overflow");
+    }
 
     #[test]
     fn products_match_the_naive_loops() {
