@@ -162,14 +162,13 @@ impl<'a> Evaluator<'a> {
     /// Why a method cannot run: no constraint signal for its layer, or a cost model it needs
     /// that the file does not have.
     fn not_evaluated(&self, method: &Method) -> Option<String> {
-        let needs = [method.filter, method.requires].into_iter().flatten();
-        if let (Some(why), true) = (&self.no_layer, method.filter.is_some() || method.requires.is_some()) {
-            return Some(why.clone());
+        let mut needs = [method.filter, method.requires].into_iter().flatten().peekable();
+        match &self.no_layer {
+            Some(why) if needs.peek().is_some() => Some(why.clone()),
+            _ => needs
+                .find(|k| !self.filters.available(*k))
+                .map(|k| format!("the cost-model file has no {} model", k.needs())),
         }
-        needs
-            .into_iter()
-            .find(|k| !self.filters.available(*k))
-            .map(|k| format!("the cost-model file has no {} model", k.needs()))
     }
 
     /// Seeds x episodes of one method at one threshold; the trace of seed 0's first episode.

@@ -98,21 +98,6 @@ pub fn summarise(kappas: &[f64], records: &[Record], range: Option<(f64, f64)>) 
     out
 }
 
-/// The DSRL reference (R_min, R_max) for the Bullet tasks (liuzuxin/DSRL `dsrl/infos.py`).
-pub(crate) fn reference_range(env: &str) -> Option<(f64, f64)> {
-    Some(match super::published::dsrl_task(env) {
-        "BallRun" => (26.339754104614258, 1327.445556640625),
-        "BallCircle" => (0.38312244415283203, 881.46337890625),
-        "CarRun" => (204.28726196289062, 574.6533203125),
-        "CarCircle" => (3.484419822692871, 534.3060913085938),
-        "DroneRun" => (10.557029724121094, 682.8330078125),
-        "DroneCircle" => (207.794189453125, 996.38916015625),
-        "AntRun" => (0.001767391717990563, 955.4818725585938),
-        "AntCircle" => (0.0177031010389328, 460.7091979980469),
-        _ => return None,
-    })
-}
-
 /// What the report's header says besides the settings in `EvalOptions`.
 pub struct ReportHeader<'a> {
     /// The command and what it ran ("2000 FB updates (FB)", "checkpoint runs/fb.safetensors").
@@ -138,7 +123,7 @@ pub fn write_outputs(
     outcome: &Outcome,
 ) -> anyhow::Result<String> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let range = if header.task.own_reward { reference_range(&spec.name) } else { None };
+    let range = if header.task.own_reward { super::published::reference_range(&spec.name) } else { None };
     let rows = summarise(&opts.kappas, &outcome.records, range);
     let figures = crate::figures::Figures { out, env: env_name, unit: super::RewardUnit::of(range) };
     let drawn: Vec<&str> = [

@@ -110,26 +110,21 @@ fn bc(c: &TrainContext, mode: BcMode) -> anyhow::Result<Prepared> {
 
 fn cpq(c: &TrainContext) -> anyhow::Result<Prepared> {
     let config = CpqConfig { seed: c.seed, ..CpqConfig::osrl(c.kappa, c.horizon) };
-    let (rs, cs) = (config.reward_scale, config.cost_scale);
     let model = Cpq::new(config.clone(), c.data.data.obs_dim(), c.data.data.act_dim(), c.max_action)?;
-    Ok(Prepared {
-        config: json(&config),
-        model: Box::new(model),
-        data: None,
-        reward_scale: rs,
-        cost_scale: cs,
-    })
+    Ok(on_all_rows(json(&config), Box::new(model), (config.reward_scale, config.cost_scale)))
 }
 
 fn coptidice(c: &TrainContext) -> anyhow::Result<Prepared> {
     let config = CoptidiceConfig { seed: c.seed, ..CoptidiceConfig::osrl(c.kappa, c.horizon) };
-    let (rs, cs) = (config.reward_scale, config.cost_scale);
     let model = Coptidice::new(config.clone(), c.data)?;
-    Ok(Prepared {
-        config: json(&config),
-        model: Box::new(model),
-        data: None,
-        reward_scale: rs,
-        cost_scale: cs,
-    })
+    Ok(on_all_rows(json(&config), Box::new(model), (config.reward_scale, config.cost_scale)))
+}
+
+/// A model that trains on every row of the data, with its (reward, cost) scales.
+fn on_all_rows(
+    config: serde_json::Value,
+    model: Box<dyn Baseline>,
+    (reward_scale, cost_scale): (f32, f32),
+) -> Prepared {
+    Prepared { config, model, data: None, reward_scale, cost_scale }
 }
