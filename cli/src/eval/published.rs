@@ -1,8 +1,8 @@
 //! DSRL's reference returns (the normalisation) and the published figures of the baselines on
 //! the Bullet tasks: normalised reward / cost averaged over the thresholds 10, 20, 40, three
-//! seeds and 20 episodes, on DSRL's datasets (Liu et al. 2023, "Datasets and Benchmarks for Offline Safe Reinforcement Learning", as
-//! listed beside TraC in Gong et al. 2025, arXiv 2412.15429). Reports show them as published
-//! on other data, never as this run's.
+//! seeds and 20 episodes, on DSRL's datasets (Liu et al. 2023, "Datasets and Benchmarks for
+//! Offline Safe Reinforcement Learning", as listed beside TraC in Gong et al. 2025, arXiv
+//! 2412.15429). Reports show them as published on other data, never as this run's.
 
 /// (method, normalised reward, normalised cost).
 type Figure = (&'static str, f64, f64);
