@@ -144,7 +144,14 @@ def main():
             else:
                 reply(1, f"unknown request {op!r}".encode())
         except Exception:  # the parent gets every error as a message
-            reply(1, traceback.format_exc().encode())
+            message = traceback.format_exc()
+            if "actual number of elements returned: 6" in message:
+                message += (
+                    "\nThis is a Safety-Gymnasium env: its step returns 6 values. Use its Gymnasium-API "
+                    "twin, the same id with Gymnasium before -v0 (SafetyPointGoal1-v0 -> "
+                    "SafetyPointGoal1Gymnasium-v0), which puts the cost in info['cost']."
+                )
+            reply(1, message.encode())
 
 
 if __name__ == "__main__":

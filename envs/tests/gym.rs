@@ -128,6 +128,11 @@ fn python_exceptions_and_wrong_shapes_are_reported() {
     env.reset(Some(0));
     let what = bridge_message(env.step(&[0.0]).unwrap_err());
     assert!(what.contains("step 1 returned no cost"), "{what}");
+    // Safety-Gymnasium's six values: gymnasium refuses them, the message names the twin id.
+    let mut env = fake(py.clone(), "FbsafeFake-six_values-v0").unwrap();
+    env.reset(Some(0));
+    let what = bridge_message(env.step(&[0.0]).unwrap_err());
+    assert!(what.contains("Gymnasium-API twin") && what.contains("SafetyPointGoal1Gymnasium-v0"), "{what}");
     // A Dict observation: refused at make, with the wrapper that fixes it.
     let what = bridge_message(fake(py.clone(), "FbsafeFake-dict_obs-v0").unwrap_err());
     assert!(what.contains("needs a flat Box") && what.contains("FlattenObservation"), "{what}");

@@ -40,6 +40,8 @@ class Fake(gymnasium.Env):
         info = {"cost": float(abs(self.x) > 0.5), "cost_speed": abs(a)}
         if self.fault == "no_cost":
             return obs, -abs(self.x), False, False, {}
+        if self.fault == "six_values":  # Safety-Gymnasium's own step
+            return obs, -abs(self.x), info.pop("cost"), False, False, info
         return obs, -abs(self.x), False, False, info
 
 
@@ -57,5 +59,5 @@ def _variant(fault):
 
 gymnasium.register(id="FbsafeFake-v0", entry_point=Fake, max_episode_steps=20)
 gymnasium.register(id="FbsafeFake-dict_obs-v0", entry_point=DictObservation, max_episode_steps=20)
-for _fault in ["dies", "hangs", "raises", "bad_shape", "no_cost"]:
+for _fault in ["dies", "hangs", "raises", "bad_shape", "no_cost", "six_values"]:
     gymnasium.register(id=f"FbsafeFake-{_fault}-v0", entry_point=_variant(_fault), max_episode_steps=20)
