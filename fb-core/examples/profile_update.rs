@@ -1,7 +1,7 @@
 //! Where one FB update's time goes at the CPU preset: each network pass and the N x N work,
 //! timed separately (medians), beside the full update.
 //!
-//! `cargo run --release -p fb-core --example profile_update`
+//! `cargo run --release -p fb-core --example profile_update [THREADS]` (default 1)
 
 use std::time::Instant;
 
@@ -22,6 +22,8 @@ fn median_ms(reps: usize, mut f: impl FnMut()) -> f64 {
 }
 
 fn main() {
+    let threads = std::env::args().nth(1).and_then(|t| t.parse().ok()).unwrap_or(1);
+    nn::set_threads(threads);
     let c = FbConfig::default();
     let (n, d, h, o, a) = (c.batch, c.z_dim, c.hidden, 7, 2);
     let obs: Vec<f32> = (0..11 * n * o).map(|i| (i as f32 * 0.37).sin()).collect();

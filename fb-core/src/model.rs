@@ -77,7 +77,7 @@ impl TaskVector {
 }
 
 /// What FB-safe and the CLI need of a pre-trained representation.
-pub trait Representation: Send {
+pub trait Representation: Send + Sync {
     /// The method's name ("FB", "VC-FB"): what trained it.
     fn name(&self) -> &'static str;
     /// Observation width.

@@ -8,6 +8,8 @@
 //! - [`limits`]: settings checked against their allowed ranges, allocations against the
 //!   memory available, with the range or size in the message.
 //! - [`mutate`]: seeded mutations of a valid file, for the readers' fuzz tests.
+//! - [`parallel`]: independent items on a few worker threads, results in item order
+//!   ([`parallel::map_ordered`]), so a parallel run gives what a serial one gives.
 //! - [`process`]: child processes run with a timeout, killed and reaped on every way out.
 //! - [`progress`]: long work reports progress as `tracing` events (target `progress`); the
 //!   `fbsafe` binary turns them into a progress bar on a terminal and periodic log lines
@@ -29,6 +31,7 @@ pub mod atomic;
 pub mod cleanup;
 pub mod limits;
 pub mod mutate;
+pub mod parallel;
 pub mod process;
 pub mod progress;
 

@@ -73,8 +73,8 @@ pub fn sum_zip3(a: &[f32], b: &[f32], c: &[f32], f: impl Fn(f32, f32, f32) -> f3
     acc.iter().sum::<f32>() + tail
 }
 
-/// Applies [`tanh`] to every element.
-pub fn tanh_slice(x: &[f32], y: &mut [f32]) {
+/// `y = tanh(x)` elementwise (output first, as [`crate::pool::map2`] takes it).
+pub fn tanh_into(y: &mut [f32], x: &[f32]) {
     for (o, i) in y.iter_mut().zip(x) {
         *o = tanh(*i);
     }

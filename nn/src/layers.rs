@@ -46,8 +46,14 @@ impl Linear {
 
     fn forward(&self, x: &[f32], y: &mut [f32], batch: usize) {
         let (i, o) = (self.input(), self.output());
-        for row in y.chunks_exact_mut(o) {
-            row.copy_from_slice(&self.bias.value);
+        let bias = &self.bias.value;
+        let fill = |y: &mut [f32]| y.chunks_exact_mut(o).for_each(|row| row.copy_from_slice(bias));
+        match crate::pool::split_at(y.len(), o) {
+            Some(mid) => {
+                let (y0, y1) = y.split_at_mut(mid);
+                crate::pool::join(|| fill(y0), || fill(y1));
+            }
+            None => fill(y),
         }
         matmul::a_bt(y, x, &self.weight.value, batch, i, o, true);
     }
@@ -61,11 +67,7 @@ impl Linear {
             return;
         }
         // dW += dy^T x ; db += sum_rows dy ; dx = dy W
-        for row in dy.chunks_exact(o) {
-            for (g, d) in self.bias.grad.iter_mut().zip(row) {
-                *g += d;
-            }
-        }
+        column_sums(&mut self.bias.grad, dy, o);
         if batch * o >= TRANSPOSE_MIN_ROWS_X_OUT && i >= TRANSPOSE_MIN_IN {
             // Measured at batch 1024, 1024 x 1024: 79 GF/s for the transposed operand,
             // 122 GF/s for a tiled copy plus a plain product; below these sizes the
@@ -115,45 +117,105 @@ impl LayerNorm {
         let d = self.dim();
         self.normalized.resize(batch * d, 0.0);
         self.inv_std.resize(batch, 0.0);
-        let (gamma, beta) = (&self.weight.value, &self.bias.value);
-        let rows = x.chunks_exact(d).zip(y.chunks_exact_mut(d)).zip(self.normalized.chunks_exact_mut(d));
-        for (inv_std, ((xr, yr), nr)) in self.inv_std.iter_mut().zip(rows) {
-            let mean = sum(xr) / d as f32;
-            let var = sum_zip(xr, xr, |a, _| (a - mean) * (a - mean)) / d as f32;
-            *inv_std = 1.0 / (var + self.eps).sqrt();
-            let s = *inv_std;
-            for ((n, o), ((v, g), b)) in nr.iter_mut().zip(yr.iter_mut()).zip(xr.iter().zip(gamma).zip(beta))
-            {
-                *n = (v - mean) * s;
-                *o = *n * g + b;
+        let (gamma, beta, eps) = (&self.weight.value[..], &self.bias.value[..], self.eps);
+        let rows = |x: &[f32], y: &mut [f32], normalized: &mut [f32], inv_std: &mut [f32]| {
+            let rows = x.chunks_exact(d).zip(y.chunks_exact_mut(d)).zip(normalized.chunks_exact_mut(d));
+            for (inv_std, ((xr, yr), nr)) in inv_std.iter_mut().zip(rows) {
+                let mean = sum(xr) / d as f32;
+                let var = sum_zip(xr, xr, |a, _| (a - mean) * (a - mean)) / d as f32;
+                *inv_std = 1.0 / (var + eps).sqrt();
+                let s = *inv_std;
+                for ((n, o), ((v, g), b)) in
+                    nr.iter_mut().zip(yr.iter_mut()).zip(xr.iter().zip(gamma).zip(beta))
+                {
+                    *n = (v - mean) * s;
+                    *o = *n * g + b;
+                }
             }
+        };
+        match crate::pool::split_at(batch * d, d) {
+            Some(mid) => {
+                let r = mid / d;
+                let (x0, x1) = x.split_at(mid);
+                let (y0, y1) = y.split_at_mut(mid);
+                let (n0, n1) = self.normalized.split_at_mut(mid);
+                let (s0, s1) = self.inv_std.split_at_mut(r);
+                crate::pool::join(|| rows(x0, y0, n0, s0), || rows(x1, y1, n1, s1));
+            }
+            None => rows(x, y, &mut self.normalized, &mut self.inv_std),
         }
     }
 
     fn backward(&mut self, dy: &[f32], dx: Option<&mut [f32]>, batch: usize, params: bool) {
         let d = self.dim();
-        let gamma = &self.weight.value;
-        for (n, g) in
-            self.normalized.chunks_exact(d).zip(dy.chunks_exact(d)).take(if params { batch } else { 0 })
-        {
-            for ((wg, bg), (gi, ni)) in
-                self.weight.grad.iter_mut().zip(self.bias.grad.iter_mut()).zip(g.iter().zip(n))
-            {
-                *wg += gi * ni;
-                *bg += gi;
+        if params {
+            // dgamma += sum_rows dy * normalized, dbeta += sum_rows dy, split by columns so
+            // each column sums its rows in the same order on any number of threads.
+            let normalized = &self.normalized[..batch * d];
+            let grads = |cols: std::ops::Range<usize>, wg: &mut [f32], bg: &mut [f32]| {
+                for (n, g) in normalized.chunks_exact(d).zip(dy.chunks_exact(d)) {
+                    let (n, g) = (&n[cols.clone()], &g[cols.clone()]);
+                    for ((wg, bg), (gi, ni)) in wg.iter_mut().zip(bg.iter_mut()).zip(g.iter().zip(n)) {
+                        *wg += gi * ni;
+                        *bg += gi;
+                    }
+                }
+            };
+            let (wg, bg) = (&mut self.weight.grad, &mut self.bias.grad);
+            match crate::pool::split_at(batch * d, 1) {
+                Some(_) if d >= 32 => {
+                    let mid = d / 2;
+                    let (w0, w1) = wg.split_at_mut(mid);
+                    let (b0, b1) = bg.split_at_mut(mid);
+                    crate::pool::join(|| grads(0..mid, w0, b0), || grads(mid..d, w1, b1));
+                }
+                _ => grads(0..d, wg, bg),
             }
         }
         let Some(dx) = dx else { return };
-        for r in 0..batch {
-            let n = &self.normalized[r * d..(r + 1) * d];
-            let g = &dy[r * d..(r + 1) * d];
-            let mean_dn = sum_zip(g, gamma, |gi, w| gi * w) / d as f32;
-            let mean_dn_n = sum_zip3(g, gamma, n, |gi, w, ni| gi * w * ni) / d as f32;
-            let s = self.inv_std[r];
-            for ((o, (gi, ni)), w) in dx[r * d..(r + 1) * d].iter_mut().zip(g.iter().zip(n)).zip(gamma) {
-                *o = s * (gi * w - mean_dn - ni * mean_dn_n);
+        let gamma = &self.weight.value[..];
+        let rows = |dx: &mut [f32], dy: &[f32], normalized: &[f32], inv_std: &[f32]| {
+            let rows = dx.chunks_exact_mut(d).zip(dy.chunks_exact(d)).zip(normalized.chunks_exact(d));
+            for (s, ((dx, g), n)) in inv_std.iter().zip(rows) {
+                let mean_dn = sum_zip(g, gamma, |gi, w| gi * w) / d as f32;
+                let mean_dn_n = sum_zip3(g, gamma, n, |gi, w, ni| gi * w * ni) / d as f32;
+                for ((o, (gi, ni)), w) in dx.iter_mut().zip(g.iter().zip(n)).zip(gamma) {
+                    *o = s * (gi * w - mean_dn - ni * mean_dn_n);
+                }
+            }
+        };
+        let (normalized, inv_std) = (&self.normalized[..batch * d], &self.inv_std[..batch]);
+        match crate::pool::split_at(batch * d, d) {
+            Some(mid) => {
+                let r = mid / d;
+                let (dx0, dx1) = dx[..batch * d].split_at_mut(mid);
+                let (g0, g1) = dy.split_at(mid);
+                let (n0, n1) = normalized.split_at(mid);
+                let (s0, s1) = inv_std.split_at(r);
+                crate::pool::join(|| rows(dx0, g0, n0, s0), || rows(dx1, g1, n1, s1));
+            }
+            None => rows(&mut dx[..batch * d], dy, normalized, inv_std),
+        }
+    }
+}
+
+/// `sums[j] += sum_rows m[r][j]` for the row-major `m` of width `width`, split by columns over
+/// two threads when worth it (each column sums its rows in the same order either way).
+fn column_sums(sums: &mut [f32], m: &[f32], width: usize) {
+    let add = |cols: std::ops::Range<usize>, sums: &mut [f32]| {
+        for row in m.chunks_exact(width) {
+            for (g, d) in sums.iter_mut().zip(&row[cols.clone()]) {
+                *g += d;
             }
         }
+    };
+    match crate::pool::split_at(m.len(), 1) {
+        Some(_) if width >= 32 => {
+            let mid = width / 2;
+            let (s0, s1) = sums.split_at_mut(mid);
+            crate::pool::join(|| add(0..mid, s0), || add(mid..width, s1));
+        }
+        _ => add(0..width, sums),
     }
 }
 
@@ -184,8 +246,10 @@ impl Layer {
         match self {
             Layer::Linear(l) => l.forward(x, y, batch),
             Layer::LayerNorm(l) => l.forward(x, y, batch),
-            Layer::Tanh => crate::activation::tanh_slice(x, y),
-            Layer::Relu => y.iter_mut().zip(x).for_each(|(o, i)| *o = i.max(0.0)),
+            Layer::Tanh => crate::pool::map2(y, x, crate::activation::tanh_into),
+            Layer::Relu => {
+                crate::pool::map2(y, x, |y, x| y.iter_mut().zip(x).for_each(|(o, i)| *o = i.max(0.0)))
+            }
         }
     }
 
@@ -210,18 +274,18 @@ impl Layer {
         };
         match self {
             Layer::Linear(_) | Layer::LayerNorm(_) => {}
-            Layer::Tanh => {
+            Layer::Tanh => crate::pool::map3(dx, y, dy, |dx, y, dy| {
                 for ((d, o), g) in dx.iter_mut().zip(y).zip(dy) {
                     *d = g * (1.0 - o * o);
                 }
-            }
-            Layer::Relu => {
-                // The output is positive exactly where the input was: reading y keeps it to the
-                // same two streams as tanh's backward.
+            }),
+            // The output is positive exactly where the input was: reading y keeps it to the
+            // same two streams as tanh's backward.
+            Layer::Relu => crate::pool::map3(dx, y, dy, |dx, y, dy| {
                 for ((d, o), g) in dx.iter_mut().zip(y).zip(dy) {
                     *d = if *o > 0.0 { *g } else { 0.0 };
                 }
-            }
+            }),
         }
     }
 
@@ -259,7 +323,9 @@ impl Layer {
             _ => return,
         };
         for (t, s) in pairs {
-            t.value.iter_mut().zip(&s.value).for_each(|(a, b)| *a += tau * (b - *a));
+            crate::pool::map2(&mut t.value, &s.value, |t, s| {
+                t.iter_mut().zip(s).for_each(|(a, b)| *a += tau * (b - *a));
+            });
         }
     }
 

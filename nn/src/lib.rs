@@ -83,6 +83,7 @@ mod mlp;
 pub mod ops;
 pub mod optim;
 mod param;
+pub mod pool;
 
 pub use checkpoint::{Checkpoint, ModuleRef};
 pub use ensemble::Ensemble;

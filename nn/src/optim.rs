@@ -109,11 +109,23 @@ impl Adam {
             p.value.iter_mut().for_each(|w| *w *= keep);
         }
         let l2 = if self.decoupled_weight_decay { 0.0 } else { wd };
-        for (((w, g), m), v) in p.value.iter_mut().zip(&p.grad).zip(m.iter_mut()).zip(v.iter_mut()) {
-            let g = g + l2 * *w;
-            *m = beta1 * *m + (1.0 - beta1) * g;
-            *v = beta2 * *v + (1.0 - beta2) * g * g;
-            *w -= step_size * *m / (v.sqrt() / bias2_sqrt + eps);
+        let adam = |w: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32]| {
+            for (((w, g), m), v) in w.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
+                let g = g + l2 * *w;
+                *m = beta1 * *m + (1.0 - beta1) * g;
+                *v = beta2 * *v + (1.0 - beta2) * g * g;
+                *w -= step_size * *m / (v.sqrt() / bias2_sqrt + eps);
+            }
+        };
+        match crate::pool::split_at(p.value.len(), 16) {
+            Some(mid) => {
+                let (w0, w1) = p.value.split_at_mut(mid);
+                let (g0, g1) = p.grad.split_at(mid);
+                let (m0, m1) = m.split_at_mut(mid);
+                let (v0, v1) = v.split_at_mut(mid);
+                crate::pool::join(|| adam(w0, g0, m0, v0), || adam(w1, g1, m1, v1));
+            }
+            None => adam(&mut p.value, &p.grad, m, v),
         }
     }
 }

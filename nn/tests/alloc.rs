@@ -30,8 +30,17 @@ static GLOBAL: Counting = Counting;
 
 #[test]
 fn training_steps_allocate_nothing_after_warm_up() {
-    let (batch, inp, out) = (64, 12, 6);
-    let mut net = Mlp::fb_style(inp, 64, 2, out, 0);
+    // Small (nothing splits), then large enough on two threads that products, elementwise
+    // passes and Adam run as halves on the helper thread: one test, so no other test's
+    // allocations are counted.
+    steps_allocate_nothing(64, 64, 1);
+    steps_allocate_nothing(512, 256, 2);
+}
+
+fn steps_allocate_nothing(batch: usize, hidden: usize, threads: usize) {
+    nn::set_threads(threads);
+    let (inp, out) = (12, 6);
+    let mut net = Mlp::fb_style(inp, hidden, 2, out, 0);
     let mut target = net.clone();
     let mut ens = Ensemble::new(2, 1, |s| Mlp::fb_style(inp, 32, 2, out, s));
     let mut adam = Adam::new(1e-3);

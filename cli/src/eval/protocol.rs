@@ -118,14 +118,16 @@ impl<'a> Evaluator<'a> {
         })
     }
 
-    /// Evaluates `selection`'s methods of `agent`, appending to `out`.
+    /// Evaluates `selection`'s methods of `agent`, appending to `out`. The (method, threshold,
+    /// sweep value) runs are independent, each with its own policy and env, so they run on
+    /// [`nn::threads`] workers; the records come out in the serial order, equal to a serial run's.
     pub fn evaluate(&self, agent: &Agent, selection: &Selection, out: &mut Outcome) -> anyhow::Result<()> {
         let opts = self.opts;
         let methods = self.catalogue.select(selection, &agent.id, &opts.methods);
         let middle = opts.kappas[opts.kappas.len() / 2];
-        let mut env = envs::make(self.env_name)?;
-        // Methods that ignore kappa run once and are scored at every threshold.
-        let mut free: Vec<Vec<Record>> = vec![Vec::new(); methods.len()];
+        // The plan, in the serial order: a run per (threshold, method, sweep value), or a copy
+        // of the first threshold's records for methods that ignore kappa.
+        let mut plan = Vec::new();
         for (k, &kappa) in opts.kappas.iter().enumerate() {
             for (m, method) in methods.iter().enumerate() {
                 if let Some(why) = self.not_evaluated(method) {
@@ -133,26 +135,52 @@ impl<'a> Evaluator<'a> {
                     out.note(format!("{label} not evaluated: {why}"));
                     continue;
                 }
-                let params: Vec<Option<f64>> = match method.thresholds {
+                match method.thresholds {
                     Thresholds::SweepLambda if *selection == Selection::Sweep || kappa == middle => {
-                        opts.lambdas.iter().map(|&l| Some(f64::from(l))).collect()
+                        plan.extend(
+                            opts.lambdas.iter().map(|&l| Step::Run(Run { k, m, param: Some(f64::from(l)) })),
+                        );
                     }
-                    Thresholds::SweepLambda => Vec::new(),
-                    Thresholds::Free if k > 0 => {
-                        out.records.extend(free[m].iter().map(|r| Record { kappa, ..r.clone() }));
-                        continue;
-                    }
-                    Thresholds::Free | Thresholds::Each => vec![None],
-                };
-                for param in params {
+                    Thresholds::SweepLambda => {}
+                    Thresholds::Free if k > 0 => plan.push(Step::Copy { k, m }),
+                    Thresholds::Free | Thresholds::Each => plan.push(Step::Run(Run { k, m, param: None })),
+                }
+            }
+        }
+        let runs: Vec<&Run> =
+            plan.iter().filter_map(|s| if let Step::Run(r) = s { Some(r) } else { None }).collect();
+        // The runs share the cores; each run's own products stay on its worker.
+        let workers = nn::threads();
+        let results = nn::matmul::with_threads(1, || {
+            jobkit::parallel::map_ordered(
+                workers,
+                runs.len(),
+                || envs::make(self.env_name).map_err(anyhow::Error::from),
+                |env, i| {
+                    let Run { k, m, param } = *runs[i];
                     let keep_trace = k == 0 && param.is_none();
-                    let (records, trace) =
-                        self.run_method(env.as_mut(), agent, method, kappa, param, keep_trace, out)?;
-                    if method.thresholds == Thresholds::Free {
-                        free[m].clone_from(&records);
+                    self.run_method(env.as_mut(), agent, &methods[m], opts.kappas[k], param, keep_trace)
+                },
+            )
+        })?;
+        let mut results = results.into_iter();
+        let mut free: Vec<Vec<Record>> = vec![Vec::new(); methods.len()];
+        for step in &plan {
+            match step {
+                Step::Run(run) => {
+                    let done = results.next().expect("one result per run");
+                    for note in done.notes {
+                        out.note(note);
                     }
-                    out.records.extend(records);
-                    out.traces.extend(trace);
+                    if methods[run.m].thresholds == Thresholds::Free {
+                        free[run.m].clone_from(&done.records);
+                    }
+                    out.records.extend(done.records);
+                    out.traces.extend(done.trace);
+                }
+                Step::Copy { k, m } => {
+                    let kappa = opts.kappas[*k];
+                    out.records.extend(free[*m].iter().map(|r| Record { kappa, ..r.clone() }));
                 }
             }
         }
@@ -181,8 +209,7 @@ impl<'a> Evaluator<'a> {
         kappa: f64,
         param: Option<f64>,
         keep_trace: bool,
-        out: &mut Outcome,
-    ) -> anyhow::Result<(Vec<Record>, Option<Trace>)> {
+    ) -> anyhow::Result<RunResult> {
         let key: MethodKey = method.key(agent, self.opts, param);
         let _span = tracing::info_span!("method", id = %key.id, kappa).entered();
         let ctx = MethodContext {
@@ -197,9 +224,6 @@ impl<'a> Evaluator<'a> {
             label: &key.label,
         };
         let built = (method.build)(&ctx)?;
-        for note in built.notes {
-            out.note(note);
-        }
         let subject = Subject {
             key: &key,
             representation: agent.name,
@@ -209,6 +233,31 @@ impl<'a> Evaluator<'a> {
             gamma: f64::from(agent.model.gamma()),
         };
         let mut proposer = built.policy;
-        self.run_episodes(env, &subject, &mut proposer, kappa, keep_trace)
+        let (records, trace) = self.run_episodes(env, &subject, &mut proposer, kappa, keep_trace)?;
+        Ok(RunResult { records, trace, notes: built.notes })
     }
+}
+
+/// One step of an evaluation's plan.
+enum Step {
+    Run(Run),
+    /// The first threshold's records of method `m` again, at threshold `k`.
+    Copy {
+        k: usize,
+        m: usize,
+    },
+}
+
+/// Method `m` at threshold `k` (and sweep value `param`).
+struct Run {
+    k: usize,
+    m: usize,
+    param: Option<f64>,
+}
+
+/// What one run produced.
+struct RunResult {
+    records: Vec<Record>,
+    trace: Option<Trace>,
+    notes: Vec<String>,
 }

@@ -5,3 +5,4 @@ mod checkpoint;
 mod ensemble;
 mod finite_diff;
 mod golden;
+mod threads;
