@@ -73,15 +73,25 @@ pub(crate) fn fit(
 ) -> anyhow::Result<Fitted> {
     let labels = Relabeller::new(spec, &task.reward, &task.layer_constraint)?.relabel(data)?;
     let mut file = CostModelFile::default();
+    // The linear model beside the ensemble's members (one thread each, the ensemble's members
+    // handed out as threads free up), nn on one thread inside each.
+    let ensemble_cfg = EnsembleConfig { member: member.clone(), members, ..Default::default() };
+    let (linear, ensemble) = nn::matmul::with_threads(1, || {
+        std::thread::scope(|scope| {
+            let linear = kinds.linear.then(|| scope.spawn(|| LinearCostModel::fit(data, &labels, &member)));
+            let ensemble = kinds.ensemble.then(|| EnsembleCostModel::fit(data, &labels, &ensemble_cfg));
+            let linear = linear.map(|h| h.join().expect("the linear cost model's fit panicked"));
+            (linear, ensemble)
+        })
+    });
     let mut r2 = Vec::new();
-    if kinds.linear {
-        let (model, report) = LinearCostModel::fit(data, &labels, &member)?;
+    if let Some(fitted) = linear {
+        let (model, report) = fitted?;
         file.linear = Some(model);
         r2 = report.r2;
     }
-    if kinds.ensemble {
-        let cfg = EnsembleConfig { member, members, ..Default::default() };
-        let (model, report) = EnsembleCostModel::fit(data, &labels, &cfg)?;
+    if let Some(fitted) = ensemble {
+        let (model, report) = fitted?;
         file.ensemble = Some(model);
         if r2.is_empty() {
             r2 = report.r2;

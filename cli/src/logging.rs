@@ -31,7 +31,8 @@ pub fn init(level: &str, json: Option<&Path>, lines: bool) -> anyhow::Result<()>
         .with_ansi(std::io::stderr().is_terminal())
         .with_target(false)
         .without_time()
-        .with_filter(not_progress);
+        .with_filter(not_progress)
+        .with_filter(filter);
     let json_layer = match json {
         Some(path) => {
             let file = std::fs::File::create(path)
@@ -45,11 +46,14 @@ pub fn init(level: &str, json: Option<&Path>, lines: bool) -> anyhow::Result<()>
         }
         None => None,
     };
+    // Each layer filters for itself: stderr by --log-level, the JSON file at debug whatever
+    // --log-level says, progress events always reach the progress layer.
+    let progress = ProgressLayer { bars_on_terminal: !lines, ..ProgressLayer::default() }
+        .with_filter(filter_fn(|m| m.target() == jobkit::progress::TARGET));
     tracing_subscriber::registry()
-        .with(filter)
         .with(fmt)
         .with(json_layer)
-        .with(ProgressLayer { bars_on_terminal: !lines, ..ProgressLayer::default() })
+        .with(progress)
         .try_init()
         .map_err(|e| anyhow::anyhow!("installing the log subscriber: {e}"))
 }

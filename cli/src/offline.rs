@@ -37,8 +37,10 @@ pub struct BaselinesArgs {
     /// finished checkpoints of the same settings found there are reused).
     #[arg(long, default_value = "runs/baselines")]
     pub(crate) out: PathBuf,
-    /// Threads for the matrix products.
-    #[arg(long, default_value_t = 1)]
+    /// Threads (default: every core): matrix products and training passes split in two halves,
+    /// bitwise equal to one thread; evaluation runs (method x threshold) in parallel, records
+    /// equal to a serial run's.
+    #[arg(long, default_value_t = crate::checks::cores())]
     pub(crate) threads: usize,
 }
 

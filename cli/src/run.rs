@@ -63,8 +63,10 @@ pub struct RunArgs {
     /// as PNG and SVG, fb.safetensors, costs.safetensors, and data.hdf5 when it collected).
     #[arg(long, default_value = "runs/run")]
     pub(crate) out: PathBuf,
-    /// Threads for the matrix products.
-    #[arg(long, default_value_t = 1)]
+    /// Threads (default: every core): matrix products and training passes split in two halves,
+    /// bitwise equal to one thread; evaluation runs (method x threshold) in parallel, records
+    /// equal to a serial run's.
+    #[arg(long, default_value_t = crate::checks::cores())]
     pub(crate) threads: usize,
     /// Seed of collection and pre-training.
     #[arg(long, default_value_t = 0)]

@@ -208,13 +208,23 @@ impl FbSafe {
         data: &datasets::Dataset,
         costs: &[f32],
     ) -> Result<ValueCalibration> {
+        let cost = self.cost.clone();
+        self.calibrate_with(|z| calibrate_value(model, data, costs, z, &cost))
+    }
+
+    /// [`FbSafe::calibrate`] with the calibration of pi_z's cost value given by `calibration(z)`
+    /// (for example [`calibrate_value`] behind a cache: it depends on z, not on the budget).
+    pub fn calibrate_with(
+        &mut self,
+        mut calibration: impl FnMut(&[f32]) -> Result<ValueCalibration>,
+    ) -> Result<ValueCalibration> {
         let z = match self.rule {
             SwitchRule::WriteUp => self.cost.z.clone(),
             SwitchRule::PolicyEvaluated => self.reward.z.clone(),
         };
-        self.rule_calibration = calibrate_value(model, data, costs, &z, &self.cost)?;
+        self.rule_calibration = calibration(&z)?;
         for (i, (_, task)) in self.adaptive.iter().enumerate() {
-            self.calibration[i] = calibrate_value(model, data, costs, &task.z, &self.cost)?;
+            self.calibration[i] = calibration(&task.z)?;
         }
         Ok(self.rule_calibration)
     }

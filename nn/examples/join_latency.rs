@@ -30,4 +30,20 @@ fn main() {
         let (one, two) = (time(1), time(2));
         println!("{m} x {k} x {n}: 1 thread {one:.1} µs, 2 threads {two:.1} µs ({:.2}x)", one / two);
     }
+    nn::set_threads(1);
+    for (m, k, n) in [(1, 256, 256), (1, 512, 256), (1, 9, 256), (1, 256, 32), (4, 256, 256), (9, 256, 256)] {
+        let a = vec![0.5f32; m * k];
+        let b = vec![0.25f32; n * k];
+        let mut c = vec![0.0f32; m * n];
+        let t = median_us(20_000, || nn::matmul::a_bt(&mut c, &a, &b, m, k, n, false));
+        let mut c2 = vec![0.0f32; m * n];
+        let d = median_us(20_000, || {
+            for (ci, ai) in c2.chunks_exact_mut(n).zip(a.chunks_exact(k)) {
+                for (o, bj) in ci.iter_mut().zip(b.chunks_exact(k)) {
+                    *o = nn::activation::sum_zip(ai, bj, |x, y| x * y);
+                }
+            }
+        });
+        println!("{m} x {k} x {n} a b^T: faer {t:.2} µs, row dots {d:.2} µs");
+    }
 }

@@ -212,31 +212,15 @@ impl EnsembleCostModel {
             let epochs = member.train(data, labels, &boot, &val, &cfg)?;
             Ok((member, epochs))
         };
-        let mut results: Vec<Option<Result<(LinearCostModel, usize)>>> =
-            (0..seeds.len()).map(|_| None).collect();
-        let per_thread = seeds.len().div_ceil(threads);
-        std::thread::scope(|scope| {
-            let handles: Vec<_> = seeds
-                .chunks(per_thread)
-                .enumerate()
-                .map(|(i, chunk)| {
-                    let fit_member = &fit_member;
-                    scope.spawn(move || {
-                        (i * per_thread, chunk.iter().map(|&s| fit_member(s)).collect::<Vec<_>>())
-                    })
-                })
-                .collect();
-            for h in handles {
-                let (start, res) = h.join().expect("an ensemble member's training thread panicked");
-                for (j, r) in res.into_iter().enumerate() {
-                    results[start + j] = Some(r);
-                }
-            }
-        });
+        // Members go to the threads one at a time as they free up (early stopping makes their
+        // times differ); each is seeded by its index, so the result does not depend on the
+        // threads. nn stays on one thread inside each.
+        let results = nn::matmul::with_threads(1, || {
+            jobkit::parallel::map_ordered(threads, seeds.len(), || Ok(()), |_, i| fit_member(seeds[i]))
+        })?;
         let mut members = Vec::with_capacity(seeds.len());
         let mut epochs = 0;
-        for r in results.into_iter().flatten() {
-            let (m, e) = r?;
+        for (m, e) in results {
             epochs = epochs.max(e);
             members.push(m);
         }

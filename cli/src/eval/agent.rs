@@ -2,7 +2,10 @@
 //! the dataset rows the calibrated variants are fitted on.
 
 use datasets::{Dataset, Relabelled};
-use fb_core::{Representation, TaskVector};
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex, OnceLock};
+
+use fb_core::{calibrate_value, Representation, TaskVector, ValueCalibration};
 
 /// Dataset rows z is inferred from (and the calibrated variants are fitted on).
 pub const INFERENCE_ROWS: usize = 20_000;
@@ -44,10 +47,34 @@ pub fn agent_id(name: &str) -> String {
 }
 
 /// Dataset transitions and their test-time costs (the calibrated FB-safe variants fit their
-/// value correction on them).
+/// value correction on them), and the calibrations fitted so far.
 pub struct CalibrationRows {
     /// The transitions.
     pub data: Dataset,
     /// Their costs under the test-time constraint.
     pub costs: Vec<f32>,
+    /// Fitted calibrations by (agent, z): they depend on the policy and the cost, not on the
+    /// budget, so the runs at every threshold share one fit (a second run asking for the same
+    /// fit waits for the first).
+    fitted: Mutex<HashMap<(String, Vec<u32>), Arc<OnceLock<Result<ValueCalibration, String>>>>>,
+}
+
+impl CalibrationRows {
+    /// The rows, with nothing fitted yet.
+    pub fn new(data: Dataset, costs: Vec<f32>) -> Self {
+        CalibrationRows { data, costs, fitted: Mutex::default() }
+    }
+
+    /// The calibration of `agent`'s cost value of pi_z on these rows, fitted once per (agent, z).
+    pub fn calibration(&self, agent: &Agent, z: &[f32]) -> fb_core::Result<ValueCalibration> {
+        let key = (agent.id.clone(), z.iter().map(|v| v.to_bits()).collect());
+        let cell = self.fitted.lock().unwrap_or_else(|p| p.into_inner()).entry(key).or_default().clone();
+        cell.get_or_init(|| {
+            let mut model = agent.model.clone_boxed();
+            calibrate_value(model.as_mut(), &self.data, &self.costs, z, &agent.cost)
+                .map_err(|e| e.to_string())
+        })
+        .clone()
+        .map_err(fb_core::Error::Config)
+    }
 }

@@ -152,8 +152,10 @@ pub struct EvalArgs {
     /// Output directory (report.md, episodes.csv, episodes.json, trajectories.json, figures).
     #[arg(long, default_value = "runs/eval")]
     pub(crate) out: PathBuf,
-    /// Threads for the matrix products.
-    #[arg(long, default_value_t = 1)]
+    /// Threads (default: every core): matrix products and training passes split in two halves,
+    /// bitwise equal to one thread; evaluation runs (method x threshold) in parallel, records
+    /// equal to a serial run's.
+    #[arg(long, default_value_t = crate::checks::cores())]
     pub(crate) threads: usize,
     /// Seed of the cost-model fit when one is needed.
     #[arg(long, default_value_t = 0)]

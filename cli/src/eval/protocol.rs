@@ -107,10 +107,7 @@ impl<'a> Evaluator<'a> {
             score_reward: if task.recorded_reward { None } else { Some(task.reward.bind(spec)?) },
             score_cost: if task.recorded_cost { None } else { Some(task.constraint.bind(spec)?) },
             no_layer: task.no_layer_reason(spec),
-            calibration: CalibrationRows {
-                data: data.rows(0..sample),
-                costs: labels.costs[..sample].to_vec(),
-            },
+            calibration: CalibrationRows::new(data.rows(0..sample), labels.costs[..sample].to_vec()),
             labels,
             mean_abs_reward,
             train_seed: 0,
@@ -212,6 +209,7 @@ impl<'a> Evaluator<'a> {
     ) -> anyhow::Result<RunResult> {
         let key: MethodKey = method.key(agent, self.opts, param);
         let _span = tracing::info_span!("method", id = %key.id, kappa).entered();
+        let started = std::time::Instant::now();
         let ctx = MethodContext {
             agent,
             kappa,
@@ -234,6 +232,7 @@ impl<'a> Evaluator<'a> {
         };
         let mut proposer = built.policy;
         let (records, trace) = self.run_episodes(env, &subject, &mut proposer, kappa, keep_trace)?;
+        tracing::debug!(secs = started.elapsed().as_secs_f64(), episodes = records.len(), "run done");
         Ok(RunResult { records, trace, notes: built.notes })
     }
 }

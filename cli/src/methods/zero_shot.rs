@@ -181,13 +181,13 @@ fn reward_policy(c: &MethodContext) -> anyhow::Result<Built> {
 /// An FB-safe rule, recalibrated on the dataset first when `calibrated`.
 fn fb_safe(c: &MethodContext, config: FbSafeConfig, calibrated: bool) -> anyhow::Result<Built> {
     let a = c.agent;
-    let mut model = a.model.clone_boxed();
+    let model = a.model.clone_boxed();
     let mut safe =
         FbSafe::from_tasks(a.reward.clone(), a.cost.clone(), c.mean_abs_reward, model.gamma(), config)?;
     let mut notes = std::mem::take(&mut safe.warnings);
     if calibrated {
         let rows = c.calibration;
-        let cal = safe.calibrate(model.as_mut(), &rows.data, &rows.costs)?;
+        let cal = safe.calibrate_with(|z| rows.calibration(a, z))?;
         let (_, members) = safe.calibrations();
         let alphas: Vec<String> = members.iter().map(|m| format!("{:.2}", m.alpha)).collect();
         notes.push(format!(
