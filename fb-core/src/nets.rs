@@ -23,6 +23,20 @@ fn trunk(input: usize, hidden: usize, output: usize, seed: u64, tanh: bool) -> M
     m
 }
 
+/// `fill(r, row)` for every `width`-wide row of `out`, in two halves on two threads when large.
+fn fill_rows(out: &mut [f32], width: usize, fill: impl Fn(usize, &mut [f32]) + Sync) {
+    let run = |part: &mut [f32], first: usize| {
+        part.chunks_exact_mut(width).enumerate().for_each(|(i, row)| fill(first + i, row));
+    };
+    match nn::pool::split_at(out.len(), width) {
+        Some(mid) => {
+            let (top, bottom) = out.split_at_mut(mid);
+            nn::pool::join(|| run(top, 0), || run(bottom, mid / width));
+        }
+        None => run(out, 0),
+    }
+}
+
 fn named(mut m: Mlp, prefix: &str) -> Mlp {
     m.prefix_names(prefix);
     m
@@ -40,6 +54,8 @@ pub struct ForwardNet {
     h: Vec<f32>,
     dh_part: Vec<f32>,
     d_act: Vec<f32>,
+    /// How many copies of the (s, z) rows the last forward pass tiled ([`ForwardNet::forward_tiled`]).
+    copies: usize,
 }
 
 impl ForwardNet {
@@ -59,18 +75,50 @@ impl ForwardNet {
             h: Vec::new(),
             dh_part: Vec::new(),
             d_act: Vec::new(),
+            copies: 1,
         }
     }
 
     /// `[F_1; F_2]` for `rows` rows of `obs`, `action`, `z`: `[2, rows, d]`.
     pub fn forward(&mut self, obs: &[f32], action: &[f32], z: &[f32], rows: usize) -> Result<&[f32]> {
-        let (o, a, d, _) = self.dims;
-        concat_rows(&mut self.x_sa, &[(obs, o), (action, a)], rows);
-        concat_rows(&mut self.x_sz, &[(obs, o), (z, d)], rows);
-        let hidden = self.dims.3;
+        self.forward_tiled(obs, action, z, rows, 1)
+    }
+
+    /// F for `copies * n` rows whose (s, z) are the `n` rows of `obs` and `z` repeated `copies`
+    /// times (copy-major) and whose actions are the `copies * n` rows of `action`: VC-FB's
+    /// candidate actions. The (s, z) embedding is computed once per distinct row, and its
+    /// gradient summed over the copies, instead of `copies` times. `[2, copies * n, d]`.
+    pub fn forward_tiled(
+        &mut self,
+        obs: &[f32],
+        action: &[f32],
+        z: &[f32],
+        n: usize,
+        copies: usize,
+    ) -> Result<&[f32]> {
+        let (o, a, d, hidden) = self.dims;
+        let rows = n * copies;
+        if obs.len() != n * o || z.len() != n * d || action.len() != rows * a || copies == 0 {
+            return Err(crate::Error::Shape {
+                what: "F input rows",
+                expected: rows * a,
+                found: action.len(),
+            });
+        }
+        self.x_sa.resize(rows * (o + a), 0.0);
+        fill_rows(&mut self.x_sa, o + a, |r, x| {
+            x[..o].copy_from_slice(&obs[(r % n) * o..(r % n + 1) * o]);
+            x[o..].copy_from_slice(&action[r * a..(r + 1) * a]);
+        });
+        concat_rows(&mut self.x_sz, &[(obs, o), (z, d)], n);
         let e_sa = self.embed_sa.forward(&self.x_sa, rows)?;
-        let e_sz = self.embed_sz.forward(&self.x_sz, rows)?;
-        concat_rows(&mut self.h, &[(e_sa, hidden), (e_sz, hidden)], rows);
+        let e_sz = self.embed_sz.forward(&self.x_sz, n)?;
+        self.h.resize(rows * 2 * hidden, 0.0);
+        fill_rows(&mut self.h, 2 * hidden, |r, h| {
+            h[..hidden].copy_from_slice(&e_sa[r * hidden..(r + 1) * hidden]);
+            h[hidden..].copy_from_slice(&e_sz[(r % n) * hidden..(r % n + 1) * hidden]);
+        });
+        self.copies = copies;
         Ok(self.heads.forward_shared(&self.h, rows)?)
     }
 
@@ -80,7 +128,14 @@ impl ForwardNet {
         let dh = self.heads.backward_shared(d_out)?;
         column_block(&mut self.dh_part, dh, 2 * hidden, 0, hidden);
         self.embed_sa.backward_params(&self.dh_part)?;
-        column_block(&mut self.dh_part, dh, 2 * hidden, hidden, hidden);
+        // The (s, z) half, summed over the copies of each distinct row (in copy order).
+        let n = dh.len() / (2 * hidden) / self.copies;
+        self.dh_part.clear();
+        self.dh_part.resize(n * hidden, 0.0);
+        for (r, row) in dh.chunks_exact(2 * hidden).enumerate() {
+            let acc = &mut self.dh_part[(r % n) * hidden..(r % n + 1) * hidden];
+            acc.iter_mut().zip(&row[hidden..]).for_each(|(s, g)| *s += g);
+        }
         self.embed_sz.backward_params(&self.dh_part)?;
         Ok(())
     }
@@ -239,5 +294,36 @@ impl Module for ActorNet {
         self.embed_s.visit_mut(f);
         self.embed_sz.visit_mut(f);
         self.trunk.visit_mut(f);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// F on tiled (s, z) rows equals F on the rows written out, outputs and every gradient.
+    #[test]
+    fn tiled_rows_match_repeated_rows() {
+        let (o, a, d, h, n, copies) = (5, 2, 4, 32, 6, 3);
+        let obs: Vec<f32> = (0..n * o).map(|i| (i as f32 * 0.37).sin()).collect();
+        let z: Vec<f32> = (0..n * d).map(|i| (i as f32 * 0.21).cos()).collect();
+        let act: Vec<f32> = (0..copies * n * a).map(|i| (i as f32 * 0.13).sin()).collect();
+        let repeat = |x: &[f32]| x.repeat(copies);
+        let d_out: Vec<f32> = (0..2 * copies * n * d).map(|i| (i as f32 * 0.07).cos() * 0.1).collect();
+        let mut tiled = ForwardNet::new(o, a, d, h, 9);
+        let mut plain = tiled.clone();
+        let y_tiled = tiled.forward_tiled(&obs, &act, &z, n, copies).unwrap().to_vec();
+        let y_plain = plain.forward(&repeat(&obs), &act, &repeat(&z), copies * n).unwrap().to_vec();
+        assert!(y_tiled.iter().zip(&y_plain).all(|(x, y)| (x - y).abs() < 1e-6));
+        tiled.zero_grad();
+        plain.zero_grad();
+        tiled.backward(&d_out).unwrap();
+        plain.backward(&d_out).unwrap();
+        for (pt, pp) in tiled.params().iter().zip(plain.params()) {
+            let scale = pp.grad.iter().map(|g| g.abs()).fold(1e-3, f32::max);
+            let worst = pt.grad.iter().zip(&pp.grad).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max);
+            assert!(worst <= 1e-5 * scale, "{}: {worst}", pp.name);
+        }
+        assert!(tiled.forward_tiled(&obs, &act[..a], &z, n, copies).is_err(), "too few actions");
     }
 }

@@ -47,9 +47,7 @@ struct Buffers {
     m_tmp: Vec<f32>,
     m_bar: Vec<f32>,
     discount: Vec<f32>,
-    rows_obs: Vec<f32>,
     rows_act: Vec<f32>,
-    rows_z: Vec<f32>,
     f: Vec<f32>,
     b: Vec<f32>,
     m: Vec<f32>,
@@ -210,13 +208,7 @@ impl FbTrainer {
         // Online rows: the batch, then the objective's candidate actions, candidate-major.
         let k_cand = self.objective.candidates_per_row();
         let rows = n * (1 + k_cand);
-        b.rows_obs.clear();
         b.rows_act.clear();
-        b.rows_z.clear();
-        for _ in 0..=k_cand {
-            b.rows_obs.extend_from_slice(&b.s);
-            b.rows_z.extend_from_slice(&b.z);
-        }
         b.rows_act.extend_from_slice(&batch.action);
         if k_cand > 0 {
             let inputs = CandidateInputs {
@@ -232,7 +224,8 @@ impl FbTrainer {
             self.objective.candidate_actions(inputs, &mut b.rows_act)?;
         }
         b.f.clear();
-        b.f.extend_from_slice(self.model.forward.forward(&b.rows_obs, &b.rows_act, &b.rows_z, rows)?);
+        // The candidates share the batch's (s, z): F embeds them once.
+        b.f.extend_from_slice(self.model.forward.forward_tiled(&b.s, &b.rows_act, &b.z, n, 1 + k_cand)?);
         b.b.clear();
         b.b.extend_from_slice(self.model.backward.forward(&b.s2, n)?);
 

@@ -281,9 +281,11 @@ impl Layer {
             }),
             // The output is positive exactly where the input was: reading y keeps it to the
             // same two streams as tanh's backward.
+            // (A bit mask rather than a branch, so the loop vectorises; +0.0 where it is cut.)
             Layer::Relu => crate::pool::map3(dx, y, dy, |dx, y, dy| {
                 for ((d, o), g) in dx.iter_mut().zip(y).zip(dy) {
-                    *d = if *o > 0.0 { *g } else { 0.0 };
+                    let keep = u32::from(*o > 0.0).wrapping_neg();
+                    *d = f32::from_bits(g.to_bits() & keep);
                 }
             }),
         }

@@ -119,15 +119,32 @@ pub fn at_b(c: &mut [f32], a: &[f32], b: &[f32], k: usize, m: usize, n: usize, a
 }
 
 /// Writes the transpose of the row-major `rows x cols` matrix `a` into `out` (`cols x rows`),
-/// in 32 x 32 tiles so both sides stay in cache.
+/// in 32 x 32 tiles so both sides stay in cache; two halves of the columns on two threads when
+/// large.
 pub fn transpose(out: &mut [f32], a: &[f32], rows: usize, cols: usize) {
+    match crate::pool::split_at(rows * cols, rows) {
+        Some(mid) => {
+            let (o0, o1) = out[..rows * cols].split_at_mut(mid);
+            let c = mid / rows;
+            crate::pool::join(
+                || transpose_cols(o0, a, rows, cols, 0..c),
+                || transpose_cols(o1, a, rows, cols, c..cols),
+            );
+        }
+        None => transpose_cols(out, a, rows, cols, 0..cols),
+    }
+}
+
+/// Rows `cols.start..cols.end` of the transpose (`out` holds just those rows).
+fn transpose_cols(out: &mut [f32], a: &[f32], rows: usize, width: usize, cols: std::ops::Range<usize>) {
     const TILE: usize = 32;
     for r0 in (0..rows).step_by(TILE) {
-        for c0 in (0..cols).step_by(TILE) {
-            for c in c0..(c0 + TILE).min(cols) {
-                let dst = &mut out[c * rows + r0..c * rows + (r0 + TILE).min(rows)];
+        for c0 in cols.clone().step_by(TILE) {
+            for c in c0..(c0 + TILE).min(cols.end) {
+                let at = (c - cols.start) * rows;
+                let dst = &mut out[at + r0..at + (r0 + TILE).min(rows)];
                 for (k, d) in dst.iter_mut().enumerate() {
-                    *d = a[(r0 + k) * cols + c];
+                    *d = a[(r0 + k) * width + c];
                 }
             }
         }
@@ -177,6 +194,17 @@ mod tests {
         let two = run(2);
         set_threads(1);
         assert_eq!(one, two, "a row or column split changes no element's sum");
+        let (rows, cols) = (700, 301);
+        let mut t1 = vec![0.0; rows * cols];
+        let mut t2 = vec![0.0; rows * cols];
+        let x: Vec<f32> = (0..rows * cols).map(|i| i as f32).collect();
+        set_threads(1);
+        transpose(&mut t1, &x, rows, cols);
+        set_threads(2);
+        transpose(&mut t2, &x, rows, cols);
+        set_threads(1);
+        assert_eq!(t1, t2);
+        assert!((0..rows).all(|r| (0..cols).all(|c| t1[c * rows + r] == x[r * cols + c])));
     }
 
     #[test]
