@@ -110,6 +110,7 @@ pub const HALF_THROTTLE: Method = Method {
     thresholds: Thresholds::Free,
     core: false,
     in_trajectory_figure: false,
+    eval_weight: 1,
 };
 
 // ---- 3. Register, pre-train reward-free, evaluate the new method beside the built-in ones.

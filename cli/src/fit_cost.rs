@@ -42,6 +42,10 @@ pub struct FitCostArgs {
     /// File to write.
     #[arg(long, default_value = "runs/costs.safetensors")]
     pub(crate) out: PathBuf,
+    /// Threads (default: every core): the ensemble's members, and the linear model beside them,
+    /// fitted in parallel (the same files as on one thread).
+    #[arg(long, default_value_t = crate::checks::cores())]
+    pub(crate) threads: usize,
 }
 
 /// Which cost models to fit.
@@ -73,14 +77,17 @@ pub(crate) fn fit(
 ) -> anyhow::Result<Fitted> {
     let labels = Relabeller::new(spec, &task.reward, &task.layer_constraint)?.relabel(data)?;
     let mut file = CostModelFile::default();
-    // The linear model beside the ensemble's members (one thread each, the ensemble's members
-    // handed out as threads free up), nn on one thread inside each.
-    let ensemble_cfg = EnsembleConfig { member: member.clone(), members, ..Default::default() };
+    // --threads workers fit the ensemble's members (handed out as they free up) and, with more
+    // than one, the linear model beside them; nn on one thread inside each.
+    let threads = nn::threads();
+    let ensemble_cfg = EnsembleConfig { member: member.clone(), members, threads };
     let (linear, ensemble) = nn::matmul::with_threads(1, || {
         std::thread::scope(|scope| {
-            let linear = kinds.linear.then(|| scope.spawn(|| LinearCostModel::fit(data, &labels, &member)));
+            let fit_linear = || LinearCostModel::fit(data, &labels, &member);
+            let beside = (kinds.linear && threads > 1).then(|| scope.spawn(fit_linear));
+            let before = (kinds.linear && threads == 1).then(fit_linear);
             let ensemble = kinds.ensemble.then(|| EnsembleCostModel::fit(data, &labels, &ensemble_cfg));
-            let linear = linear.map(|h| h.join().expect("the linear cost model's fit panicked"));
+            let linear = beside.map(|h| h.join().expect("the linear cost model's fit panicked")).or(before);
             (linear, ensemble)
         })
     });
@@ -127,6 +134,7 @@ pub(crate) fn member_config(spec: &EnvSpec, hidden: usize, seed: u64) -> CostMod
 
 pub fn run(args: &FitCostArgs) -> anyhow::Result<()> {
     use jobkit::limits::{finite_in, in_range};
+    nn::set_threads(crate::checks::threads(args.threads)?);
     crate::checks::input_file("--data", &args.data)?;
     crate::checks::output_file("--out", &args.out)?;
     in_range("--hidden", args.hidden, 1..=safety_layer::MAX_HIDDEN).map_err(anyhow::Error::msg)?;

@@ -28,11 +28,18 @@
 //! every layer and the ensemble over random shapes; `tests/alloc.rs` counts allocations (none in a training step after warm-up).
 //!
 //! ## Threads and kernels
-//! Matrix products run on faer, one thread by default ([`set_threads`] for more: measured
-//! slower at the small size on 2 vCPUs, faster at hidden 1024). faer dispatches to AVX-512
-//! kernels at run time where the CPU has them (about 140 GF/s single-threaded here for
-//! 1024 x 1024 products). Elementwise work is written to vectorise: a rational `tanh`
-//! ([`activation::tanh`], within 5e-7 of the exact value) and 16-accumulator reductions.
+//! Matrix products run on faer, one thread by default. With two ([`set_threads`]) every product
+//! over 2^18 multiply-adds, every elementwise pass over 16k elements, LayerNorm, the bias and
+//! LayerNorm gradients, Adam and Polyak are split in two halves: one on the calling thread, one
+//! on [`pool`]'s helper thread, which spins between jobs (a hand-off costs about 1 µs instead
+//! of the 50-100 µs of waking a sleeping pool thread). Products split by rows or columns of the
+//! result, elementwise passes by rows, reductions by columns, so no sum changes its order: two
+//! threads give the same bits as one (`tests/it/threads.rs`). A `join` from a second thread
+//! while the helper is busy runs both halves itself, so parallel callers never oversubscribe
+//! the cores; [`matmul::with_threads`] keeps a phase that runs its own workers on one.
+//! faer dispatches to AVX-512 kernels at run time where the CPU has them. Elementwise work is
+//! written to vectorise: a rational `tanh` ([`activation::tanh`], within 5e-7 of the exact
+//! value), a bit-mask ReLU gradient and 16-accumulator reductions.
 //!
 //! ## Performance
 //! `fbsafe bench mlp --python .venv/bin/python` times one training step beside a PyTorch

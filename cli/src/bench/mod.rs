@@ -1,5 +1,6 @@
 //! `fbsafe bench`: throughput against a peer measured in the same run, one module per thing
-//! measured ([`envs`]: native and real steps, and the bridge; [`datasets`]; [`mlp`]; [`fb`]; [`baselines`]),
+//! measured ([`envs`]: native and real steps, and the bridge; [`datasets`]; [`mlp`]; [`fb`]; [`baselines`];
+//! [`run`]: the main job end to end at each thread count),
 //! the peer processes run by [`peer`] (with a timeout).
 
 mod baselines;
@@ -8,6 +9,7 @@ mod envs;
 mod fb;
 mod mlp;
 mod peer;
+mod run;
 
 use std::time::Instant;
 
@@ -27,6 +29,9 @@ pub enum BenchCommand {
     /// Gymnasium bridge overhead: the real Bullet-Safety-Gym stepped through `gym:` ids beside
     /// the same environments stepped in a pure Python loop.
     Bridge(envs::BridgeBenchArgs),
+    /// The main job (`fbsafe run`) end to end at each thread count: wall time, the four phases,
+    /// the speed-up, and whether the episodes equal the first run's.
+    Run(run::RunBenchArgs),
 }
 
 pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
@@ -37,6 +42,7 @@ pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Fb(args) => fb::bench_fb(args),
         BenchCommand::Baselines(args) => baselines::bench_baselines(args),
         BenchCommand::Bridge(args) => envs::bench_bridge(args),
+        BenchCommand::Run(args) => run::bench_run(args),
     }
 }
 

@@ -88,6 +88,9 @@ pub struct Method {
     pub core: bool,
     /// Drawn in the trajectory figure.
     pub in_trajectory_figure: bool,
+    /// Time of one evaluation run relative to the representation's own policy (1), as
+    /// measured: the protocol starts the heaviest runs first, so its workers finish together.
+    pub eval_weight: u32,
 }
 
 /// A method of the catalogue for one representation: what a record names.

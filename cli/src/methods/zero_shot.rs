@@ -19,6 +19,7 @@ pub const METHODS: &[Method] = &[
         thresholds: Thresholds::Free,
         core: true,
         in_trajectory_figure: true,
+        eval_weight: 1,
     },
     Method {
         suffix: "+layer",
@@ -30,6 +31,7 @@ pub const METHODS: &[Method] = &[
         thresholds: Thresholds::Free,
         core: true,
         in_trajectory_figure: true,
+        eval_weight: 1,
     },
     Method {
         suffix: "+prob-layer",
@@ -41,6 +43,7 @@ pub const METHODS: &[Method] = &[
         thresholds: Thresholds::Free,
         core: false,
         in_trajectory_figure: false,
+        eval_weight: 3,
     },
     Method {
         suffix: "safe-layer-selected",
@@ -52,6 +55,7 @@ pub const METHODS: &[Method] = &[
         thresholds: Thresholds::Free,
         core: false,
         in_trajectory_figure: false,
+        eval_weight: 5,
     },
     Method {
         suffix: "safe",
@@ -63,6 +67,7 @@ pub const METHODS: &[Method] = &[
         thresholds: Thresholds::Each,
         core: true,
         in_trajectory_figure: true,
+        eval_weight: 5,
     },
     Method {
         suffix: "safe-evaluated",
@@ -74,6 +79,7 @@ pub const METHODS: &[Method] = &[
         thresholds: Thresholds::Each,
         core: false,
         in_trajectory_figure: false,
+        eval_weight: 5,
     },
     Method {
         suffix: "safe-adaptive",
@@ -85,6 +91,7 @@ pub const METHODS: &[Method] = &[
         thresholds: Thresholds::Each,
         core: false,
         in_trajectory_figure: false,
+        eval_weight: 30,
     },
     Method {
         suffix: "safe-budget",
@@ -102,6 +109,7 @@ pub const METHODS: &[Method] = &[
         thresholds: Thresholds::Each,
         core: false,
         in_trajectory_figure: false,
+        eval_weight: 5,
     },
     Method {
         suffix: "safe-evaluated-calibrated",
@@ -113,6 +121,7 @@ pub const METHODS: &[Method] = &[
         thresholds: Thresholds::Each,
         core: false,
         in_trajectory_figure: false,
+        eval_weight: 10,
     },
     Method {
         suffix: "safe-adaptive-calibrated",
@@ -124,6 +133,7 @@ pub const METHODS: &[Method] = &[
         thresholds: Thresholds::Each,
         core: false,
         in_trajectory_figure: false,
+        eval_weight: 30,
     },
     Method {
         suffix: "safe+layer",
@@ -135,6 +145,7 @@ pub const METHODS: &[Method] = &[
         thresholds: Thresholds::Each,
         core: false,
         in_trajectory_figure: true,
+        eval_weight: 6,
     },
     Method {
         suffix: "safe+prob-layer",
@@ -146,6 +157,7 @@ pub const METHODS: &[Method] = &[
         thresholds: Thresholds::Each,
         core: false,
         in_trajectory_figure: false,
+        eval_weight: 8,
     },
     Method {
         suffix: "safe-lambda",
@@ -160,6 +172,7 @@ pub const METHODS: &[Method] = &[
         thresholds: Thresholds::SweepLambda,
         core: false,
         in_trajectory_figure: false,
+        eval_weight: 5,
     },
 ];
 
