@@ -237,6 +237,14 @@ fn the_steps_compose_through_files_collect_train_fit_cost_eval_sweep() {
     // sweep, one episode each.
     let csv = std::fs::read_to_string(dir.join("eval/episodes.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + 17, "{csv}");
+    // Every core (the default) and one thread give the same records in the same order.
+    let serial_dir = p("eval-serial");
+    let (ok, _, err) = fbsafe(
+        &[&["eval"], &common[..], &["--cost-models", &costs, "--out", &serial_dir, "--threads", "1"]]
+            .concat(),
+    );
+    assert!(ok, "{err}");
+    assert_eq!(std::fs::read_to_string(dir.join("eval-serial/episodes.csv")).unwrap(), csv);
     let sweep_dir = p("sweep");
     let (ok, out, err) =
         fbsafe(&[&["sweep"], &common[..], &["--lambdas", "1,4", "--out", &sweep_dir]].concat());
