@@ -56,8 +56,14 @@ pub struct CalibrationRows {
     /// Fitted calibrations by (agent, z): they depend on the policy and the cost, not on the
     /// budget, so the runs at every threshold share one fit (a second run asking for the same
     /// fit waits for the first).
-    fitted: Mutex<HashMap<(String, Vec<u32>), Arc<OnceLock<Result<ValueCalibration, String>>>>>,
+    fitted: Mutex<HashMap<CalibrationKey, Arc<FittedOnce>>>,
 }
+
+/// An agent's id and the bits of a policy's z.
+type CalibrationKey = (String, Vec<u32>);
+
+/// A calibration fitted by the first run that asks for it (the error as text: it is shared).
+type FittedOnce = OnceLock<Result<ValueCalibration, String>>;
 
 impl CalibrationRows {
     /// The rows, with nothing fitted yet.
