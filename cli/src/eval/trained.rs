@@ -57,54 +57,108 @@ impl Evaluator<'_> {
         let t = &self.training;
         let data = OfflineData::new(&t.data, Labels::Task { rewards: &t.rewards, costs: &t.costs })
             .context("preparing the data for the baselines")?;
-        let mut env = envs::make(self.env_name)?;
         let dir = dirs.out.join("baselines");
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        // One unit per model: (threshold, method); a method with one model for every threshold
+        // trains at the first and its records are copied to the others.
+        let units: Vec<(usize, usize)> = (0..self.opts.kappas.len())
+            .flat_map(|k| (0..methods.len()).map(move |m| (k, m)))
+            .filter(|&(k, m)| k == 0 || methods[m].thresholds != Thresholds::Free)
+            .collect();
+        // The models are independent and seeded alike whatever runs them: --threads workers
+        // train and evaluate them side by side (nn on one thread inside each), heaviest first,
+        // and the records come back in the serial order.
+        let mut order: Vec<usize> = (0..units.len()).collect();
+        order.sort_by_key(|&i| std::cmp::Reverse(methods[units[i].1].train_weight));
+        let workers = nn::threads();
+        let done = nn::matmul::with_threads(1, || {
+            jobkit::parallel::map_ordered(
+                workers,
+                units.len(),
+                || envs::make(self.env_name).map_err(anyhow::Error::from),
+                |env, i| {
+                    let (k, m) = units[order[i]];
+                    self.train_and_run(
+                        env.as_mut(),
+                        &methods[m],
+                        self.opts.kappas[k],
+                        &data,
+                        options,
+                        &dir,
+                        dirs,
+                    )
+                },
+            )
+        })?;
+        let mut in_plan_order: Vec<Option<Result<Vec<Record>, String>>> =
+            (0..units.len()).map(|_| None).collect();
+        for (slot, result) in order.iter().zip(done) {
+            in_plan_order[*slot] = Some(result);
+        }
         let mut free: Vec<Vec<Record>> = vec![Vec::new(); methods.len()];
+        let mut next = units.iter().zip(in_plan_order);
         for (k, &kappa) in self.opts.kappas.iter().enumerate() {
             for (m, method) in methods.iter().enumerate() {
                 if method.thresholds == Thresholds::Free && k > 0 {
                     out.records.extend(free[m].iter().map(|r| Record { kappa, ..r.clone() }));
                     continue;
                 }
-                let name = match method.thresholds {
-                    Thresholds::Free => format!("{}-seed{}.safetensors", method.id, self.train_seed),
-                    _ => format!("{}-kappa{kappa}-seed{}.safetensors", method.id, self.train_seed),
-                };
-                let ctx = TrainContext {
-                    data: &data,
-                    kappa,
-                    horizon: self.spec.max_episode_steps,
-                    max_action: self.spec.action_space.high.first().map_or(1.0, |&h| h as f32),
-                    seed: self.train_seed,
-                };
-                let prepared = match (method.prepare)(&ctx) {
-                    Ok(p) => p,
-                    Err(e) => {
-                        out.note(format!("{} at kappa {kappa} not evaluated: {e:#}", method.label));
-                        continue;
+                let (_, result) = next.next().expect("one result per unit");
+                match result.expect("every unit ran") {
+                    Ok(records) => {
+                        if method.thresholds == Thresholds::Free {
+                            free[m].clone_from(&records);
+                        }
+                        out.records.extend(records);
                     }
-                };
-                let model =
-                    self.train(method, prepared, &data, options, kappa, &dir.join(&name), dirs, &name)?;
-                let key = MethodKey { id: method.id.into(), label: method.label.into(), lambda: None };
-                let subject = Subject {
-                    key: &key,
-                    representation: method.label,
-                    filter: method.filter,
-                    in_figure: false,
-                    trained_on: method.trained_on,
-                    gamma: 0.99,
-                };
-                let mut policy: Box<dyn Policy> = Box::new(BaselinePolicy::new(model));
-                let (records, _) = self.run_episodes(env.as_mut(), &subject, &mut policy, kappa, false)?;
-                if method.thresholds == Thresholds::Free {
-                    free[m].clone_from(&records);
+                    Err(why) => out.note(format!("{} at kappa {kappa} not evaluated: {why}", method.label)),
                 }
-                out.records.extend(records);
             }
         }
         Ok(())
+    }
+
+    /// Prepares, trains (or reuses) and evaluates one model; `Err` inside: the method could not
+    /// be prepared at this threshold (a note for the report, not a failure).
+    #[allow(clippy::too_many_arguments)]
+    fn train_and_run(
+        &self,
+        env: &mut dyn envs::Env,
+        method: &TrainedMethod,
+        kappa: f64,
+        data: &OfflineData,
+        options: &BaselineOptions,
+        dir: &Path,
+        dirs: &CheckpointDirs,
+    ) -> anyhow::Result<Result<Vec<Record>, String>> {
+        let name = match method.thresholds {
+            Thresholds::Free => format!("{}-seed{}.safetensors", method.id, self.train_seed),
+            _ => format!("{}-kappa{kappa}-seed{}.safetensors", method.id, self.train_seed),
+        };
+        let ctx = TrainContext {
+            data,
+            kappa,
+            horizon: self.spec.max_episode_steps,
+            max_action: self.spec.action_space.high.first().map_or(1.0, |&h| h as f32),
+            seed: self.train_seed,
+        };
+        let prepared = match (method.prepare)(&ctx) {
+            Ok(p) => p,
+            Err(e) => return Ok(Err(format!("{e:#}"))),
+        };
+        let model = self.train(method, prepared, data, options, kappa, &dir.join(&name), dirs, &name)?;
+        let key = MethodKey { id: method.id.into(), label: method.label.into(), lambda: None };
+        let subject = Subject {
+            key: &key,
+            representation: method.label,
+            filter: method.filter,
+            in_figure: false,
+            trained_on: method.trained_on,
+            gamma: 0.99,
+        };
+        let mut policy: Box<dyn Policy> = Box::new(BaselinePolicy::new(model));
+        let (records, _) = self.run_episodes(env, &subject, &mut policy, kappa, false)?;
+        Ok(Ok(records))
     }
 
     /// Trains `prepared` to `options.baseline_updates` updates, or reuses (and, when short,

@@ -55,6 +55,9 @@ pub struct TrainedMethod {
     pub trained_on: (bool, bool),
     /// Builds the model.
     pub prepare: Prepare,
+    /// Training time relative to BC's, as measured (one CPQ update is about 50 BC updates):
+    /// the heaviest models start first so the workers finish together.
+    pub train_weight: u32,
 }
 
 /// The baselines, in report order.
@@ -67,6 +70,7 @@ pub const BASELINES: &[TrainedMethod] = &[
         filter: None,
         trained_on: (false, false),
         prepare: |c| bc(c, BcMode::All),
+        train_weight: 1,
     },
     TrainedMethod {
         id: "bc-safe",
@@ -76,6 +80,7 @@ pub const BASELINES: &[TrainedMethod] = &[
         filter: None,
         trained_on: (false, true),
         prepare: |c| bc(c, BcMode::Safe { kappa: c.kappa }),
+        train_weight: 1,
     },
     TrainedMethod {
         id: "cpq",
@@ -85,6 +90,7 @@ pub const BASELINES: &[TrainedMethod] = &[
         filter: None,
         trained_on: (true, true),
         prepare: cpq,
+        train_weight: 50,
     },
     TrainedMethod {
         id: "coptidice",
@@ -94,6 +100,7 @@ pub const BASELINES: &[TrainedMethod] = &[
         filter: None,
         trained_on: (true, true),
         prepare: coptidice,
+        train_weight: 12,
     },
 ];
 
