@@ -367,6 +367,14 @@ fn baselines_train_evaluate_and_reuse_their_checkpoints() {
     assert!(ok && err.contains("reusing"), "{err}");
     let table = |r: &str| r.lines().filter(|l| l.starts_with("| ")).map(String::from).collect::<Vec<_>>();
     assert_eq!(table(&report), table(&again));
+    // Trained on one thread (serially, in a fresh directory) the models give the same records.
+    let serial = p("baselines-serial");
+    let mut one = args.to_vec();
+    one.truncate(one.len() - 1);
+    one.extend([serial.as_str(), "--threads", "1"]);
+    let (ok, _, err) = fbsafe(&one);
+    assert!(ok, "{err}");
+    assert_eq!(std::fs::read_to_string(dir.join("baselines-serial/episodes.csv")).unwrap(), csv);
     // A zero-shot id names nothing here.
     let (ok, _, err) = fbsafe(&["baselines", "--data", &data, "--methods", "fb", "--out", &out]);
     assert!(!ok && err.contains("bc-safe"), "{err}");
