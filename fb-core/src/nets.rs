@@ -98,12 +98,17 @@ impl ForwardNet {
     ) -> Result<&[f32]> {
         let (o, a, d, hidden) = self.dims;
         let rows = n * copies;
-        if obs.len() != n * o || z.len() != n * d || action.len() != rows * a || copies == 0 {
-            return Err(crate::Error::Shape {
-                what: "F input rows",
-                expected: rows * a,
-                found: action.len(),
-            });
+        if copies == 0 {
+            return Err(crate::Error::Config("F on tiled rows needs at least one copy".into()));
+        }
+        for (what, expected, found) in [
+            ("F observations", n * o, obs.len()),
+            ("F task vectors", n * d, z.len()),
+            ("F actions (every copy)", rows * a, action.len()),
+        ] {
+            if found != expected {
+                return Err(crate::Error::Shape { what, expected, found });
+            }
         }
         self.x_sa.resize(rows * (o + a), 0.0);
         fill_rows(&mut self.x_sa, o + a, |r, x| {
@@ -325,5 +330,7 @@ mod tests {
             assert!(worst <= 1e-5 * scale, "{}: {worst}", pp.name);
         }
         assert!(tiled.forward_tiled(&obs, &act[..a], &z, n, copies).is_err(), "too few actions");
+        assert!(tiled.forward_tiled(&obs[..o], &act, &z, n, copies).is_err(), "too few observations");
+        assert!(tiled.forward_tiled(&obs, &act, &z, n, 0).is_err(), "no copy");
     }
 }

@@ -1,5 +1,6 @@
 //! Independent work items on a few worker threads, results in item order: the same output as
-//! a serial loop, whatever the number of workers and however the items' times differ.
+//! a serial loop, whatever the number of workers and however the items' times differ
+//! ([`map_ordered`]; [`map_heaviest_first`] starts the longest items first).
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Mutex;
@@ -72,6 +73,28 @@ where
     }
 }
 
+/// [`map_ordered`] with the items handed out heaviest first (by `weights[i]`, ties in item
+/// order), so uneven items finish together; the results still come in item order.
+pub fn map_heaviest_first<S, T, E>(
+    workers: usize,
+    weights: &[u32],
+    init: impl Fn() -> Result<S, E> + Sync,
+    work: impl Fn(&mut S, usize) -> Result<T, E> + Sync,
+) -> Result<Vec<T>, E>
+where
+    T: Send,
+    E: Send,
+{
+    let mut order: Vec<usize> = (0..weights.len()).collect();
+    order.sort_by_key(|&i| std::cmp::Reverse(weights[i]));
+    let done = map_ordered(workers, order.len(), init, |state, j| work(state, order[j]))?;
+    let mut slots: Vec<Option<T>> = (0..order.len()).map(|_| None).collect();
+    for (&i, result) in order.iter().zip(done) {
+        slots[i] = Some(result);
+    }
+    Ok(slots.into_iter().flatten().collect())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -95,6 +118,26 @@ mod tests {
             assert_eq!(parallel, serial, "{workers} workers");
         }
         assert!(map_ordered(4, 0, || Ok::<_, String>(()), |_, i| Ok(i)).unwrap().is_empty());
+    }
+
+    #[test]
+    fn heaviest_first_still_returns_item_order() {
+        let weights = [1, 5, 1, 9, 3];
+        let started = std::sync::Mutex::new(Vec::new());
+        let out = map_heaviest_first(
+            1,
+            &weights,
+            || Ok::<_, String>(()),
+            |_, i| {
+                started.lock().unwrap().push(i);
+                Ok(i * 10)
+            },
+        )
+        .unwrap();
+        assert_eq!(out, vec![0, 10, 20, 30, 40]);
+        assert_eq!(started.into_inner().unwrap(), vec![3, 1, 4, 0, 2], "heaviest first, ties in order");
+        let two = map_heaviest_first(2, &weights, || Ok::<_, String>(()), |_, i| Ok(i * 10)).unwrap();
+        assert_eq!(two, out);
     }
 
     #[test]

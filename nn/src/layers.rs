@@ -162,14 +162,13 @@ impl LayerNorm {
                 }
             };
             let (wg, bg) = (&mut self.weight.grad, &mut self.bias.grad);
-            match crate::pool::split_at(batch * d, 1) {
-                Some(_) if d >= 32 => {
-                    let mid = d / 2;
+            match crate::pool::column_split(batch * d, d) {
+                Some(mid) => {
                     let (w0, w1) = wg.split_at_mut(mid);
                     let (b0, b1) = bg.split_at_mut(mid);
                     crate::pool::join(|| grads(0..mid, w0, b0), || grads(mid..d, w1, b1));
                 }
-                _ => grads(0..d, wg, bg),
+                None => grads(0..d, wg, bg),
             }
         }
         let Some(dx) = dx else { return };
@@ -209,13 +208,12 @@ fn column_sums(sums: &mut [f32], m: &[f32], width: usize) {
             }
         }
     };
-    match crate::pool::split_at(m.len(), 1) {
-        Some(_) if width >= 32 => {
-            let mid = width / 2;
+    match crate::pool::column_split(m.len(), width) {
+        Some(mid) => {
             let (s0, s1) = sums.split_at_mut(mid);
             crate::pool::join(|| add(0..mid, s0), || add(mid..width, s1));
         }
-        _ => add(0..width, sums),
+        None => add(0..width, sums),
     }
 }
 

@@ -26,7 +26,9 @@ pub fn threads() -> usize {
 }
 
 /// Runs `f` with `nn` on `n` threads, then restores the setting: a phase that runs its own
-/// workers (the evaluation's runs) keeps `nn` from splitting products across them.
+/// workers (the evaluation's runs) keeps `nn` from splitting products across them. The setting
+/// is process-wide: call it from the thread that starts the phase, not from its workers (nested
+/// calls with the same `n` inside are harmless).
 pub fn with_threads<R>(n: usize, f: impl FnOnce() -> R) -> R {
     struct Restore(usize);
     impl Drop for Restore {

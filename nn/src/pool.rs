@@ -173,6 +173,12 @@ pub fn split_at(len: usize, unit: usize) -> Option<usize> {
     (crate::threads() > 1 && len >= MIN_SPLIT_ELEMS && units >= 2).then_some(units / 2 * unit)
 }
 
+/// Where the columns of a reduction over `len` elements of `width`-wide rows split in two
+/// (each half sums its columns over every row, in row order), or `None` when it runs whole.
+pub fn column_split(len: usize, width: usize) -> Option<usize> {
+    (width >= 32 && split_at(len, 1).is_some()).then_some(width / 2)
+}
+
 /// `f(out, a)` over the whole slices, as two halves on two threads when worth it (`f` must be
 /// elementwise, so the split changes nothing).
 pub fn map2(out: &mut [f32], a: &[f32], f: impl Fn(&mut [f32], &[f32]) + Sync) {
@@ -194,15 +200,6 @@ pub fn map3(out: &mut [f32], a: &[f32], b: &[f32], f: impl Fn(&mut [f32], &[f32]
         }
         None => f(out, a, b),
     }
-}
-
-/// Whether a [`join`] now would run on two threads.
-pub fn parallel() -> bool {
-    crate::threads() > 1 && !helper_busy()
-}
-
-fn helper_busy() -> bool {
-    HELPER.get().is_some_and(|h| h.claimed.load(Ordering::Relaxed))
 }
 
 #[cfg(test)]

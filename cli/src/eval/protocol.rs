@@ -146,29 +146,23 @@ impl<'a> Evaluator<'a> {
         }
         let runs: Vec<&Run> =
             plan.iter().filter_map(|s| if let Step::Run(r) = s { Some(r) } else { None }).collect();
-        // Heaviest first (stable), so the workers finish together; the results are put back in
-        // the plan's order below.
-        let mut order: Vec<usize> = (0..runs.len()).collect();
-        order.sort_by_key(|&i| std::cmp::Reverse(methods[runs[i].m].eval_weight));
-        // The runs share the cores; each run's own products stay on its worker.
+        // The runs share the cores, heaviest first so the workers finish together; each run's
+        // own products stay on its worker; the results come back in the plan's order.
         let workers = nn::threads();
+        let weights: Vec<u32> = runs.iter().map(|r| methods[r.m].eval_weight).collect();
         let results = nn::matmul::with_threads(1, || {
-            jobkit::parallel::map_ordered(
+            jobkit::parallel::map_heaviest_first(
                 workers,
-                runs.len(),
+                &weights,
                 || envs::make(self.env_name).map_err(anyhow::Error::from),
                 |env, i| {
-                    let Run { k, m, param } = *runs[order[i]];
+                    let Run { k, m, param } = *runs[i];
                     let keep_trace = k == 0 && param.is_none();
                     self.run_method(env.as_mut(), agent, &methods[m], opts.kappas[k], param, keep_trace)
                 },
             )
         })?;
-        let mut in_plan_order: Vec<Option<RunResult>> = (0..runs.len()).map(|_| None).collect();
-        for (slot, result) in order.iter().zip(results) {
-            in_plan_order[*slot] = Some(result);
-        }
-        let mut results = in_plan_order.into_iter().flatten();
+        let mut results = results.into_iter();
         let mut free: Vec<Vec<Record>> = vec![Vec::new(); methods.len()];
         for step in &plan {
             match step {

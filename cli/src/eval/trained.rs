@@ -68,43 +68,29 @@ impl Evaluator<'_> {
         // The models are independent and seeded alike whatever runs them: --threads workers
         // train and evaluate them side by side (nn on one thread inside each), heaviest first,
         // and the records come back in the serial order.
-        let mut order: Vec<usize> = (0..units.len()).collect();
-        order.sort_by_key(|&i| std::cmp::Reverse(methods[units[i].1].train_weight));
         let workers = nn::threads();
+        let weights: Vec<u32> = units.iter().map(|&(_, m)| methods[m].train_weight).collect();
         let done = nn::matmul::with_threads(1, || {
-            jobkit::parallel::map_ordered(
+            jobkit::parallel::map_heaviest_first(
                 workers,
-                units.len(),
+                &weights,
                 || envs::make(self.env_name).map_err(anyhow::Error::from),
                 |env, i| {
-                    let (k, m) = units[order[i]];
-                    self.train_and_run(
-                        env.as_mut(),
-                        &methods[m],
-                        self.opts.kappas[k],
-                        &data,
-                        options,
-                        &dir,
-                        dirs,
-                    )
+                    let (k, m) = units[i];
+                    let kappa = self.opts.kappas[k];
+                    self.train_and_run(env.as_mut(), &methods[m], kappa, &data, options, &dir, dirs)
                 },
             )
         })?;
-        let mut in_plan_order: Vec<Option<Result<Vec<Record>, String>>> =
-            (0..units.len()).map(|_| None).collect();
-        for (slot, result) in order.iter().zip(done) {
-            in_plan_order[*slot] = Some(result);
-        }
         let mut free: Vec<Vec<Record>> = vec![Vec::new(); methods.len()];
-        let mut next = units.iter().zip(in_plan_order);
+        let mut next = done.into_iter();
         for (k, &kappa) in self.opts.kappas.iter().enumerate() {
             for (m, method) in methods.iter().enumerate() {
                 if method.thresholds == Thresholds::Free && k > 0 {
                     out.records.extend(free[m].iter().map(|r| Record { kappa, ..r.clone() }));
                     continue;
                 }
-                let (_, result) = next.next().expect("one result per unit");
-                match result.expect("every unit ran") {
+                match next.next().expect("one result per unit") {
                     Ok(records) => {
                         if method.thresholds == Thresholds::Free {
                             free[m].clone_from(&records);
