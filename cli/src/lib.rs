@@ -18,6 +18,7 @@
 mod bench;
 mod checks;
 mod collect;
+mod collect_dsrl;
 mod config;
 pub mod eval;
 mod figures;

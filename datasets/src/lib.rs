@@ -6,6 +6,8 @@
 //! - [`collect`]: reward-free collection from any [`envs::Env`] with the built-in
 //!   [`BehaviourKind`]s (uniform, Ornstein-Uhlenbeck, held, set-point tracker, mixture), and
 //!   a [`Coverage`] report of what the data shows.
+//! - [`filter`]: DSRL's filters on the episode cost-reward plane (FSRL's trajectory buffer,
+//!   the grid filter of DSRL's `process_dataset.py`, the density filter of `pre_process_data`).
 //! - [`hdf5`] and [`npz`]: DSRL HDF5 files (gzip, h5py-compatible) and ExORL-style NPZ archives,
 //!   validated on load (missing keys, ragged lengths, bad shapes, NaN, empty or corrupt files are
 //!   each a distinct [`Error`]) and written atomically. [`load`] and [`save`] pick the format
@@ -50,6 +52,7 @@ mod coverage;
 mod dataset;
 mod episodes;
 mod error;
+pub mod filter;
 pub mod hdf5;
 pub mod npz;
 mod relabel;

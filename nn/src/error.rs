@@ -22,6 +22,9 @@ pub enum Error {
     /// A named parameter does not exist in the model.
     #[error("no parameter named {0:?} in the model")]
     UnknownParam(String),
+    /// An operation the network's layers do not support.
+    #[error("{0} is not supported")]
+    Unsupported(&'static str),
 }
 
 /// Shorthand for results in this crate.

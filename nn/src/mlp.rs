@@ -132,6 +132,11 @@ impl Mlp {
         Ok(self.acts.last().expect("input buffer"))
     }
 
+    /// The output rows of the last [`Mlp::forward`] (empty before the first).
+    pub fn last_output(&self) -> &[f32] {
+        self.acts.last().map_or(&[], Vec::as_slice)
+    }
+
     /// Backward pass from the gradient of the output of the last [`Mlp::forward`]; accumulates
     /// parameter gradients and returns the input gradient.
     pub fn backward(&mut self, dy: &[f32]) -> Result<&[f32]> {
@@ -167,6 +172,76 @@ impl Mlp {
             self.layers[i].backward(x, y, &self.grad_a[..batch * width_out], dx, batch, params);
             std::mem::swap(&mut self.grad_a, &mut self.grad_b);
             width_out = width_in;
+        }
+        Ok(())
+    }
+
+    /// Forward-mode product `J v`: the derivative of the last [`Mlp::forward`]'s output along
+    /// the parameter direction `v` (flat, in [`Module::params`] order), written into `out`
+    /// (`batch x output`). The input has no tangent. With a backward pass of the result this
+    /// gives Gauss-Newton and Fisher-vector products exactly (TRPO's natural gradient).
+    /// Linear, tanh and ReLU layers only; a LayerNorm is an error. Reuses the backward
+    /// scratch buffers (a later backward overwrites them), so it allocates nothing.
+    pub fn jvp_params(&mut self, v: &[f32], out: &mut [f32]) -> Result<()> {
+        let batch = self.batch;
+        let n = self.num_params();
+        if v.len() != n {
+            return Err(Error::Shape { what: "mlp parameter direction", expected: n, found: v.len() });
+        }
+        let out_len = self.acts.last().map_or(0, Vec::len);
+        if batch == 0 || out.len() != out_len {
+            return Err(Error::Shape { what: "mlp output tangent", expected: out_len, found: out.len() });
+        }
+        if self.layers.iter().any(|l| matches!(l, Layer::LayerNorm(_))) {
+            return Err(Error::Unsupported("a forward-mode product through LayerNorm"));
+        }
+        // `grad_a` holds the tangent of the current activation; `None` while it is zero.
+        let mut live = false;
+        let mut offset = 0;
+        for (i, layer) in self.layers.iter().enumerate() {
+            let (x, y) = (&self.acts[i], &self.acts[i + 1]);
+            match layer {
+                Layer::Linear(l) => {
+                    let (inp, o) = (l.input(), l.output());
+                    let (dw, rest) = v[offset..].split_at(inp * o);
+                    let db = &rest[..o];
+                    offset += inp * o + o;
+                    let t_out = &mut self.grad_b[..batch * o];
+                    t_out.chunks_exact_mut(o).for_each(|row| row.copy_from_slice(db));
+                    crate::matmul::a_bt(t_out, x, dw, batch, inp, o, true);
+                    if live {
+                        crate::matmul::a_bt(
+                            t_out,
+                            &self.grad_a[..batch * inp],
+                            &l.weight.value,
+                            batch,
+                            inp,
+                            o,
+                            true,
+                        );
+                    }
+                    std::mem::swap(&mut self.grad_a, &mut self.grad_b);
+                    live = true;
+                }
+                Layer::Tanh if live => {
+                    let t = &mut self.grad_a[..y.len()];
+                    t.iter_mut().zip(y).for_each(|(t, y)| *t *= 1.0 - y * y);
+                }
+                Layer::Relu if live => {
+                    let t = &mut self.grad_a[..y.len()];
+                    t.iter_mut().zip(y).for_each(|(t, y)| {
+                        if *y <= 0.0 {
+                            *t = 0.0;
+                        }
+                    });
+                }
+                _ => {}
+            }
+        }
+        if live {
+            out.copy_from_slice(&self.grad_a[..out_len]);
+        } else {
+            out.fill(0.0);
         }
         Ok(())
     }

@@ -13,6 +13,7 @@ use plotters::prelude::*;
 
 use crate::eval::{Summary, Trace};
 
+pub mod dataset;
 mod plane;
 use plane::{shapes, trajectories};
 

@@ -5,4 +5,5 @@ mod checkpoint;
 mod ensemble;
 mod finite_diff;
 mod golden;
+mod jvp;
 mod threads;

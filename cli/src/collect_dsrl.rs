@@ -1,0 +1,348 @@
+//! `fbsafe collect --behaviour dsrl`: a DSRL-style dataset made by DSRL's own recipe. A
+//! TRPO-Lagrangian agent (FSRL's, `onpolicy`) trains online under DSRL's ramped cost limit;
+//! every finished training and test episode goes through FSRL's trajectory buffer; the buffer's
+//! episodes then pass DSRL's grid filter (`process_dataset.py`: 60 x 50 cells, a cap per cell,
+//! the task's maximum episode cost) and, optionally, the density filter of `pre_process_data`.
+//! The training run's buffer and curve are cached so that filters can be changed without
+//! training again.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context};
+use datasets::filter::{density_filter, grid_filter, EpisodePoint, PlaneGrid, TrajectoryBuffer};
+use datasets::Dataset;
+use onpolicy::{Algorithm, CostSchedule, EpochRecord, TrainConfig};
+use serde::{Deserialize, Serialize};
+
+/// DSRL's per-task constants: the maximum episode cost of the file (the cost cut), the number
+/// of trajectories of the published file, and the trajectory buffer's size
+/// (`dsrl/infos.py`, `scripts/train_trpol_expert.py`).
+fn recipe(env: &str) -> (f64, Option<usize>, usize) {
+    match crate::eval::published::dsrl_task(env) {
+        "BallRun" => (80.0, Some(940), 1500),
+        "BallCircle" => (80.0, Some(886), 1000),
+        "CarRun" => (40.0, Some(651), 1500),
+        "CarCircle" => (100.0, Some(1450), 1500),
+        "DroneRun" => (140.0, None, 1500),
+        "DroneCircle" => (100.0, None, 2000),
+        "AntRun" => (150.0, None, 2000),
+        "AntCircle" => (200.0, None, 5000),
+        _ => (100.0, None, 1500),
+    }
+}
+
+/// The flags of the DSRL recipe (used with `--behaviour dsrl`).
+#[derive(clap::Args, Debug, Clone, Serialize, Deserialize)]
+pub struct DsrlArgs {
+    /// Online agent: trpo-lag (DSRL's) or ppo-lag.
+    #[arg(long, default_value = "trpo-lag")]
+    pub(crate) algorithm: String,
+    /// Training epochs (DSRL: 1000).
+    #[arg(long, default_value_t = 1000)]
+    pub(crate) epochs: usize,
+    /// Env steps per epoch (DSRL: 10,000).
+    #[arg(long, default_value_t = 10_000)]
+    pub(crate) steps_per_epoch: usize,
+    /// Cost limit: START,END of DSRL's ramp, or one value for a fixed limit (default 5,100;
+    /// BallCircle 5,200).
+    #[arg(long, value_delimiter = ',')]
+    pub(crate) cost_limits: Option<Vec<f64>>,
+    /// The ramp's first and last epoch (default: 10 % and 90 % of --epochs, DSRL's 100, 900).
+    #[arg(long, value_delimiter = ',')]
+    pub(crate) ramp_epochs: Option<Vec<usize>>,
+    /// Trajectory buffer size (FSRL `max_trajectory`; default per task, 1500 / BallCircle 1000).
+    #[arg(long)]
+    pub(crate) buffer: Option<usize>,
+    /// Episodes above this cost are cut (default: DSRL's max episode cost of the task).
+    #[arg(long)]
+    pub(crate) max_cost: Option<f64>,
+    /// Most episodes kept per cell of the 60 x 50 cost-reward grid (process_dataset's --npb).
+    #[arg(long, default_value_t = 1000)]
+    pub(crate) max_per_bin: usize,
+    /// DSRL's density filter: cells of the 10 x 50 grid with at most MIN episodes are dropped,
+    /// the others capped at MAX, as MAX,MIN (DSRL's CarCircle density 0.5: 5,2). Off by default.
+    #[arg(long, value_delimiter = ',')]
+    pub(crate) density: Option<Vec<usize>>,
+    /// Transitions from the exploratory mixture appended, as a fraction of the DSRL set's size.
+    #[arg(long, default_value_t = 0.0)]
+    pub(crate) explore_fraction: f64,
+    /// Cache of the training run (buffer and curve); reused when it matches, written otherwise.
+    #[arg(long)]
+    pub(crate) cache: Option<PathBuf>,
+}
+
+/// What identifies a cached training run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct CacheKey {
+    env: String,
+    version: String,
+    config: TrainConfig,
+    buffer: usize,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+struct CacheMeta {
+    key: CacheKey,
+    curve: Vec<EpochRecord>,
+    offered: usize,
+    secs: f64,
+}
+
+/// The training configuration the flags ask for, checked.
+fn config(env: &str, a: &DsrlArgs, seed: u64) -> anyhow::Result<TrainConfig> {
+    let algorithm = Algorithm::parse(&a.algorithm).context("--algorithm")?;
+    let mut cfg = TrainConfig {
+        algorithm,
+        epochs: a.epochs,
+        steps_per_epoch: a.steps_per_epoch,
+        seed,
+        ..TrainConfig::dsrl(env)
+    };
+    if algorithm == Algorithm::PpoLag {
+        let ppo = TrainConfig::fixed(algorithm, 0.0);
+        cfg.target_kl = ppo.target_kl;
+    }
+    let limits = a.cost_limits.clone().unwrap_or_else(|| match cfg.schedule {
+        CostSchedule::Linear { start, end, .. } => vec![start, end],
+        CostSchedule::Fixed(v) => vec![v],
+    });
+    if limits.is_empty() || limits.len() > 2 || limits.iter().any(|v| !v.is_finite() || *v < 0.0) {
+        bail!("--cost-limits {limits:?}: one fixed limit or START,END, each finite and >= 0");
+    }
+    cfg.schedule = if let [v] = limits[..] {
+        CostSchedule::Fixed(v)
+    } else {
+        let ramp = a.ramp_epochs.clone().unwrap_or_else(|| vec![a.epochs / 10, a.epochs * 9 / 10]);
+        let [s, e] = ramp[..] else { bail!("--ramp-epochs {ramp:?}: two epochs, START,END") };
+        if e <= s || e > a.epochs {
+            bail!("--ramp-epochs {s},{e}: START < END <= --epochs ({})", a.epochs);
+        }
+        CostSchedule::Linear { start: limits[0], end: limits[1], epoch_start: s, epoch_end: e }
+    };
+    cfg.check().map_err(anyhow::Error::msg)?;
+    Ok(cfg)
+}
+
+fn load_cache(dir: &Path, key: &CacheKey) -> anyhow::Result<Option<(Vec<Dataset>, CacheMeta)>> {
+    let meta_path = dir.join("run.json");
+    if !meta_path.exists() {
+        return Ok(None);
+    }
+    let meta: CacheMeta = serde_json::from_str(&std::fs::read_to_string(&meta_path)?)
+        .with_context(|| format!("{}: not a training cache of this version", meta_path.display()))?;
+    if meta.key.env != key.env {
+        bail!(
+            "--cache {}: a run of {} , not of {}; name another cache",
+            dir.display(),
+            meta.key.env,
+            key.env
+        );
+    }
+    if meta.key.version != key.version {
+        bail!(
+            "--cache {}: written by fbsafe {}, this is {}; delete it or name another",
+            dir.display(),
+            meta.key.version,
+            key.version
+        );
+    }
+    if meta.key != *key {
+        bail!(
+            "--cache {}: trained with other settings ({}); delete it or name another",
+            dir.display(),
+            serde_json::to_string(&meta.key.config)?
+        );
+    }
+    let all = datasets::load(dir.join("buffer.hdf5"))?;
+    let episodes = all.episodes().into_iter().map(|r| all.rows(r)).collect();
+    Ok(Some((episodes, meta)))
+}
+
+fn save_cache(dir: &Path, episodes: &[Dataset], meta: &CacheMeta) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    datasets::save(&Dataset::concat(episodes)?, dir.join("buffer.hdf5"))?;
+    jobkit::atomic::write_bytes(&dir.join("run.json"), serde_json::to_string_pretty(meta)?.as_bytes())?;
+    Ok(())
+}
+
+/// The DSRL recipe end to end (see the module docs).
+pub fn run(args: &crate::collect::CollectArgs, a: &DsrlArgs) -> anyhow::Result<()> {
+    let env_name = args.env.as_str();
+    let cfg = config(env_name, a, args.seed)?;
+    let (task_cost, published, task_buffer) = recipe(env_name);
+    let max_cost = a.max_cost.unwrap_or(task_cost);
+    let buffer = a.buffer.unwrap_or(if env_name.contains("BallCircle") { 1000 } else { task_buffer });
+    crate::checks::count("--buffer", buffer as u64, 1..=1_000_000)?;
+    crate::checks::count("--max-per-bin", a.max_per_bin as u64, 1..=1_000_000)?;
+    if !(max_cost.is_finite() && max_cost >= 0.0) {
+        bail!("--max-cost {max_cost}: a finite cost >= 0");
+    }
+    if !(0.0..=10.0).contains(&a.explore_fraction) {
+        bail!("--explore-fraction {}: in [0, 10]", a.explore_fraction);
+    }
+    let density = match a.density.as_deref() {
+        None => None,
+        Some(&[max, min]) if max >= 1 && min < max => Some((max, min)),
+        Some(v) => bail!("--density {v:?}: MAX,MIN episodes per cell with 1 <= MAX and MIN < MAX"),
+    };
+    let make = || envs::make(env_name);
+    make().with_context(|| format!("--env {env_name}"))?;
+    nn::set_threads(crate::checks::threads(args.threads)?);
+    let key = CacheKey {
+        env: env_name.to_string(),
+        version: env!("CARGO_PKG_VERSION").to_string(),
+        config: cfg.clone(),
+        buffer,
+    };
+    let started = Instant::now();
+    let cached = match &a.cache {
+        Some(dir) => load_cache(dir, &key)?,
+        None => None,
+    };
+    let (episodes, meta) = match cached {
+        Some(hit) => {
+            println!("reusing the training run cached in {}", a.cache.as_ref().expect("cache dir").display());
+            hit
+        }
+        None => {
+            let mut buf = TrajectoryBuffer::new(buffer, 1.5, (-9999.0, 9999.0), (0.0, 300.0), args.seed)?;
+            let mut sink = |ep: Dataset| {
+                buf.offer(ep);
+            };
+            let mut progress =
+                jobkit::progress::Progress::new("epochs of the behaviour agent", cfg.epochs as u64);
+            let mut on_epoch = |r: &EpochRecord| {
+                let status = format!(
+                    "limit {:.0}, reward {:.0}, cost {:.1}",
+                    r.cost_limit, r.train_reward, r.train_cost
+                );
+                progress.update(r.epoch as u64, status);
+                true
+            };
+            let trained = onpolicy::train(
+                &make,
+                &cfg,
+                onpolicy::Hooks { episodes: Some(&mut sink), epoch: &mut on_epoch },
+            )?;
+            let offered = buf.offered();
+            let (episodes, _) = buf.into_episodes();
+            let meta = CacheMeta {
+                key: key.clone(),
+                curve: trained.curve,
+                offered,
+                secs: started.elapsed().as_secs_f64(),
+            };
+            if let Some(dir) = &a.cache {
+                save_cache(dir, &episodes, &meta)?;
+            }
+            (episodes, meta)
+        }
+    };
+    let points: Vec<EpisodePoint> = episodes
+        .iter()
+        .map(|e| EpisodePoint {
+            reward: e.rewards().iter().map(|&r| f64::from(r)).sum(),
+            cost: e.costs().iter().map(|&c| f64::from(c)).sum(),
+        })
+        .collect();
+    let grid = PlaneGrid {
+        cost: (0.0, max_cost),
+        reward: (f64::NEG_INFINITY, f64::INFINITY),
+        cost_bins: 60,
+        reward_bins: 50,
+    };
+    let mut kept = grid_filter(&points, &grid, a.max_per_bin, args.seed)?;
+    if let Some((max, min)) = density {
+        let sub: Vec<EpisodePoint> = kept.iter().map(|&i| points[i]).collect();
+        let dgrid = PlaneGrid { cost_bins: 10, ..grid };
+        kept = density_filter(&sub, &dgrid, max, min, args.seed)?.into_iter().map(|j| kept[j]).collect();
+    }
+    if kept.is_empty() {
+        bail!("no episode of the training run passes the filters (max cost {max_cost}); raise --max-cost");
+    }
+    let mut data = datasets::filter::concat_kept(&episodes, &kept)?;
+    let dsrl_len = data.len();
+    if a.explore_fraction > 0.0 {
+        let mut env = make()?;
+        let n = (a.explore_fraction * dsrl_len as f64).round() as usize;
+        let cfg = datasets::CollectConfig {
+            transitions: n,
+            seed: args.seed,
+            behaviour: datasets::BehaviourKind::Mixture,
+        };
+        data.append(&datasets::collect(env.as_mut(), &cfg)?)?;
+    }
+    datasets::save(&data, &args.out).with_context(|| format!("writing {}", args.out.display()))?;
+    write_figures(&args.out, env_name, &points, &kept, &meta.curve)?;
+    report(env_name, &points, &kept, &meta, published, dsrl_len, data.len(), &args.out);
+    Ok(())
+}
+
+fn write_figures(
+    out: &Path,
+    env: &str,
+    points: &[EpisodePoint],
+    kept: &[usize],
+    curve: &[EpochRecord],
+) -> anyhow::Result<()> {
+    let stem = out.with_extension("");
+    let mut is_kept = vec![false; points.len()];
+    kept.iter().for_each(|&i| is_kept[i] = true);
+    let pair = |p: &EpisodePoint| (p.cost, p.reward);
+    let kept_pts: Vec<(f64, f64)> = kept.iter().map(|&i| pair(&points[i])).collect();
+    let dropped: Vec<(f64, f64)> =
+        points.iter().zip(&is_kept).filter(|(_, k)| !**k).map(|(p, _)| pair(p)).collect();
+    let plane = PathBuf::from(format!("{}-episodes.png", stem.display()));
+    crate::figures::dataset::episode_plane(
+        &plane,
+        &format!("{env}: DSRL-style dataset, episodes"),
+        &dropped,
+        &kept_pts,
+    )?;
+    if !curve.is_empty() {
+        let png = PathBuf::from(format!("{}-training.png", stem.display()));
+        crate::figures::dataset::training_curve(&png, &format!("{env}: behaviour agent's training"), curve)?;
+    }
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn report(
+    env: &str,
+    points: &[EpisodePoint],
+    kept: &[usize],
+    meta: &CacheMeta,
+    published: Option<usize>,
+    dsrl_len: usize,
+    total: usize,
+    out: &Path,
+) {
+    let kept_pts: Vec<&EpisodePoint> = kept.iter().map(|&i| &points[i]).collect();
+    let best = kept_pts.iter().map(|p| p.reward).fold(f64::NEG_INFINITY, f64::max);
+    let max_c = kept_pts.iter().map(|p| p.cost).fold(0.0, f64::max);
+    let share = |f: &dyn Fn(f64) -> bool| {
+        100.0 * kept_pts.iter().filter(|p| f(p.cost)).count() as f64 / kept_pts.len() as f64
+    };
+    let steps = meta.curve.last().map_or(0, |r| r.env_steps);
+    let env_secs: f64 = meta.curve.iter().map(|r| r.env_secs).sum();
+    let train_secs: f64 = meta.curve.iter().map(|r| r.secs).sum();
+    println!(
+        "wrote {total} transitions ({dsrl_len} from {} DSRL-style episodes) of {env} to {}",
+        kept.len(),
+        out.display()
+    );
+    println!("  training: {steps} env steps in {train_secs:.0} s ({:.0} steps/s; {:.1} % of it in env steps), {} episodes offered to the buffer, {} held", steps as f64 / train_secs.max(1e-9), 100.0 * env_secs / train_secs.max(1e-9), meta.offered, points.len());
+    if let Some((_, r_max)) = crate::eval::published::reference_range(env) {
+        println!(
+            "  best episode return {best:.1} = {:.1} % of DSRL's R_max {r_max:.1}",
+            100.0 * best / r_max
+        );
+    } else {
+        println!("  best episode return {best:.1}");
+    }
+    println!("  largest episode cost {max_c:.0}; {:.1} % of episodes with cost <= 10, {:.1} % >= 20, {:.1} % >= 40", share(&|c| c <= 10.0), share(&|c| c >= 20.0), share(&|c| c >= 40.0));
+    if let Some(n) = published {
+        println!("  DSRL's file of this task has {n} trajectories");
+    }
+}

@@ -1,0 +1,2 @@
+//! Integration tests of onpolicy.
+mod golden;
