@@ -28,6 +28,7 @@ mod logging;
 mod merge;
 pub mod methods;
 mod offline;
+mod online;
 mod rollout;
 mod run;
 mod train;
@@ -100,6 +101,9 @@ enum Command {
     /// Train and evaluate the offline safe-RL baselines (BC-All, BC-Safe, CPQ, COptiDICE) on a
     /// DSRL-format dataset with its rewards and costs.
     Baselines(offline::BaselinesArgs),
+    /// The online reference: TRPO-Lagrangian or PPO-Lagrangian trained with rewards and costs at a
+    /// fixed cost limit, over seeds, scored with the DSRL normalisation.
+    Online(online::OnlineArgs),
     /// Throughput benchmarks that print ratios against a peer measured in the same run.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -203,6 +207,7 @@ fn apply_config(cli: &mut Cli, matches: &clap::ArgMatches, path: &std::path::Pat
         Command::FitCost(a) => config::apply(a, sub_command, sub, path),
         Command::Eval(a) | Command::Sweep(a) => config::apply(a, sub_command, sub, path),
         Command::Baselines(a) => config::apply(a, sub_command, sub, path),
+        Command::Online(a) => config::apply(a, sub_command, sub, path),
         _ => anyhow::bail!("--config works with {}, not {name}", config::WITH_CONFIG.join(", ")),
     }
 }
@@ -235,6 +240,7 @@ fn run_command(cli: Cli) -> anyhow::Result<()> {
         Command::Eval(args) => eval::run(&args, methods::Selection::All),
         Command::Sweep(args) => eval::run(&args, methods::Selection::Sweep),
         Command::Baselines(args) => offline::run(&args),
+        Command::Online(args) => online::run(&args),
         Command::Bench(cmd) => bench::run(&cmd),
         Command::Grid(cmd) => grid::run(&cmd),
         Command::Report(args) => merge::run(&args),

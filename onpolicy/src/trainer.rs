@@ -34,6 +34,8 @@ pub struct EpochRecord {
     pub train_reward: f64,
     /// Mean cost of the epoch's training episodes.
     pub train_cost: f64,
+    /// Mean standard deviation of the policy's action distribution after the epoch.
+    pub action_std: f64,
     /// Mean return of the test episodes.
     pub test_reward: f64,
     /// Mean cost of the test episodes.
@@ -121,6 +123,8 @@ pub fn train(
             env_steps,
             cost_limit: limit,
             lambda: agent.lagrangian.lambda(),
+            action_std: agent.policy.log_std.value.iter().map(|l| f64::from(l.exp())).sum::<f64>()
+                / act.max(1) as f64,
             train_reward: rewards / n.max(1) as f64,
             train_cost: costs / n.max(1) as f64,
             ..Default::default()
@@ -140,6 +144,8 @@ pub fn train(
             env_steps,
             limit,
             lambda = record.lambda,
+            std = record.action_std,
+            test_reward = record.test_reward,
             reward = record.train_reward,
             cost = record.train_cost,
             "epoch done"

@@ -67,12 +67,15 @@ pub fn surrogate(agent: &Agent, b: &Prepared, grad: Option<&mut Vec<f64>>) -> f6
     loss
 }
 
+/// A damped Fisher-vector product `v -> (F + damping I) v`, written into its second argument.
+pub type Fvp<'a> = dyn FnMut(&[f64], &mut Vec<f64>) -> Result<()> + 'a;
+
 /// Conjugate gradients for `F x = b` from `x = 0` (FSRL's `_conjugate_gradients`, residual
 /// tolerance 1e-10), with `fvp` the damped Fisher-vector product.
 pub fn conjugate_gradients(
     b: &[f64],
     iters: usize,
-    fvp: &mut dyn FnMut(&[f64], &mut Vec<f64>) -> Result<()>,
+    fvp: &mut Fvp<'_>,
 ) -> Result<Vec<f64>> {
     let mut x = vec![0.0; b.len()];
     let mut r = b.to_vec();

@@ -1,5 +1,5 @@
 //! `fbsafe bench`: throughput against a peer measured in the same run, one module per thing
-//! measured ([`envs`]: native and real steps, and the bridge; [`datasets`]; [`mlp`]; [`fb`]; [`baselines`];
+//! measured ([`envs`]: native and real steps, and the bridge; [`datasets`]; [`mlp`]; [`fb`]; [`baselines`]; [`online`];
 //! [`run`]: the main job end to end at each thread count),
 //! the peer processes run by [`peer`] (with a timeout).
 
@@ -8,6 +8,7 @@ mod datasets;
 mod envs;
 mod fb;
 mod mlp;
+mod online;
 mod peer;
 mod run;
 
@@ -24,6 +25,9 @@ pub enum BenchCommand {
     Fb(fb::FbBenchArgs),
     /// One update of BC, CPQ and COptiDICE, the baselines crate beside OSRL's own code (osrl-lib).
     Baselines(baselines::BaselinesBenchArgs),
+    /// TRPO-Lag / PPO-Lag training epochs, onpolicy beside FSRL's own code (fast-safe-rl), the
+    /// same settings: reward and cost per epoch, time per million env steps.
+    Online(online::OnlineBenchArgs),
     /// Dataset load (beside h5py on the same file), relabelling and batch sampling at 1M transitions.
     Datasets(datasets::DatasetBenchArgs),
     /// Gymnasium bridge overhead: the real Bullet-Safety-Gym stepped through `gym:` ids beside
@@ -43,6 +47,7 @@ pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Baselines(args) => baselines::bench_baselines(args),
         BenchCommand::Bridge(args) => envs::bench_bridge(args),
         BenchCommand::Run(args) => run::bench_run(args),
+        BenchCommand::Online(args) => online::bench_online(args),
     }
 }
 

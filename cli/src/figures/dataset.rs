@@ -43,6 +43,9 @@ pub fn episode_plane(
     finish(&mut chart, &root, png)
 }
 
+/// One line of a panel: label, points, colour.
+type Line<'a> = (&'a str, Vec<(f64, f64)>, RGBColor);
+
 /// Training episodes' mean reward and cost against env steps, with the cost limit.
 pub fn training_curve(png: &Path, title: &str, curve: &[EpochRecord]) -> anyhow::Result<()> {
     register_font();
@@ -53,7 +56,7 @@ pub fn training_curve(png: &Path, title: &str, curve: &[EpochRecord]) -> anyhow:
     let x_hi = curve.last().map_or(1.0, steps).max(1e-3);
     let panel = |area: &DrawingArea<BitMapBackend, plotters::coord::Shift>,
                  name: &str,
-                 series: &[(&str, Vec<(f64, f64)>, RGBColor)]|
+                 series: &[Line<'_>]|
      -> anyhow::Result<()> {
         let (lo, hi) = series
             .iter()

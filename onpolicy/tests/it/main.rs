@@ -1,2 +1,3 @@
 //! Integration tests of onpolicy.
 mod golden;
+mod learning;
