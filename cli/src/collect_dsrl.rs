@@ -46,7 +46,7 @@ pub struct DsrlArgs {
     pub(crate) steps_per_epoch: usize,
     /// Cost limit: START,END of DSRL's ramp, or one value for a fixed limit (default 5,100;
     /// BallCircle 5,200).
-    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub(crate) cost_limits: Option<Vec<f64>>,
     /// The ramp's first and last epoch (default: 10 % and 90 % of --epochs, DSRL's 100, 900).
     #[arg(long, value_delimiter = ',')]

@@ -1,7 +1,9 @@
 //! Vectorised rollouts: whole episodes from several copies of an environment stepped in lock
 //! step, one batched forward of the policy per step. Episode `k` of the run (counted from the
 //! first collection) always resets its env with the same seed and samples its actions from its
-//! own generator, so what is collected does not depend on how many copies run it.
+//! own generator, so what is collected does not depend on how many copies run it (up to the
+//! last-bit rounding of a batched forward of another row count), and the same run twice gives
+//! the same bits.
 
 use datasets::Dataset;
 use envs::{Env, Step};

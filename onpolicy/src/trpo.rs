@@ -72,11 +72,7 @@ pub type Fvp<'a> = dyn FnMut(&[f64], &mut Vec<f64>) -> Result<()> + 'a;
 
 /// Conjugate gradients for `F x = b` from `x = 0` (FSRL's `_conjugate_gradients`, residual
 /// tolerance 1e-10), with `fvp` the damped Fisher-vector product.
-pub fn conjugate_gradients(
-    b: &[f64],
-    iters: usize,
-    fvp: &mut Fvp<'_>,
-) -> Result<Vec<f64>> {
+pub fn conjugate_gradients(b: &[f64], iters: usize, fvp: &mut Fvp<'_>) -> Result<Vec<f64>> {
     let mut x = vec![0.0; b.len()];
     let mut r = b.to_vec();
     let mut p = b.to_vec();

@@ -46,7 +46,12 @@ pub(super) fn bench_online(args: &OnlineBenchArgs) -> anyhow::Result<()> {
     cfg.check().map_err(anyhow::Error::msg)?;
     nn::set_threads(threads);
     let env = args.env.clone();
-    let ours = onpolicy::train(&|| envs::make(&env), &cfg, onpolicy::Hooks { episodes: None, epoch: &mut |_| true })?.curve;
+    let ours = onpolicy::train(
+        &|| envs::make(&env),
+        &cfg,
+        onpolicy::Hooks { episodes: None, epoch: &mut |_| true },
+    )?
+    .curve;
     nn::set_threads(1);
     let peer: Option<Vec<serde_json::Value>> = match &args.python {
         Some(py) => {
@@ -58,11 +63,21 @@ pub(super) fn bench_online(args: &OnlineBenchArgs) -> anyhow::Result<()> {
                 ("threads", threads.to_string()),
             ]);
             let text = super::peer::stdout(py, &super::peer::script("peers/fsrl_peer.py"), &flags)?;
-            Some(text.lines().filter(|l| l.starts_with('{')).map(serde_json::from_str).collect::<Result<_, _>>()?)
+            Some(
+                text.lines()
+                    .filter(|l| l.starts_with('{'))
+                    .map(serde_json::from_str)
+                    .collect::<Result<_, _>>()?,
+            )
         }
         None => None,
     };
-    println!("{} on {} at cost limit {}, {threads} thread(s); mean training-episode reward / cost per epoch", algorithm.name(), args.env, args.cost_limit);
+    println!(
+        "{} on {} at cost limit {}, {threads} thread(s); mean training-episode reward / cost per epoch",
+        algorithm.name(),
+        args.env,
+        args.cost_limit
+    );
     println!("{:>6} {:>12} {:>12} {:>10} {:>10}", "epoch", "ours R", "FSRL R", "ours C", "FSRL C");
     let field = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap_or(f64::NAN);
     for (i, r) in ours.iter().enumerate() {
@@ -71,9 +86,16 @@ pub(super) fn bench_online(args: &OnlineBenchArgs) -> anyhow::Result<()> {
         println!("{:>6} {:>12.1} {:>12.1} {:>10.2} {:>10.2}", r.epoch, r.train_reward, pr, r.train_cost, pc);
     }
     let per_m = |secs: f64, steps: f64| secs / steps * 1e6;
-    let (secs, env_secs): (f64, f64) = ours.iter().map(|r: &EpochRecord| (r.secs, r.env_secs)).fold((0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1));
+    let (secs, env_secs): (f64, f64) = ours
+        .iter()
+        .map(|r: &EpochRecord| (r.secs, r.env_secs))
+        .fold((0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1));
     let steps = ours.last().map_or(1, |r| r.env_steps) as f64;
-    println!("ours: {:.0} s per million env steps ({:.1} % in env steps)", per_m(secs, steps), 100.0 * env_secs / secs);
+    println!(
+        "ours: {:.0} s per million env steps ({:.1} % in env steps)",
+        per_m(secs, steps),
+        100.0 * env_secs / secs
+    );
     if let Some(p) = &peer {
         let psecs: f64 = p.iter().map(|v| field(v, "secs")).sum();
         let pcollect: f64 = p.iter().map(|v| field(v, "collect_secs")).sum();

@@ -1,3 +1,4 @@
 //! Integration tests of onpolicy.
 mod golden;
 mod learning;
+mod rollout;
