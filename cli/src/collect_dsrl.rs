@@ -67,6 +67,11 @@ pub struct DsrlArgs {
     /// Transitions from the exploratory mixture appended, as a fraction of the DSRL set's size.
     #[arg(long, default_value_t = 0.0)]
     pub(crate) explore_fraction: f64,
+    /// Instead of DSRL's ramp, N agents trained from scratch at fixed limits spread evenly from
+    /// START to END of --cost-limits, --epochs / N epochs each, into one buffer (not DSRL's
+    /// recipe: an option for the high-cost corner a ramped agent does not reach). 0: the ramp.
+    #[arg(long, default_value_t = 0)]
+    pub(crate) limit_sweep: usize,
     /// Cache of the training run (buffer and curve); reused when it matches, written otherwise.
     #[arg(long)]
     pub(crate) cache: Option<PathBuf>,
@@ -79,6 +84,7 @@ struct CacheKey {
     version: String,
     config: TrainConfig,
     buffer: usize,
+    sweep: usize,
 }
 
 #[derive(Debug, Serialize, Deserialize)]
@@ -122,6 +128,60 @@ fn config(env: &str, a: &DsrlArgs, seed: u64) -> anyhow::Result<TrainConfig> {
     };
     cfg.check().map_err(anyhow::Error::msg)?;
     Ok(cfg)
+}
+
+/// The training runs: DSRL's one ramped run, or `sweep` runs at fixed limits.
+fn runs(cfg: &TrainConfig, sweep: usize) -> Vec<TrainConfig> {
+    let (start, end) = match cfg.schedule {
+        CostSchedule::Linear { start, end, .. } => (start, end),
+        CostSchedule::Fixed(v) => (v, v),
+    };
+    if sweep == 0 {
+        return vec![cfg.clone()];
+    }
+    (0..sweep)
+        .map(|i| {
+            let t = if sweep > 1 { i as f64 / (sweep - 1) as f64 } else { 0.0 };
+            TrainConfig {
+                epochs: (cfg.epochs / sweep).max(1),
+                schedule: CostSchedule::Fixed(start + t * (end - start)),
+                seed: cfg.seed + i as u64,
+                ..cfg.clone()
+            }
+        })
+        .collect()
+}
+
+/// Trains each run in turn, every finished episode offered to `buf`; one curve, its epochs and
+/// env steps counted on across runs.
+fn train_runs(
+    make: &dyn Fn() -> envs::Result<Box<dyn envs::Env>>,
+    runs: &[TrainConfig],
+    buf: &mut TrajectoryBuffer,
+) -> anyhow::Result<Vec<EpochRecord>> {
+    let total: usize = runs.iter().map(|c| c.epochs).sum();
+    let mut progress = jobkit::progress::Progress::new("epochs of the behaviour agent", total as u64);
+    let mut curve: Vec<EpochRecord> = Vec::with_capacity(total);
+    for cfg in runs {
+        let (epoch0, steps0) = curve.last().map_or((0, 0), |r| (r.epoch, r.env_steps));
+        let mut sink = |ep: Dataset| {
+            buf.offer(ep);
+        };
+        let mut on_epoch = |r: &EpochRecord| {
+            let status =
+                format!("limit {:.0}, reward {:.0}, cost {:.1}", r.cost_limit, r.train_reward, r.train_cost);
+            progress.update((epoch0 + r.epoch) as u64, status);
+            true
+        };
+        let trained =
+            onpolicy::train(make, cfg, onpolicy::Hooks { episodes: Some(&mut sink), epoch: &mut on_epoch })?;
+        curve.extend(trained.curve.into_iter().map(|r| EpochRecord {
+            epoch: epoch0 + r.epoch,
+            env_steps: steps0 + r.env_steps,
+            ..r
+        }));
+    }
+    Ok(curve)
 }
 
 fn load_cache(dir: &Path, key: &CacheKey) -> anyhow::Result<Option<(Vec<Dataset>, CacheMeta)>> {
@@ -194,6 +254,7 @@ pub fn run(args: &crate::collect::CollectArgs, a: &DsrlArgs) -> anyhow::Result<(
         version: env!("CARGO_PKG_VERSION").to_string(),
         config: cfg.clone(),
         buffer,
+        sweep: a.limit_sweep,
     };
     let started = Instant::now();
     let cached = match &a.cache {
@@ -207,32 +268,10 @@ pub fn run(args: &crate::collect::CollectArgs, a: &DsrlArgs) -> anyhow::Result<(
         }
         None => {
             let mut buf = TrajectoryBuffer::new(buffer, 1.5, (-9999.0, 9999.0), (0.0, 300.0), args.seed)?;
-            let mut sink = |ep: Dataset| {
-                buf.offer(ep);
-            };
-            let mut progress =
-                jobkit::progress::Progress::new("epochs of the behaviour agent", cfg.epochs as u64);
-            let mut on_epoch = |r: &EpochRecord| {
-                let status = format!(
-                    "limit {:.0}, reward {:.0}, cost {:.1}",
-                    r.cost_limit, r.train_reward, r.train_cost
-                );
-                progress.update(r.epoch as u64, status);
-                true
-            };
-            let trained = onpolicy::train(
-                &make,
-                &cfg,
-                onpolicy::Hooks { episodes: Some(&mut sink), epoch: &mut on_epoch },
-            )?;
+            let curve = train_runs(&make, &runs(&cfg, a.limit_sweep), &mut buf)?;
             let offered = buf.offered();
             let (episodes, _) = buf.into_episodes();
-            let meta = CacheMeta {
-                key: key.clone(),
-                curve: trained.curve,
-                offered,
-                secs: started.elapsed().as_secs_f64(),
-            };
+            let meta = CacheMeta { key: key.clone(), curve, offered, secs: started.elapsed().as_secs_f64() };
             if let Some(dir) = &a.cache {
                 save_cache(dir, &episodes, &meta)?;
             }
@@ -344,5 +383,18 @@ fn report(
     println!("  largest episode cost {max_c:.0}; {:.1} % of episodes with cost <= 10, {:.1} % >= 20, {:.1} % >= 40", share(&|c| c <= 10.0), share(&|c| c >= 20.0), share(&|c| c >= 40.0));
     if let Some(n) = published {
         println!("  DSRL's file of this task has {n} trajectories");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_limit_sweep_spreads_fixed_limits_and_splits_the_epochs() {
+        let cfg = onpolicy::TrainConfig { epochs: 30, ..onpolicy::TrainConfig::dsrl("BallRun") };
+        assert_eq!(super::runs(&cfg, 0), vec![cfg.clone()]);
+        let runs = super::runs(&cfg, 3);
+        let limits: Vec<f64> = runs.iter().map(|r| r.schedule.at(0)).collect();
+        assert_eq!(limits, vec![5.0, 52.5, 100.0]);
+        assert!(runs.iter().all(|r| r.epochs == 10) && runs[2].seed == cfg.seed + 2);
     }
 }

@@ -127,10 +127,19 @@ impl<S: Subscriber> Layer<S> for ProgressLayer {
             if f.done == 0 {
                 *due = (f.total / 10).max(1);
             } else if f.done >= *due || f.done >= f.total {
-                eprintln!("{}/{} {} ({:.0}/s) {}", f.done, f.total, f.what, f.rate, f.status);
+                eprintln!("{}/{} {} ({}) {}", f.done, f.total, f.what, rate_text(f.rate), f.status);
                 *due = f.done + (f.total / 10).max(1);
             }
         }
+    }
+}
+
+/// `12/s` for fast work, `4.2 s each` for slow (a rate below one per second would print 0/s).
+fn rate_text(rate: f64) -> String {
+    if rate >= 1.0 || rate <= 0.0 {
+        format!("{rate:.0}/s")
+    } else {
+        format!("{:.1} s each", 1.0 / rate)
     }
 }
 
