@@ -104,6 +104,7 @@ pub fn run(args: &OnlineArgs) -> anyhow::Result<()> {
             curve: trained.curve,
         });
     }
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     if let Some(first) = results.first() {
         let title = format!(
             "{env_name}: {} at cost limit {} (seed {})",

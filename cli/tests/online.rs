@@ -130,7 +130,7 @@ fn bad_dsrl_inputs_are_refused_naming_the_value() {
 
 #[test]
 fn online_reference_trains_scores_and_writes_its_curve() {
-    let dir = temp("ref");
+    let dir = temp("ref").join("new");
     let d = dir.to_str().unwrap();
     let args = [
         "online",
