@@ -232,7 +232,7 @@ impl Collector {
                         cost: slot.cost,
                         len: part.len(),
                     });
-                    append(&mut out, part, od);
+                    append(&mut out, part);
                     if keep {
                         out.datasets.push(std::mem::replace(&mut slot.data, Dataset::new(od, ad)));
                     }
@@ -249,7 +249,8 @@ impl Collector {
     }
 }
 
-fn append(out: &mut Rollout, part: Rollout, _obs_dim: usize) {
+/// Appends one finished episode's transitions.
+fn append(out: &mut Rollout, part: Rollout) {
     out.obs.extend(part.obs);
     out.next_obs.extend(part.next_obs);
     out.actions.extend(part.actions);
