@@ -25,6 +25,9 @@ pub enum Error {
     /// An operation the network's layers do not support.
     #[error("{0} is not supported")]
     Unsupported(&'static str),
+    /// A size or index outside its allowed range.
+    #[error("{0}")]
+    Config(String),
 }
 
 /// Shorthand for results in this crate.

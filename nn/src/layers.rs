@@ -44,7 +44,33 @@ impl Linear {
         self.weight.shape[0]
     }
 
-    fn forward(&self, x: &[f32], y: &mut [f32], batch: usize) {
+    /// `y = x W^T + b` for `batch` rows, sizes checked.
+    pub fn apply(&self, x: &[f32], y: &mut [f32], batch: usize) -> crate::Result<()> {
+        check_len("linear input", x.len(), batch * self.input())?;
+        check_len("linear output", y.len(), batch * self.output())?;
+        self.forward(x, y, batch);
+        Ok(())
+    }
+
+    /// Accumulates the weight and bias gradients from the input `x` and output gradient `dy`,
+    /// and writes the input gradient into `dx` when given; sizes checked.
+    pub fn apply_backward(
+        &mut self,
+        x: &[f32],
+        dy: &[f32],
+        dx: Option<&mut [f32]>,
+        batch: usize,
+    ) -> crate::Result<()> {
+        check_len("linear input", x.len(), batch * self.input())?;
+        check_len("linear output gradient", dy.len(), batch * self.output())?;
+        if let Some(dx) = &dx {
+            check_len("linear input gradient", dx.len(), batch * self.input())?;
+        }
+        self.backward(x, dy, dx, batch, true);
+        Ok(())
+    }
+
+    pub(crate) fn forward(&self, x: &[f32], y: &mut [f32], batch: usize) {
         let (i, o) = (self.input(), self.output());
         let bias = &self.bias.value;
         let fill = |y: &mut [f32]| y.chunks_exact_mut(o).for_each(|row| row.copy_from_slice(bias));
@@ -58,7 +84,14 @@ impl Linear {
         matmul::a_bt(y, x, &self.weight.value, batch, i, o, true);
     }
 
-    fn backward(&mut self, x: &[f32], dy: &[f32], dx: Option<&mut [f32]>, batch: usize, params: bool) {
+    pub(crate) fn backward(
+        &mut self,
+        x: &[f32],
+        dy: &[f32],
+        dx: Option<&mut [f32]>,
+        batch: usize,
+        params: bool,
+    ) {
         let (i, o) = (self.input(), self.output());
         if !params {
             if let Some(dx) = dx {
@@ -109,11 +142,30 @@ impl LayerNorm {
         }
     }
 
-    fn dim(&self) -> usize {
+    /// Width of the normalised rows.
+    pub fn dim(&self) -> usize {
         self.weight.len()
     }
 
-    fn forward(&mut self, x: &[f32], y: &mut [f32], batch: usize) {
+    /// Normalises `batch` rows of `x` into `y` (caching what the backward pass needs).
+    pub fn apply(&mut self, x: &[f32], y: &mut [f32], batch: usize) -> crate::Result<()> {
+        check_len("layer norm input", x.len(), batch * self.dim())?;
+        check_len("layer norm output", y.len(), batch * self.dim())?;
+        self.forward(x, y, batch);
+        Ok(())
+    }
+
+    /// Accumulates the scale and shift gradients and writes the input gradient, after
+    /// [`LayerNorm::apply`] on the same `batch`.
+    pub fn apply_backward(&mut self, dy: &[f32], dx: &mut [f32], batch: usize) -> crate::Result<()> {
+        check_len("layer norm output gradient", dy.len(), batch * self.dim())?;
+        check_len("layer norm input gradient", dx.len(), batch * self.dim())?;
+        check_len("layer norm cache", self.inv_std.len(), batch)?;
+        self.backward(dy, Some(dx), batch, true);
+        Ok(())
+    }
+
+    pub(crate) fn forward(&mut self, x: &[f32], y: &mut [f32], batch: usize) {
         let d = self.dim();
         self.normalized.resize(batch * d, 0.0);
         self.inv_std.resize(batch, 0.0);
@@ -146,7 +198,7 @@ impl LayerNorm {
         }
     }
 
-    fn backward(&mut self, dy: &[f32], dx: Option<&mut [f32]>, batch: usize, params: bool) {
+    pub(crate) fn backward(&mut self, dy: &[f32], dx: Option<&mut [f32]>, batch: usize, params: bool) {
         let d = self.dim();
         if params {
             // dgamma += sum_rows dy * normalized, dbeta += sum_rows dy, split by columns so
@@ -195,6 +247,14 @@ impl LayerNorm {
             }
             None => rows(&mut dx[..batch * d], dy, normalized, inv_std),
         }
+    }
+}
+
+fn check_len(what: &'static str, found: usize, expected: usize) -> crate::Result<()> {
+    if found == expected {
+        Ok(())
+    } else {
+        Err(crate::Error::Shape { what, expected, found })
     }
 }
 

@@ -91,6 +91,8 @@ pub mod ops;
 pub mod optim;
 mod param;
 pub mod pool;
+pub mod special;
+pub mod transformer;
 
 pub use checkpoint::{Checkpoint, ModuleRef};
 pub use ensemble::Ensemble;
@@ -99,3 +101,4 @@ pub use layers::{Layer, LayerNorm, Linear};
 pub use matmul::{set_threads, threads};
 pub use mlp::{Mlp, MlpBuilder};
 pub use param::{Module, Param};
+pub use transformer::{BlockConfig, CausalSelfAttention, Dropout, Embedding, TransformerBlock};

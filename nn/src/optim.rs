@@ -18,6 +18,9 @@ pub struct Adam {
     pub weight_decay: f32,
     /// AdamW's decoupled decay instead of Adam's L2 term.
     pub decoupled_weight_decay: bool,
+    /// Names of parameters exempt from weight decay (minGPT's groups: biases, LayerNorm and
+    /// embedding weights); empty: every parameter decays, as `AdamW(model.parameters())`.
+    pub no_decay: Vec<String>,
     step: u64,
     m: Vec<Vec<f32>>,
     v: Vec<Vec<f32>>,
@@ -33,6 +36,7 @@ impl Adam {
             eps: 1e-8,
             weight_decay: 0.0,
             decoupled_weight_decay: false,
+            no_decay: Vec::new(),
             step: 0,
             m: Vec::new(),
             v: Vec::new(),
@@ -103,7 +107,9 @@ impl Adam {
         let bias1 = 1.0 - self.beta1.powi(t);
         let bias2_sqrt = (1.0 - self.beta2.powi(t)).sqrt();
         let step_size = self.lr / bias1;
-        let (beta1, beta2, eps, lr, wd) = (self.beta1, self.beta2, self.eps, self.lr, self.weight_decay);
+        let exempt = !self.no_decay.is_empty() && self.no_decay.contains(&p.name);
+        let wd = if exempt { 0.0 } else { self.weight_decay };
+        let (beta1, beta2, eps, lr) = (self.beta1, self.beta2, self.eps, self.lr);
         if self.decoupled_weight_decay && wd != 0.0 {
             let keep = 1.0 - lr * wd;
             p.value.iter_mut().for_each(|w| *w *= keep);
@@ -127,6 +133,26 @@ impl Adam {
             }
             None => adam(&mut p.value, &p.grad, m, v),
         }
+    }
+}
+
+/// A linear learning-rate warm-up (OSRL's `LambdaLR(lambda s: min((s + 1) / warmup, 1))`):
+/// update `k` (from 0) runs at `base * min((k + 1) / warmup, 1)`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LinearWarmup {
+    /// Learning rate after the warm-up.
+    pub base: f32,
+    /// Updates to reach it (0 or 1: none).
+    pub steps: u64,
+}
+
+impl LinearWarmup {
+    /// The rate of update `k` (counted from 0).
+    pub fn lr(&self, k: u64) -> f32 {
+        if self.steps <= 1 {
+            return self.base;
+        }
+        self.base * ((k + 1) as f32 / self.steps as f32).min(1.0)
     }
 }
 
@@ -174,6 +200,20 @@ mod tests {
         let norm = clip_grad_norm(&mut [&mut p], 1.0);
         assert!((norm - 5.0).abs() < 1e-6);
         assert!((p.grad[0] - 0.6).abs() < 1e-5 && (p.grad[1] - 0.8).abs() < 1e-5);
+    }
+
+    #[test]
+    fn exempt_parameters_do_not_decay_and_the_warm_up_is_linear() {
+        let mut a = Param::new("w", vec![1], vec![2.0]);
+        let mut b = Param::new("b", vec![1], vec![2.0]);
+        let mut opt = Adam { no_decay: vec!["b".into()], ..Adam::adamw(0.1) };
+        opt.step(&mut [&mut a, &mut b]);
+        assert!(a.value[0] < 2.0 && b.value[0] == 2.0);
+        let w = LinearWarmup { base: 1e-4, steps: 500 };
+        assert!((w.lr(0) - 2e-7).abs() < 1e-12 && (w.lr(249) - 5e-5).abs() < 1e-10);
+        assert_eq!(w.lr(499), 1e-4);
+        assert_eq!(w.lr(10_000), 1e-4);
+        assert_eq!(LinearWarmup { base: 0.5, steps: 0 }.lr(0), 0.5);
     }
 
     #[test]

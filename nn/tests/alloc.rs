@@ -1,11 +1,11 @@
 //! A training step allocates nothing after warm-up: forward, backward, Adam, Polyak, on an MLP
-//! and an ensemble, counted by a wrapping global allocator.
+//! an ensemble and a transformer block, counted by a wrapping global allocator.
 #![allow(unsafe_code)] // a GlobalAlloc wrapper is the only way to count allocations
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use nn::{loss, optim::Adam, Ensemble, Mlp, Module};
+use nn::{loss, optim::Adam, BlockConfig, Ensemble, Mlp, Module, TransformerBlock};
 
 struct Counting;
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
@@ -50,6 +50,14 @@ fn steps_allocate_nothing(batch: usize, hidden: usize, threads: usize) {
     let mut dy = vec![0.0f32; batch * out];
     let mut dy_ens = vec![0.0f32; 2 * batch * out];
     let t_ens = vec![0.1; 2 * batch * out];
+    // A transformer block with dropout on: sequences of 8 rows of width 16.
+    let mut rng = <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(0);
+    let c = BlockConfig { dim: 16, heads: 4, attention_dropout: 0.1, residual_dropout: 0.1 };
+    let mut blk = TransformerBlock::new("b", c, 0, &mut rng).unwrap();
+    let (seqs, rows) = (batch / 8, 8);
+    let xb: Vec<f32> = (0..seqs * rows * 16).map(|i| (i as f32 * 0.3).cos()).collect();
+    let (mut yb, mut dxb) = (vec![0.0f32; xb.len()], vec![0.0f32; xb.len()]);
+    let mut adam_blk = Adam::adamw(1e-3);
 
     let mut step = |count: bool| {
         let before = ALLOCATIONS.load(Ordering::Relaxed);
@@ -67,6 +75,11 @@ fn steps_allocate_nothing(batch: usize, hidden: usize, threads: usize) {
         loss::mse(y, &t_ens, 1.0, &mut dy_ens);
         ens.backward_shared(&dy_ens).unwrap();
         adam_ens.step_module(&mut ens);
+
+        blk.zero_grad();
+        blk.forward(&xb, &mut yb, seqs, rows).unwrap();
+        blk.backward(&xb, &xb, &mut dxb).unwrap();
+        adam_blk.step_module(&mut blk);
         let after = ALLOCATIONS.load(Ordering::Relaxed);
         if count {
             assert_eq!(after - before, 0, "allocations in one training step after warm-up");

@@ -7,3 +7,4 @@ mod finite_diff;
 mod golden;
 mod jvp;
 mod threads;
+mod transformer;
