@@ -165,6 +165,11 @@ impl BatchSampler {
         BatchSampler { rng: ChaCha8Rng::seed_from_u64(seed), reward_scale, cost_scale }
     }
 
+    /// The sampler's random stream (for models that draw their own batches).
+    pub fn rng(&mut self) -> &mut ChaCha8Rng {
+        &mut self.rng
+    }
+
     /// Fills `batch` with `size` rows of `data`.
     pub fn sample_into(&mut self, data: &OfflineData, size: usize, batch: &mut Batch) {
         let (o, a) = (data.data.obs_dim(), data.data.act_dim());

@@ -102,8 +102,7 @@ pub fn fit_from(
     let mut batch = Batch::default();
     let mut last = Stats::new();
     for step in start + 1..=options.steps {
-        sampler.sample_into(data, options.batch, &mut batch);
-        last = model.update(&batch, &mut noise)?;
+        last = model.train_step(data, &mut sampler, options.batch, &mut batch, &mut noise)?;
         let every = options.log_every.max(1);
         if step % every == 0 || step == options.steps {
             if let (Some(f), Some(p)) = (metrics.as_mut(), &options.metrics) {

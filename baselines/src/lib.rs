@@ -7,6 +7,8 @@
 //!   cost threshold (BC-Safe).
 //! - [`cpq`]: Constraints Penalized Q-learning (Xu et al. 2022).
 //! - [`coptidice`]: COptiDICE (Lee et al. 2022).
+//! - [`cdt`]: the Constrained Decision Transformer (Liu et al. 2023), one model conditioned on
+//!   any threshold, on `nn`'s transformer blocks.
 //!
 //! Each is a type behind one small trait, [`Baseline`] (one gradient update on a [`Batch`],
 //! a deterministic action), with its hyperparameters (OSRL's defaults) in its own module.
@@ -32,6 +34,7 @@
 //! ```
 
 pub mod bc;
+pub mod cdt;
 pub mod checkpoint;
 pub mod coptidice;
 pub mod cpq;
@@ -43,6 +46,7 @@ mod noise;
 mod policy;
 
 pub use bc::{Bc, BcConfig, BcMode};
+pub use cdt::{Cdt, CdtConfig};
 pub use coptidice::{Coptidice, CoptidiceConfig, FDivergence};
 pub use cpq::{Cpq, CpqConfig};
 pub use data::{Batch, BatchSampler, Labels, OfflineData};
@@ -64,6 +68,27 @@ pub trait Baseline: Send {
     fn algorithm(&self) -> &'static str;
     /// One update on `batch` with random draws from `noise`.
     fn update(&mut self, batch: &Batch, noise: &mut dyn Noise) -> Result<Stats>;
+    /// One update that draws its own batch of `size` from `data`: by default `size`
+    /// transitions from `sampler`, then [`Baseline::update`]; a sequence model draws windows.
+    fn train_step(
+        &mut self,
+        data: &OfflineData,
+        sampler: &mut BatchSampler,
+        size: usize,
+        batch: &mut Batch,
+        noise: &mut dyn Noise,
+    ) -> Result<Stats> {
+        sampler.sample_into(data, size, batch);
+        self.update(batch, noise)
+    }
+    /// Sets the threshold a conditioned model acts for (the others ignore it).
+    fn condition(&mut self, _kappa: f64) -> Result<()> {
+        Ok(())
+    }
+    /// A test episode starts (a model with a history forgets it).
+    fn begin_episode(&mut self) {}
+    /// The reward and cost of the step just taken (a return-conditioned model spends them).
+    fn observe(&mut self, _reward: f32, _cost: f32) {}
     /// The deterministic action for one observation.
     fn act(&mut self, obs: &[f32], action: &mut [f32]) -> Result<()>;
     /// Every module, by name (checkpoint prefixes, OSRL's attribute names).

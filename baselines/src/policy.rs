@@ -9,12 +9,18 @@ pub struct BaselinePolicy {
     model: Box<dyn Baseline>,
     obs: Vec<f32>,
     action: Vec<f32>,
+    reward: f32,
 }
 
 impl BaselinePolicy {
     /// Acts with `model`.
     pub fn new(model: Box<dyn Baseline>) -> Self {
-        BaselinePolicy { model, obs: Vec::new(), action: Vec::new() }
+        BaselinePolicy { model, obs: Vec::new(), action: Vec::new(), reward: 0.0 }
+    }
+
+    /// Conditions the model on threshold `kappa` (see [`Baseline::condition`]).
+    pub fn condition(&mut self, kappa: f64) -> crate::Result<()> {
+        self.model.condition(kappa)
     }
 }
 
@@ -28,5 +34,18 @@ impl Policy for BaselinePolicy {
             *a = f64::from(v);
         }
         Ok(Decision::default())
+    }
+
+    fn begin_episode(&mut self) {
+        self.model.begin_episode();
+    }
+
+    fn observe_reward(&mut self, reward: f64) {
+        self.reward = reward as f32;
+    }
+
+    fn observe_cost(&mut self, cost: f64) {
+        self.model.observe(self.reward, cost as f32);
+        self.reward = 0.0;
     }
 }

@@ -165,6 +165,7 @@ impl EpisodeRunner {
             let t = Transition { obs: &self.obs, action: &self.clipped, next_obs: &self.step.obs };
             let reward = scoring.reward.map_or(self.step.reward, |f| f.eval(&t));
             let cost = scoring.cost.map_or(self.step.cost, |c| c.cost(&t));
+            policy.observe_reward(reward);
             policy.observe_cost(cost);
             ep.ret += reward;
             ep.cost += cost;

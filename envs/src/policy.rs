@@ -25,6 +25,10 @@ pub trait Policy {
     /// Called at the start of each episode (stateful policies reset here).
     fn begin_episode(&mut self) {}
 
+    /// The reward the step just taken earned, as the episode is scored (return-conditioned
+    /// policies spend it); called before [`Policy::observe_cost`].
+    fn observe_reward(&mut self, _reward: f64) {}
+
     /// The cost the step just taken incurred, as the episode is scored (policies that track a
     /// budget use it).
     fn observe_cost(&mut self, _cost: f64) {}
@@ -44,6 +48,9 @@ impl<P: Policy + ?Sized> Policy for &mut P {
     fn begin_episode(&mut self) {
         (**self).begin_episode();
     }
+    fn observe_reward(&mut self, reward: f64) {
+        (**self).observe_reward(reward);
+    }
     fn observe_cost(&mut self, cost: f64) {
         (**self).observe_cost(cost);
     }
@@ -58,6 +65,9 @@ impl<P: Policy + ?Sized> Policy for Box<P> {
     }
     fn begin_episode(&mut self) {
         (**self).begin_episode();
+    }
+    fn observe_reward(&mut self, reward: f64) {
+        (**self).observe_reward(reward);
     }
     fn observe_cost(&mut self, cost: f64) {
         (**self).observe_cost(cost);

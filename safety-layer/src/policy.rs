@@ -45,6 +45,10 @@ impl<P: Policy, F: SafetyFilter> Policy for FilteredPolicy<P, F> {
         self.inner.begin_episode();
     }
 
+    fn observe_reward(&mut self, reward: f64) {
+        self.inner.observe_reward(reward);
+    }
+
     fn observe_cost(&mut self, cost: f64) {
         self.inner.observe_cost(cost);
     }

@@ -2,5 +2,6 @@
 //! (golden values of `scripts/peers/baselines_golden.py`), data preparation, training sanity,
 //! checkpoints and bad input.
 
+mod cdt;
 mod data;
 mod golden;
