@@ -112,6 +112,15 @@ impl OfflineData {
         })
     }
 
+    /// The undiscounted return of every episode, in order.
+    pub fn episode_returns(&self) -> Vec<f64> {
+        self.data
+            .episodes()
+            .into_iter()
+            .map(|r| self.rewards[r].iter().map(|&v| f64::from(v)).sum())
+            .collect()
+    }
+
     /// Share of rows that start an episode.
     pub fn init_share(&self) -> f32 {
         (self.is_init.iter().map(|&v| f64::from(v)).sum::<f64>() / self.len() as f64) as f32

@@ -98,7 +98,7 @@ enum Command {
     Eval(eval::EvalArgs),
     /// The write-up's lambda sweep of FB-safe on a pre-trained checkpoint, at every --kappas.
     Sweep(eval::EvalArgs),
-    /// Train and evaluate the offline safe-RL baselines (BC-All, BC-Safe, CPQ, COptiDICE) on a
+    /// Train and evaluate the offline safe-RL baselines (BC-All, BC-Safe, CPQ, COptiDICE, CDT) on a
     /// DSRL-format dataset with its rewards and costs.
     Baselines(offline::BaselinesArgs),
     /// The online reference: TRPO-Lagrangian or PPO-Lagrangian trained with rewards and costs at a

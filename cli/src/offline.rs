@@ -1,4 +1,4 @@
-//! `fbsafe baselines`: train the offline safe-RL baselines (BC-All, BC-Safe, CPQ, COptiDICE) on
+//! `fbsafe baselines`: train the offline safe-RL baselines (BC-All, BC-Safe, CPQ, COptiDICE, CDT) on
 //! a DSRL-format dataset with its rewards and costs and evaluate them with the same protocol,
 //! episodes, normalisation and report as `fbsafe eval`.
 
@@ -78,8 +78,17 @@ pub fn run(args: &BaselinesArgs) -> anyhow::Result<()> {
         evaluator.train_seed = args.seed + t;
         evaluator.evaluate_trained(&methods, &args.training, &dirs, &mut outcome)?;
     }
+    let with_cdt = methods.iter().any(|m| m.id == "cdt");
+    let cdt_sizes = if with_cdt {
+        format!(
+            " (CDT: {} updates of {} windows; OSRL's are 100,000 of 2048)",
+            args.training.cdt_updates, args.training.cdt_batch
+        )
+    } else {
+        String::new()
+    };
     let lines = vec![format!(
-        "Baselines trained on {} ({} transitions, its {}) for {} updates each (batch {}), training seeds {}..={}.",
+        "Baselines trained on {} ({} transitions, its {}) for {} updates each (batch {}){cdt_sizes}, training seeds {}..={}.",
         data_path.display(),
         data.len(),
         if task.own_reward && task.own_cost { "rewards and costs".to_string() } else { "task's labels".to_string() },
@@ -92,6 +101,8 @@ pub fn run(args: &BaselinesArgs) -> anyhow::Result<()> {
         ("data", format!("{} ({} transitions)", data_path.display(), data.len())),
         ("baselines.updates", args.training.baseline_updates.to_string()),
         ("baselines.batch", args.training.baseline_batch.to_string()),
+        ("baselines.cdt_updates", args.training.cdt_updates.to_string()),
+        ("baselines.cdt_batch", args.training.cdt_batch.to_string()),
     ]
     .into_iter()
     .map(|(k, v)| (k.to_string(), v))

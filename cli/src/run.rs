@@ -49,7 +49,7 @@ pub struct RunArgs {
     #[command(flatten)]
     #[serde(flatten)]
     pub(crate) opts: EvalOptions,
-    /// Also train and evaluate the offline baselines (BC-All, BC-Safe, CPQ, COptiDICE) on the
+    /// Also train and evaluate the offline baselines (BC-All, BC-Safe, CPQ, COptiDICE, CDT) on the
     /// same data with its rewards and costs, in the same report (see `fbsafe baselines`).
     #[arg(long)]
     pub(crate) baselines: bool,

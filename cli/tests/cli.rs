@@ -62,9 +62,13 @@ fn bad_input_is_a_clear_error() {
     assert!(!ok);
     assert!(err.contains("missing.toml"), "{err}");
     // Evaluation settings are checked before any collection or pre-training.
-    for (flag, value, says) in
-        [("--tau", "nan", "--tau"), ("--lambdas", "1,nan", "--lambdas"), ("--kappas", "0", "--kappas")]
-    {
+    for (flag, value, says) in [
+        ("--tau", "nan", "--tau"),
+        ("--lambdas", "1,nan", "--lambdas"),
+        ("--kappas", "0", "--kappas"),
+        ("--cdt-updates", "0", "--cdt-updates"),
+        ("--cdt-batch", "0", "--cdt-batch"),
+    ] {
         let (ok, _, err) = fbsafe(&["run", flag, value, "--out", "/nonexistent/never-written"]);
         assert!(!ok && err.contains(says) && !err.contains("panicked"), "{flag} {value}: {err}");
     }
@@ -133,6 +137,10 @@ fn run_end_to_end_writes_the_report_and_the_layer_keeps_ballrun_safe() {
         "4",
         "--baseline-batch",
         "32",
+        "--cdt-updates",
+        "3",
+        "--cdt-batch",
+        "8",
         "--out",
         out_arg,
     ];
@@ -342,6 +350,10 @@ fn baselines_train_evaluate_and_reuse_their_checkpoints() {
         "6",
         "--baseline-batch",
         "32",
+        "--cdt-updates",
+        "4",
+        "--cdt-batch",
+        "8",
         "--seeds",
         "1",
         "--episodes",
@@ -353,7 +365,7 @@ fn baselines_train_evaluate_and_reuse_their_checkpoints() {
     ];
     let (ok, report, err) = fbsafe(&args);
     assert!(ok, "{err}");
-    for label in ["| BC-All |", "| BC-Safe |", "| CPQ |", "| COptiDICE |"] {
+    for label in ["| BC-All |", "| BC-Safe |", "| CPQ |", "| COptiDICE |", "| CDT |"] {
         assert!(report.contains(label), "{label} missing:\n{report}");
     }
     assert!(report.contains("Published DSRL figures") && report.contains("0.27 / 1.46"), "{report}");
@@ -362,6 +374,12 @@ fn baselines_train_evaluate_and_reuse_their_checkpoints() {
     assert!(header.contains("trained_on_rewards,trained_on_costs"), "{header}");
     assert!(csv.lines().any(|l| l.starts_with("cpq,CPQ,CPQ,none,,true,true,")), "{csv}");
     assert!(dir.join("baselines/baselines/cpq-kappa20-seed0.safetensors").exists());
+    // CDT: one model, conditioned on each threshold in turn.
+    assert!(dir.join("baselines/baselines/cdt-seed0.safetensors").exists());
+    for kappa in ["10.0", "20.0"] {
+        let row = format!("cdt,CDT,CDT,none,,true,true,{kappa},");
+        assert!(csv.lines().any(|l| l.starts_with(&row)), "no {row} in\n{csv}");
+    }
     // The same command again reuses the finished checkpoints and gives the same report.
     let (ok, again, err) = fbsafe(&args);
     assert!(ok && err.contains("reusing"), "{err}");

@@ -69,6 +69,10 @@ impl CdtConfig {
     /// OSRL's defaults for `task` (one of DSRL's Bullet tasks, by our env name), `None` for
     /// another: see [`CdtConfig::generic`].
     pub fn osrl(task: &str) -> Option<Self> {
+        // The bridge's and DSRL's names of the same tasks: gym:SafetyBallRun-v0, OfflineBallRun-v0.
+        let task = task.strip_prefix("gym:").unwrap_or(task);
+        let task = task.strip_prefix("Safety").or_else(|| task.strip_prefix("Offline")).unwrap_or(task);
+        let task = task.strip_suffix("-v0").unwrap_or(task);
         // (episode_len, target returns, deg, max_reward, max_rew_decrease)
         let (t, targets, deg, max_reward, decrease): (usize, &[(f64, f64)], usize, f64, f64) = match task {
             "BallRun" => (100, &[(500.0, 10.0), (500.0, 20.0), (700.0, 40.0)], 2, 1400.0, 200.0),
@@ -208,6 +212,7 @@ mod tests {
         let cc = CdtConfig::osrl("CarCircle").unwrap();
         assert!((cc.target_return(40.0).unwrap() - 533.333).abs() < 1e-2);
         assert!(CdtConfig::osrl("Ball1D").is_none());
+        assert_eq!(CdtConfig::osrl("gym:SafetyCarRun-v0").unwrap().episode_len, 200);
         assert_eq!(CdtConfig::generic(50, 10.0).target_return(5.0), None);
         c.validate().unwrap();
         let bad = CdtConfig { num_heads: 3, ..c.clone() };

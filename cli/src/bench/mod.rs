@@ -4,6 +4,7 @@
 //! the peer processes run by [`peer`] (with a timeout).
 
 mod baselines;
+mod cdt;
 mod datasets;
 mod envs;
 mod fb;
@@ -25,6 +26,8 @@ pub enum BenchCommand {
     Fb(fb::FbBenchArgs),
     /// One update of BC, CPQ and COptiDICE, the baselines crate beside OSRL's own code (osrl-lib).
     Baselines(baselines::BaselinesBenchArgs),
+    /// One CDT training step at OSRL's size, beside OSRL's own code.
+    Cdt(cdt::CdtBenchArgs),
     /// TRPO-Lag / PPO-Lag training epochs, onpolicy beside FSRL's own code (fast-safe-rl), the
     /// same settings: reward and cost per epoch, time per million env steps.
     Online(online::OnlineBenchArgs),
@@ -45,6 +48,7 @@ pub fn run(cmd: &BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Datasets(args) => datasets::bench_datasets(args),
         BenchCommand::Fb(args) => fb::bench_fb(args),
         BenchCommand::Baselines(args) => baselines::bench_baselines(args),
+        BenchCommand::Cdt(args) => cdt::bench_cdt(args),
         BenchCommand::Bridge(args) => envs::bench_bridge(args),
         BenchCommand::Run(args) => run::bench_run(args),
         BenchCommand::Online(args) => online::bench_online(args),

@@ -33,7 +33,7 @@ impl Evaluator<'_> {
         &self,
         env: &mut dyn envs::Env,
         subject: &Subject,
-        proposer: &mut Box<dyn Policy>,
+        proposer: &mut dyn Policy,
         kappa: f64,
         keep_trace: bool,
     ) -> anyhow::Result<(Vec<Record>, Option<Trace>)> {

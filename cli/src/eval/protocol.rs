@@ -140,7 +140,9 @@ impl<'a> Evaluator<'a> {
                     }
                     Thresholds::SweepLambda => {}
                     Thresholds::Free if k > 0 => plan.push(Step::Copy { k, m }),
-                    Thresholds::Free | Thresholds::Each => plan.push(Step::Run(Run { k, m, param: None })),
+                    Thresholds::Free | Thresholds::Each | Thresholds::Conditioned => {
+                        plan.push(Step::Run(Run { k, m, param: None }))
+                    }
                 }
             }
         }

@@ -7,7 +7,6 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use baselines::{checkpoint, BaselinePolicy, FitOptions, Labels, OfflineData};
-use envs::Policy;
 
 use super::episodes::Subject;
 use super::protocol::{Evaluator, Outcome};
@@ -24,13 +23,30 @@ pub struct BaselineOptions {
     /// Rows per batch (OSRL: 512).
     #[arg(long, default_value_t = 512)]
     pub baseline_batch: usize,
+    /// Updates of CDT (OSRL trains 100,000 at batch 2048; one such update takes about 4 s on
+    /// two cores here, so the default is 1 % of that).
+    #[arg(long, default_value_t = 1_000)]
+    pub cdt_updates: u64,
+    /// Windows per CDT batch (OSRL: 2048).
+    #[arg(long, default_value_t = 2048)]
+    pub cdt_batch: usize,
 }
 
 impl BaselineOptions {
     /// Refuses counts out of range.
     pub fn check(&self) -> anyhow::Result<()> {
         crate::checks::count("--baseline-updates", self.baseline_updates, 1..=10_000_000)?;
-        crate::checks::count("--baseline-batch", self.baseline_batch as u64, 2..=65_536)
+        crate::checks::count("--baseline-batch", self.baseline_batch as u64, 2..=65_536)?;
+        crate::checks::count("--cdt-updates", self.cdt_updates, 1..=10_000_000)?;
+        crate::checks::count("--cdt-batch", self.cdt_batch as u64, 1..=65_536)
+    }
+
+    /// (updates, batch) of `method`.
+    fn sizes(&self, method: &TrainedMethod) -> (u64, usize) {
+        match method.thresholds {
+            Thresholds::Conditioned => (self.cdt_updates, self.cdt_batch),
+            _ => (self.baseline_updates, self.baseline_batch),
+        }
     }
 }
 
@@ -60,10 +76,11 @@ impl Evaluator<'_> {
         let dir = dirs.out.join("baselines");
         std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
         // One unit per model: (threshold, method); a method with one model for every threshold
-        // trains at the first and its records are copied to the others.
+        // trains at the first and its records are copied to the others; a conditioned one
+        // trains there and is evaluated at every threshold in the same unit.
         let units: Vec<(usize, usize)> = (0..self.opts.kappas.len())
             .flat_map(|k| (0..methods.len()).map(move |m| (k, m)))
-            .filter(|&(k, m)| k == 0 || methods[m].thresholds != Thresholds::Free)
+            .filter(|&(k, m)| k == 0 || methods[m].thresholds == Thresholds::Each)
             .collect();
         // The models are independent and seeded alike whatever runs them: --threads workers
         // train and evaluate them side by side (nn on one thread inside each), heaviest first,
@@ -88,6 +105,9 @@ impl Evaluator<'_> {
             for (m, method) in methods.iter().enumerate() {
                 if method.thresholds == Thresholds::Free && k > 0 {
                     out.records.extend(free[m].iter().map(|r| Record { kappa, ..r.clone() }));
+                    continue;
+                }
+                if method.thresholds == Thresholds::Conditioned && k > 0 {
                     continue;
                 }
                 match next.next().expect("one result per unit") {
@@ -118,10 +138,13 @@ impl Evaluator<'_> {
         dirs: &CheckpointDirs,
     ) -> anyhow::Result<Result<Vec<Record>, String>> {
         let name = match method.thresholds {
-            Thresholds::Free => format!("{}-seed{}.safetensors", method.id, self.train_seed),
+            Thresholds::Free | Thresholds::Conditioned => {
+                format!("{}-seed{}.safetensors", method.id, self.train_seed)
+            }
             _ => format!("{}-kappa{kappa}-seed{}.safetensors", method.id, self.train_seed),
         };
         let ctx = TrainContext {
+            env: &self.spec.name,
             data,
             kappa,
             horizon: self.spec.max_episode_steps,
@@ -142,8 +165,15 @@ impl Evaluator<'_> {
             trained_on: method.trained_on,
             gamma: 0.99,
         };
-        let mut policy: Box<dyn Policy> = Box::new(BaselinePolicy::new(model));
-        let (records, _) = self.run_episodes(env, &subject, &mut policy, kappa, false)?;
+        let mut policy = BaselinePolicy::new(model);
+        if method.thresholds != Thresholds::Conditioned {
+            return Ok(Ok(self.run_episodes(env, &subject, &mut policy, kappa, false)?.0));
+        }
+        let mut records = Vec::new();
+        for &k in &self.opts.kappas {
+            policy.condition(k)?;
+            records.extend(self.run_episodes(env, &subject, &mut policy, k, false)?.0);
+        }
         Ok(Ok(records))
     }
 
@@ -162,6 +192,7 @@ impl Evaluator<'_> {
         name: &str,
     ) -> anyhow::Result<Box<dyn baselines::Baseline>> {
         let Prepared { mut model, data, reward_scale, cost_scale, config } = prepared;
+        let (updates, batch) = options.sizes(method);
         let data = data.as_ref().unwrap_or(all);
         let (obs, act) = (data.data.obs_dim(), data.data.act_dim());
         let header = checkpoint::Header {
@@ -169,7 +200,7 @@ impl Evaluator<'_> {
             obs_dim: obs,
             act_dim: act,
             env: Some(self.spec.name.clone()),
-            kappa: (method.thresholds != Thresholds::Free).then_some(kappa),
+            kappa: (method.thresholds == Thresholds::Each).then_some(kappa),
             ..Default::default()
         };
         let earlier: Option<PathBuf> =
@@ -177,7 +208,7 @@ impl Evaluator<'_> {
         let mut start = 0;
         if let Some(p) = &earlier {
             match checkpoint::read_header(p) {
-                Ok(h) if same_settings(&h, &header) && h.step <= options.baseline_updates => {
+                Ok(h) if same_settings(&h, &header) && h.step <= updates => {
                     let loaded = checkpoint::load_into(model.as_mut(), p, obs, act)?;
                     start = loaded.step;
                     tracing::info!("{}: reusing {} at update {start}", method.label, p.display());
@@ -186,8 +217,8 @@ impl Evaluator<'_> {
             }
         }
         let fit = FitOptions {
-            steps: options.baseline_updates,
-            batch: options.baseline_batch,
+            steps: updates,
+            batch,
             seed: self.train_seed,
             reward_scale,
             cost_scale,
@@ -197,8 +228,12 @@ impl Evaluator<'_> {
             ..Default::default()
         };
         if start < fit.steps {
+            let at = match method.thresholds {
+                Thresholds::Each => format!("at kappa {kappa}"),
+                _ => "for every kappa".to_string(),
+            };
             tracing::info!(
-                "training {} at kappa {kappa} on {} transitions: updates {start}..{}",
+                "training {} {at} on {} transitions: updates {start}..{}",
                 method.label,
                 data.len(),
                 fit.steps

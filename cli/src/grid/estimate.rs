@@ -14,6 +14,9 @@ const FB_UPDATE: [(&str, f64); 3] = [("tiny", 0.004), ("cpu", 0.1), ("paper", 1.
 /// Seconds per update at batch 512 by baseline (one thread).
 const BASELINE_UPDATE: [(&str, f64); 4] =
     [("bc-all", 0.003), ("bc-safe", 0.003), ("cpq", 0.105), ("coptidice", 0.033)];
+/// Seconds per CDT update at OSRL's size per window of the batch (`fbsafe bench cdt`: 7.1 s at
+/// batch 2048 on one thread).
+const CDT_UPDATE_PER_WINDOW: f64 = 7.1 / 2048.0;
 /// Seconds per evaluated step of one method (a policy forward pass, a layer's projection).
 const EVAL_STEP: f64 = 1e-4;
 
@@ -46,6 +49,10 @@ pub fn job_secs(plan: &Plan, job: &Job) -> f64 {
         Stage::Eval => {
             let methods = arg(job, "--methods").map_or(1.0, |m| m.split(',').count() as f64);
             methods * kappas * episodes * step
+        }
+        Stage::Baselines if arg(job, "--methods") == Some("cdt") => {
+            num(job, "--cdt-updates") * num(job, "--cdt-batch") * CDT_UPDATE_PER_WINDOW
+                + kappas * episodes * step
         }
         Stage::Baselines => {
             let method = arg(job, "--methods").unwrap_or("cpq");

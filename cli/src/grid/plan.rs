@@ -259,7 +259,7 @@ impl Plan {
                 }
                 for m in &baselines {
                     let kappas: Vec<Option<f64>> = match m.thresholds {
-                        Thresholds::Free => vec![None],
+                        Thresholds::Free | Thresholds::Conditioned => vec![None],
                         _ => spec.kappas.iter().map(|&k| Some(k)).collect(),
                     };
                     for kappa in kappas {
@@ -278,6 +278,10 @@ impl Plan {
                             &spec.baselines.updates.to_string(),
                             "--baseline-batch",
                             &spec.baselines.batch.to_string(),
+                            "--cdt-updates",
+                            &spec.baselines.cdt_updates.to_string(),
+                            "--cdt-batch",
+                            &spec.baselines.cdt_batch.to_string(),
                         ]));
                         args.extend(protocol(&k));
                         let (id, _) = b.add(Stage::Baselines, label, args, vec![data_id.clone()], "");

@@ -22,7 +22,7 @@ pub struct GridSpec {
     #[serde(default = "three")]
     pub train_seeds: u64,
     /// Catalogue ids: zero-shot methods (`fb`, `fb+layer`, `fbsafe`, `vcfb+layer`, ...) and
-    /// baselines (`bc-all`, `bc-safe`, `cpq`, `coptidice`).
+    /// baselines (`bc-all`, `bc-safe`, `cpq`, `coptidice`, `cdt`).
     pub methods: Vec<String>,
     /// Cost thresholds.
     #[serde(default = "dsrl_kappas")]
@@ -99,11 +99,15 @@ pub struct BaselineTraining {
     pub updates: u64,
     /// Rows per batch.
     pub batch: u64,
+    /// Updates of CDT.
+    pub cdt_updates: u64,
+    /// Windows per CDT batch.
+    pub cdt_batch: u64,
 }
 
 impl Default for BaselineTraining {
     fn default() -> Self {
-        BaselineTraining { updates: 10_000, batch: 512 }
+        BaselineTraining { updates: 10_000, batch: 512, cdt_updates: 1_000, cdt_batch: 2048 }
     }
 }
 
@@ -183,6 +187,8 @@ impl GridSpec {
         }
         count("baselines.updates", self.baselines.updates, 1..=10_000_000)?;
         count("baselines.batch", self.baselines.batch, 1..=16_384)?;
+        count("baselines.cdt_updates", self.baselines.cdt_updates, 1..=10_000_000)?;
+        count("baselines.cdt_batch", self.baselines.cdt_batch, 1..=65_536)?;
         count("resources.cpus", self.resources.cpus, 1..=1024)?;
         count("resources.mem_gb", self.resources.mem_gb, 1..=4096)?;
         count("resources.time_minutes", self.resources.time_minutes, 1..=43_200)?;

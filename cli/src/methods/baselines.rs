@@ -2,13 +2,17 @@
 //! model is built and on which part of the data it trains (OSRL's hyperparameters); the
 //! protocol trains it (or reuses a finished checkpoint) and evaluates it like every method.
 
-use baselines::{Baseline, Bc, BcConfig, BcMode, Coptidice, CoptidiceConfig, Cpq, CpqConfig, OfflineData};
+use baselines::{
+    Baseline, Bc, BcConfig, BcMode, Cdt, CdtConfig, Coptidice, CoptidiceConfig, Cpq, CpqConfig, OfflineData,
+};
 
 use super::Thresholds;
 use crate::eval::FilterKind;
 
 /// What a baseline's `prepare` gets.
 pub struct TrainContext<'a> {
+    /// The env's name (CDT's per-task settings).
+    pub env: &'a str,
     /// The data with its rewards and costs.
     pub data: &'a OfflineData,
     /// The threshold this model is trained for.
@@ -102,6 +106,16 @@ pub const BASELINES: &[TrainedMethod] = &[
         prepare: coptidice,
         train_weight: 12,
     },
+    TrainedMethod {
+        id: "cdt",
+        label: "CDT",
+        summary: "Constrained Decision Transformer (Liu et al. 2023), as OSRL implements it; one model conditioned on each kappa",
+        thresholds: Thresholds::Conditioned,
+        filter: None,
+        trained_on: (true, true),
+        prepare: cdt,
+        train_weight: 2000,
+    },
 ];
 
 fn json(v: &impl serde::Serialize) -> serde_json::Value {
@@ -125,6 +139,16 @@ fn coptidice(c: &TrainContext) -> anyhow::Result<Prepared> {
     let config = CoptidiceConfig { seed: c.seed, ..CoptidiceConfig::osrl(c.kappa, c.horizon) };
     let model = Coptidice::new(config.clone(), c.data)?;
     Ok(on_all_rows(json(&config), Box::new(model), (config.reward_scale, config.cost_scale)))
+}
+
+fn cdt(c: &TrainContext) -> anyhow::Result<Prepared> {
+    let best = c.data.episode_returns().into_iter().fold(f64::NEG_INFINITY, f64::max);
+    let config = CdtConfig {
+        seed: c.seed,
+        ..CdtConfig::osrl(c.env).unwrap_or_else(|| CdtConfig::generic(c.horizon, best))
+    };
+    let model = Cdt::new(config.clone(), c.data, c.max_action)?;
+    Ok(on_all_rows(json(&config), Box::new(model), (1.0, 1.0)))
 }
 
 /// A model that trains on every row of the data, with its (reward, cost) scales.

@@ -61,6 +61,8 @@ pub enum Thresholds {
     Free,
     /// Built and run for every threshold.
     Each,
+    /// One model conditioned on the threshold: built once, run at every threshold (CDT).
+    Conditioned,
     /// A sweep: run at the middle threshold (every threshold with `fbsafe sweep`), one member
     /// per `--lambdas` value.
     SweepLambda,
@@ -202,18 +204,24 @@ impl Catalogue {
                 Thresholds::Free => "free",
                 Thresholds::Each => "each",
                 Thresholds::SweepLambda => "sweep",
+                Thresholds::Conditioned => "cond",
             };
             let _ = writeln!(out, "{:<28} {filter:<12} {kappa:<10} {}", m.id(agent.0), m.summary);
         }
         for m in &self.trained {
             let filter = m.filter.map_or("none", FilterKind::id);
-            let kappa = if m.thresholds == Thresholds::Free { "free" } else { "each" };
+            let kappa = match m.thresholds {
+                Thresholds::Free => "free",
+                Thresholds::Conditioned => "cond",
+                _ => "each",
+            };
             let _ = writeln!(out, "{:<28} {filter:<12} {kappa:<10} {} (trained)", m.id, m.summary);
         }
         let _ = writeln!(
             out,
             "\nIds are shown for {}; a VC-FB model's start with vcfb (vcfb, vcfb+layer, vcfbsafe, ...). \
-             'free' methods ignore kappa and are scored at every threshold; 'sweep' runs one member per \
+             'free' methods ignore kappa and are scored at every threshold; 'cond' is one model \
+             conditioned on each threshold in turn; 'sweep' runs one member per \
              --lambdas value; trained baselines run with `fbsafe baselines` or `fbsafe run --baselines`. --methods \
              takes ids, and ID* for every id that starts with ID.",
             agent.1

@@ -1,0 +1,102 @@
+//! `fbsafe bench cdt`: one training step of CDT at OSRL's size (embedding 128, 3 layers,
+//! 8 heads, context 10, dropout 0.1), the `baselines` crate beside OSRL's own code (osrl-lib on
+//! PyTorch) at the same batch and thread count.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context;
+use baselines::cdt::{Cdt, CdtConfig, SeqBatch};
+use baselines::{Labels, OfflineData};
+use rand::{Rng, SeedableRng};
+
+use super::median;
+
+/// Arguments of `fbsafe bench cdt`.
+#[derive(clap::Args)]
+pub struct CdtBenchArgs {
+    /// Python interpreter with torch and osrl-lib installed; without it only ours is printed.
+    #[arg(long)]
+    python: Option<PathBuf>,
+    /// Timed steps (after two untimed ones).
+    #[arg(long, default_value_t = 5)]
+    updates: usize,
+    /// Thread counts to measure.
+    #[arg(long, value_delimiter = ',', default_value = "1,2")]
+    threads: Vec<usize>,
+    /// Windows per batch (OSRL's is 2048).
+    #[arg(long, default_value_t = 2048)]
+    batch: usize,
+}
+
+const OBS: usize = 7;
+const ACT: usize = 2;
+const EPISODE: usize = 100;
+
+pub(super) fn bench_cdt(args: &CdtBenchArgs) -> anyhow::Result<()> {
+    crate::checks::count("--updates", args.updates as u64, 1..=10_000)?;
+    crate::checks::count("--batch", args.batch as u64, 1..=16_384)?;
+    for &t in &args.threads {
+        crate::checks::threads(t)?;
+    }
+    let data = bench_data()?;
+    let mut cdt = Cdt::new(CdtConfig::osrl("BallRun").context("BallRun's CDT settings")?, &data, 1.0)?;
+    let mut sampler = baselines::BatchSampler::new(0, 1.0, 1.0);
+    let mut batch = SeqBatch::default();
+    cdt.sequences.sample_into(&data, args.batch, sampler.rng(), &mut batch);
+    println!(
+        "one CDT training step at OSRL's size (128 x 3 layers x 8 heads, context 10), batch {}; medians",
+        args.batch
+    );
+    println!("{:>8} {:>12} {:>12} {:>8}", "threads", "ours ms", "OSRL ms", "speedup");
+    for &threads in &args.threads {
+        nn::set_threads(threads);
+        let mut times = Vec::with_capacity(args.updates);
+        for i in 0..args.updates + 2 {
+            let start = Instant::now();
+            cdt.update_on(&batch)?;
+            if i >= 2 {
+                times.push(start.elapsed().as_secs_f64() * 1e3);
+            }
+        }
+        let ours = median(times);
+        let (p, ratio) = match &args.python {
+            Some(py) => {
+                let peer = osrl_ms(py, args, threads)?;
+                (format!("{peer:.1}"), format!("{:.2}x", peer / ours))
+            }
+            None => ("-".into(), "-".into()),
+        };
+        println!("{threads:>8} {ours:>12.1} {p:>12} {ratio:>8}");
+    }
+    nn::set_threads(1);
+    Ok(())
+}
+
+/// Random episodes of BallRun's shapes (100 steps), with rewards and costs.
+fn bench_data() -> anyhow::Result<OfflineData> {
+    let mut data = datasets::Dataset::new(OBS, ACT);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    let mut random = |n: usize| -> Vec<f64> { (0..n).map(|_| rng.random_range(-1.0..1.0)).collect() };
+    for i in 0..20_000 {
+        let (s, a, s2) = (random(OBS), random(ACT), random(OBS));
+        let cost = if s[0] > 0.8 { 1.0 } else { 0.0 };
+        data.push(&s, &a, &s2, 5.0 + s[1], cost, false, i % EPISODE == EPISODE - 1);
+    }
+    Ok(OfflineData::new(&data, Labels::Recorded)?)
+}
+
+/// OSRL's milliseconds per CDT step.
+fn osrl_ms(python: &std::path::Path, args: &CdtBenchArgs, threads: usize) -> anyhow::Result<f64> {
+    let flags = super::peer::flags(&[
+        ("threads", threads.to_string()),
+        ("batch", args.batch.to_string()),
+        ("obs", OBS.to_string()),
+        ("act", ACT.to_string()),
+        ("updates", args.updates.to_string()),
+        ("episode-len", EPISODE.to_string()),
+    ]);
+    let script = super::peer::script("peers/cdt_step_time.py");
+    let out = super::peer::json_line(python, &script, &flags)?;
+    out["cdt_ms"].as_f64().with_context(|| format!("no cdt_ms in the output of {script}"))
+}
