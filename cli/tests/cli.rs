@@ -169,10 +169,11 @@ fn run_end_to_end_writes_the_report_and_the_layer_keeps_ballrun_safe() {
         assert!(line.contains("| yes |"), "{prefix} should be safe: {line}");
     }
     // FB, two layers, the layer-selected lambda, eight FB-safe variants, the five-lambda sweep,
-    // VC-FB, VC-FB + layer and VC-FB-safe, and the four baselines, 3 episodes each.
+    // VC-FB, VC-FB + layer and VC-FB-safe, and the five baselines, 3 episodes each.
     let csv = std::fs::read_to_string(dir.join("episodes.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 1 + 24 * 3, "{csv}");
+    assert_eq!(csv.lines().count(), 1 + 25 * 3, "{csv}");
     assert!(out.lines().any(|l| l.starts_with("| COptiDICE |")) && dir.join("baselines").is_dir(), "{out}");
+    assert!(out.lines().any(|l| l.starts_with("| CDT |")), "{out}");
     assert!(out.lines().any(|l| l.starts_with("| VC-FB + layer")), "{out}");
     let svg = std::fs::read_to_string(dir.join("lambda_sweep.svg")).unwrap();
     assert!(svg.starts_with("<svg") && svg.contains("lambda"), "{svg}");

@@ -10,11 +10,15 @@
 //!   gradients and the input gradient. [`Mlp`] chains them (`Mlp::fb_style` is the FB shape:
 //!   Linear, LayerNorm, Tanh, then Linear + ReLU blocks, a linear output);
 //!   [`ops::concat_rows`] builds concatenated inputs such as `[s, a]`.
+//! - [`transformer`]: what a small decision transformer needs: [`Embedding`], seeded
+//!   [`Dropout`], [`CausalSelfAttention`] (fused QKV, causal softmax, output projection) and the
+//!   pre-LayerNorm [`TransformerBlock`] with its GELU MLP, named as PyTorch names them;
+//!   [`special`]: the vectorised `exp`, `erf` and exact GELU they use.
 //! - [`Ensemble`]: K identical MLPs in one call, on one shared input or one input per member.
 //! - [`loss`]: MSE and mean log-sum-exp with their gradients; [`matmul`]: the three row-major
 //!   products (`A B`, `A B^T`, `A^T B`) every layer and the FB loss use.
-//! - [`optim`]: Adam and AdamW in place with PyTorch's defaults written out, learning-rate
-//!   setting, gradient clipping by global norm and by value, Polyak averaging
+//! - [`optim`]: Adam and AdamW in place with PyTorch's defaults written out (AdamW can exempt
+//!   named parameters from decay), learning-rate setting and a linear warm-up, gradient clipping by global norm and by value, Polyak averaging
 //!   ([`Mlp::polyak_from`]).
 //! - [`Checkpoint`]: safetensors files with PyTorch-compatible names, optimizer state included,
 //!   written atomically.
@@ -25,7 +29,8 @@
 //! `tests/it/golden.rs` reproduces PyTorch's float64 values for one MLP step (output, loss,
 //! every gradient, the input gradient, the weights after one Adam step) to 1e-5 relative
 //! (the FB losses are golden-tested where they live, in `fb-core`); finite differences check
-//! every layer and the ensemble over random shapes; `tests/alloc.rs` counts allocations (none in a training step after warm-up).
+//! every layer, the ensemble and the transformer block over random shapes (the block also against
+//! PyTorch's, `tests/it/transformer.rs`); `tests/alloc.rs` counts allocations (none in a training step after warm-up).
 //!
 //! ## Threads and kernels
 //! Matrix products run on faer, one thread by default. With two ([`set_threads`]) every product
