@@ -188,3 +188,51 @@ impl Sequences {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use datasets::Dataset;
+    use rand::SeedableRng;
+
+    /// Two episodes of 4 steps: one costs 80 (never drawn: weight 70 - 80 < 0), one costs 2.
+    fn data() -> OfflineData {
+        let mut d = Dataset::new(1, 1);
+        for (e, cost) in [(0, 20.0), (1, 0.5)] {
+            for t in 0..4 {
+                d.push(&[e as f64 * 10.0 + t as f64], &[0.1], &[0.0], 1.0 + t as f64, cost, false, t == 3);
+            }
+        }
+        OfflineData::new(&d, crate::data::Labels::Recorded).unwrap()
+    }
+
+    #[test]
+    fn windows_are_padded_at_the_end_and_drawn_by_cost() {
+        let cfg = CdtConfig { seq_len: 3, augment_percent: 0.0, ..CdtConfig::generic(4, 10.0) };
+        let d = data();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let s = Sequences::new(&d, &cfg, &mut rng).unwrap();
+        assert_eq!(s.len(), 2);
+        let mut b = SeqBatch::default();
+        s.sample_into(&d, 200, &mut rng, &mut b);
+        for w in 0..200 {
+            let first = b.states[w * 3];
+            assert!(first >= 10.0, "the episode of cost 80 is never drawn");
+            let start = (first - 10.0) as usize;
+            assert_eq!(b.time_steps[w * 3], start);
+            for t in 0..3 {
+                let real = start + t < 4;
+                assert_eq!(b.mask[w * 3 + t], f32::from(u8::from(real)));
+                if real {
+                    // Returns-to-go of rewards 1, 2, 3, 4 (scaled by 0.1); costs-to-go of 0.5 each.
+                    let rtg: f32 = (start + t..4).map(|k| 1.0 + k as f32).sum();
+                    assert!((b.returns[w * 3 + t] - 0.1 * rtg).abs() < 1e-5);
+                    assert!((b.cost_returns[w * 3 + t] - 0.5 * (4 - start - t) as f32).abs() < 1e-6);
+                    assert_eq!(b.costs[w * 3 + t], 0.0, "a cost of 0.5 is class 0");
+                } else {
+                    assert_eq!((b.states[w * 3 + t], b.returns[w * 3 + t]), (0.0, 0.0));
+                }
+            }
+        }
+    }
+}
