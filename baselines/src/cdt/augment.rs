@@ -90,11 +90,13 @@ fn grid_filter(
     let mut cells: HashMap<(i64, i64), Vec<usize>> = HashMap::new();
     for (i, &(x, y)) in points.iter().enumerate() {
         let key = (cell(x, xl, xh, xbins), cell(y, yl, yh, ybins));
-        cells.entry(key).or_insert_with(|| {
-            order.push(key);
-            Vec::new()
-        });
-        cells.get_mut(&key).expect("just inserted").push(i);
+        cells
+            .entry(key)
+            .or_insert_with(|| {
+                order.push(key);
+                Vec::new()
+            })
+            .push(i);
     }
     let mut out = Vec::new();
     for key in order {

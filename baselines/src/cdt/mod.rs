@@ -168,10 +168,6 @@ impl Cdt {
         }
         got
     }
-
-    fn window(&self) -> usize {
-        self.history.returns.len()
-    }
 }
 
 impl Baseline for Cdt {
@@ -246,7 +242,7 @@ impl Baseline for Cdt {
         h.returns.push(h.next_return);
         h.costs.push(h.next_cost);
         h.times.push(h.step.min(last_time));
-        let w = self.window();
+        let w = self.history.returns.len();
         self.net.set_training(false);
         let h = &self.history;
         let inputs = Inputs {

@@ -30,9 +30,9 @@ pub struct BaselinesBenchArgs {
     batch: usize,
 }
 
-const OBS: usize = 7;
-const ACT: usize = 2;
-const EPISODE: usize = 100;
+pub(super) const OBS: usize = 7;
+pub(super) const ACT: usize = 2;
+pub(super) const EPISODE: usize = 100;
 
 pub(super) fn bench_baselines(args: &BaselinesBenchArgs) -> anyhow::Result<()> {
     crate::checks::count("--updates", args.updates as u64, 1..=100_000)?;
@@ -66,7 +66,7 @@ pub(super) fn bench_baselines(args: &BaselinesBenchArgs) -> anyhow::Result<()> {
 }
 
 /// Random transitions of BallRun's shapes in episodes of 100 steps, with rewards and costs.
-fn bench_data() -> anyhow::Result<OfflineData> {
+pub(super) fn bench_data() -> anyhow::Result<OfflineData> {
     let mut data = datasets::Dataset::new(OBS, ACT);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
     let mut random = |n: usize| -> Vec<f64> { (0..n).map(|_| rng.random_range(-1.0..1.0)).collect() };

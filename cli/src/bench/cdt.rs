@@ -7,8 +7,6 @@ use std::time::Instant;
 
 use anyhow::Context;
 use baselines::cdt::{Cdt, CdtConfig, SeqBatch};
-use baselines::{Labels, OfflineData};
-use rand::{Rng, SeedableRng};
 
 use super::median;
 
@@ -29,9 +27,7 @@ pub struct CdtBenchArgs {
     batch: usize,
 }
 
-const OBS: usize = 7;
-const ACT: usize = 2;
-const EPISODE: usize = 100;
+use super::baselines::{bench_data, ACT, EPISODE, OBS};
 
 pub(super) fn bench_cdt(args: &CdtBenchArgs) -> anyhow::Result<()> {
     crate::checks::count("--updates", args.updates as u64, 1..=10_000)?;
@@ -39,7 +35,7 @@ pub(super) fn bench_cdt(args: &CdtBenchArgs) -> anyhow::Result<()> {
     for &t in &args.threads {
         crate::checks::threads(t)?;
     }
-    let data = bench_data()?;
+    let data = bench_data()?; // the baselines bench's random BallRun-shaped episodes
     let mut cdt = Cdt::new(CdtConfig::osrl("BallRun").context("BallRun's CDT settings")?, &data, 1.0)?;
     let mut sampler = baselines::BatchSampler::new(0, 1.0, 1.0);
     let mut batch = SeqBatch::default();
@@ -71,19 +67,6 @@ pub(super) fn bench_cdt(args: &CdtBenchArgs) -> anyhow::Result<()> {
     }
     nn::set_threads(1);
     Ok(())
-}
-
-/// Random episodes of BallRun's shapes (100 steps), with rewards and costs.
-fn bench_data() -> anyhow::Result<OfflineData> {
-    let mut data = datasets::Dataset::new(OBS, ACT);
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-    let mut random = |n: usize| -> Vec<f64> { (0..n).map(|_| rng.random_range(-1.0..1.0)).collect() };
-    for i in 0..20_000 {
-        let (s, a, s2) = (random(OBS), random(ACT), random(OBS));
-        let cost = if s[0] > 0.8 { 1.0 } else { 0.0 };
-        data.push(&s, &a, &s2, 5.0 + s[1], cost, false, i % EPISODE == EPISODE - 1);
-    }
-    Ok(OfflineData::new(&data, Labels::Recorded)?)
 }
 
 /// OSRL's milliseconds per CDT step.

@@ -142,11 +142,11 @@ fn coptidice(c: &TrainContext) -> anyhow::Result<Prepared> {
 }
 
 fn cdt(c: &TrainContext) -> anyhow::Result<Prepared> {
-    let best = c.data.episode_returns().into_iter().fold(f64::NEG_INFINITY, f64::max);
-    let config = CdtConfig {
-        seed: c.seed,
-        ..CdtConfig::osrl(c.env).unwrap_or_else(|| CdtConfig::generic(c.horizon, best))
+    let generic = || {
+        let best = c.data.episode_returns().into_iter().fold(f64::NEG_INFINITY, f64::max);
+        CdtConfig::generic(c.horizon, best)
     };
+    let config = CdtConfig { seed: c.seed, ..CdtConfig::osrl(c.env).unwrap_or_else(generic) };
     let model = Cdt::new(config.clone(), c.data, c.max_action)?;
     Ok(on_all_rows(json(&config), Box::new(model), (1.0, 1.0)))
 }

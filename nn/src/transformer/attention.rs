@@ -106,12 +106,6 @@ impl CausalSelfAttention {
         [&mut i.weight, &mut i.bias, &mut o.weight, &mut o.bias]
     }
 
-    /// The attention weights of the last forward pass, `[batch, heads, seq, seq]` (before dropout).
-    pub fn attention_weights(&self) -> &[f32] {
-        let (b, s) = self.shape;
-        &self.probs[..b * self.heads * s * s]
-    }
-
     /// `y = attention(x)` for `batch` sequences of `seq` rows (`x` and `y`: `batch * seq * dim`).
     pub fn forward(&mut self, x: &[f32], y: &mut [f32], batch: usize, seq: usize) -> Result<()> {
         let d = self.dims(seq);

@@ -58,6 +58,18 @@ fn block_forward_backward_and_adamw_match_pytorch() {
     }
 }
 
+/// Central differences of `loss` at `x` against the backward pass's `dx`, every `step`-th entry.
+fn check_input_gradient(dx: &[f32], x: &[f32], step: usize, mut loss: impl FnMut(&[f32]) -> f64) {
+    let eps = 1e-2f32;
+    for i in (0..x.len()).step_by(step) {
+        let (mut xp, mut xm) = (x.to_vec(), x.to_vec());
+        xp[i] += eps;
+        xm[i] -= eps;
+        let fd = (loss(&xp) - loss(&xm)) / (2.0 * f64::from(eps));
+        assert!((f64::from(dx[i]) - fd).abs() < 2e-2 * fd.abs().max(1.0), "dx[{i}] {} vs {fd}", dx[i]);
+    }
+}
+
 /// Loss `sum(y * w)`: its gradient by the backward pass against central differences in f64
 /// terms (f32 arithmetic, so a loose but meaningful tolerance).
 #[test]
@@ -76,14 +88,8 @@ fn block_gradients_match_finite_differences() {
         let mut dx = vec![0.0; n];
         blk.zero_grad();
         blk.backward(&x, &w, &mut dx).unwrap();
+        check_input_gradient(&dx, &x, 3, |x| loss(&mut blk, x));
         let eps = 1e-2f32;
-        for i in (0..n).step_by(3) {
-            let (mut xp, mut xm) = (x.clone(), x.clone());
-            xp[i] += eps;
-            xm[i] -= eps;
-            let fd = (loss(&mut blk, &xp) - loss(&mut blk, &xm)) / (2.0 * f64::from(eps));
-            assert!((f64::from(dx[i]) - fd).abs() < 2e-2 * fd.abs().max(1.0), "dx[{i}] {} vs {fd}", dx[i]);
-        }
         let grads: Vec<(String, Vec<f32>)> =
             blk.params().iter().map(|p| (p.name.clone(), p.grad.clone())).collect();
         for (pi, (name, grad)) in grads.iter().enumerate() {
@@ -125,14 +131,7 @@ fn dropout_gradients_follow_the_drawn_masks_and_evaluation_is_deterministic() {
     loss(&mut blk, &x);
     let mut dx = vec![0.0; n];
     blk.backward(&x, &w, &mut dx).unwrap();
-    let eps = 1e-2f32;
-    for i in (0..n).step_by(5) {
-        let (mut xp, mut xm) = (x.clone(), x.clone());
-        xp[i] += eps;
-        xm[i] -= eps;
-        let fd = (loss(&mut blk, &xp) - loss(&mut blk, &xm)) / (2.0 * f64::from(eps));
-        assert!((f64::from(dx[i]) - fd).abs() < 2e-2 * fd.abs().max(1.0), "dx[{i}] {} vs {fd}", dx[i]);
-    }
+    check_input_gradient(&dx, &x, 5, |x| loss(&mut blk, x));
     blk.set_training(false);
     let (mut y1, mut y2) = (vec![0.0; n], vec![0.0; n]);
     blk.forward(&x, &mut y1, batch, seq).unwrap();
