@@ -227,6 +227,9 @@ impl Baseline for Cdt {
         if obs.len() != o || action.len() != a {
             return Err(Error::Shape { what: "observation", expected: o, found: obs.len() });
         }
+        if let Some(i) = obs.iter().position(|v| !v.is_finite()) {
+            return Err(Error::Data(format!("observation entry {i} is {}: CDT cannot act on it", obs[i])));
+        }
         let k = self.config.seq_len;
         let last_time = self.config.episode_len + k - 1;
         let h = &mut self.history;

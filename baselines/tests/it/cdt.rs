@@ -133,6 +133,8 @@ fn trains_acts_for_a_threshold_and_spends_its_budget() {
         cdt.observe(1.2, 1.0);
     }
     assert!(cdt.condition(-1.0).is_err());
+    assert!(cdt.act(&[f32::NAN, 0.0, 0.0], &mut action).is_err(), "a NaN observation is refused");
+    assert!(cdt.act(&[0.0; 2], &mut action).is_err(), "a wrong observation width is refused");
     // A fresh episode acts the same as the first did (the history was reset).
     let mut first = [0.0f32; 2];
     cdt.condition(5.0).unwrap();
