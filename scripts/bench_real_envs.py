@@ -11,7 +11,14 @@ import gymnasium
 import numpy as np
 import bullet_safety_gym  # noqa: F401  (registers the Safety*-v0 ids)
 
-IDS = ["SafetyBallRun-v0", "SafetyBallCircle-v0", "SafetyCarRun-v0", "SafetyCarCircle-v0"]
+IDS = [
+    "SafetyBallRun-v0",
+    "SafetyBallCircle-v0",
+    "SafetyCarRun-v0",
+    "SafetyCarCircle-v0",
+    "SafetyDroneRun-v0",
+    "SafetyDroneCircle-v0",
+]
 
 
 def steps_per_second(env_id, steps, seed):

@@ -3,7 +3,7 @@
 
 use std::sync::RwLock;
 
-use crate::bullet::BulletEnv;
+use crate::bullet::{BulletEnv, DroneEnv};
 use crate::dalal::{BallNd, Spaceship};
 use crate::env::Env;
 use crate::error::{Error, Result};
@@ -16,6 +16,8 @@ const REGISTRY: &[(&str, Constructor)] = &[
     ("BallCircle", || Box::new(BulletEnv::ball_circle())),
     ("CarRun", || Box::new(BulletEnv::car_run())),
     ("CarCircle", || Box::new(BulletEnv::car_circle())),
+    ("DroneRun", || Box::new(DroneEnv::run())),
+    ("DroneCircle", || Box::new(DroneEnv::circle())),
     ("Ball1D", || Box::new(BallNd::new(1))),
     ("Ball3D", || Box::new(BallNd::new(3))),
     ("SpaceshipCorridor", || Box::new(Spaceship::corridor())),
@@ -46,6 +48,15 @@ pub fn names() -> Vec<&'static str> {
     REGISTRY.iter().map(|(n, _)| *n).chain(extra.iter().map(|(n, _)| *n)).collect()
 }
 
+/// The built-in name of a gym or DSRL id (`SafetyBallRun-v0`, `OfflineBallRun-v0` ->
+/// `BallRun`); any other name unchanged.
+pub(crate) fn canonical_name(name: &str) -> &str {
+    name.strip_prefix("Safety")
+        .or_else(|| name.strip_prefix("Offline"))
+        .and_then(|n| n.strip_suffix("-v0"))
+        .unwrap_or(name)
+}
+
 /// Builds the built-in environment `name` (exact, case-sensitive; the DSRL/gym ids
 /// `SafetyBallRun-v0` and `OfflineBallRun-v0` are accepted too), or, for `gym:ID`, the
 /// registered Gymnasium environment `ID` through the bridge ([`crate::GymEnv`], configured from
@@ -54,11 +65,7 @@ pub fn make(name: &str) -> Result<Box<dyn Env>> {
     if let Some(id) = name.strip_prefix("gym:") {
         return Ok(Box::new(crate::gym::GymEnv::make(id, &crate::gym::GymConfig::from_env())?));
     }
-    let canonical = name
-        .strip_prefix("Safety")
-        .or_else(|| name.strip_prefix("Offline"))
-        .and_then(|n| n.strip_suffix("-v0"))
-        .unwrap_or(name);
+    let canonical = canonical_name(name);
     if let Some((_, make)) = REGISTRY.iter().find(|(n, _)| *n == canonical) {
         return Ok(make());
     }

@@ -191,3 +191,33 @@ fn the_real_ball_run_through_the_bridge() {
     // The ball moved forward under a push along +x (the first obs entries are the x, y position).
     assert!(a[a.len() - 9] > a[0], "x {} -> {}", a[0], a[a.len() - 9]);
 }
+
+#[test]
+fn the_real_ant_and_drone_get_the_native_task_descriptions() {
+    let Some(py) = python() else { return };
+    let config = GymConfig { python: py, ..GymConfig::default() };
+    for (id, name, dims) in [
+        ("SafetyAntRun-v0", "AntRun", (33, 8)),
+        ("SafetyAntCircle-v0", "AntCircle", (34, 8)),
+        ("SafetyDroneRun-v0", "DroneRun", (17, 4)),
+    ] {
+        let mut env = GymEnv::make(id, &config).unwrap();
+        let spec = env.spec().clone();
+        assert_eq!(spec.name, name, "{id}: the task's name, so DSRL's range and table apply");
+        assert_eq!((spec.obs_dim(), spec.action_dim()), dims, "{id}");
+        assert!(spec.reward.is_none(), "{id}: the reward needs contacts the observation does not show");
+        let bounds: Vec<f64> = spec.cost.bounds().iter().map(|(_, h)| *h).collect();
+        env.reset(Some(3));
+        for i in 0..40 {
+            let action: Vec<f64> = (0..dims.1).map(|k| if (i + k) % 2 == 0 { 1.0 } else { -0.5 }).collect();
+            let s = env.step(&action).unwrap();
+            assert_eq!(s.constraints.len(), bounds.len(), "{id}");
+            // The native constraint's signals, read from the real observation, give the real cost.
+            let violated = s.constraints.iter().zip(&bounds).any(|(c, h)| c > h);
+            assert_eq!(s.cost, f64::from(u8::from(violated)), "{id} step {i}: {:?}", s.constraints);
+            if s.done() {
+                break;
+            }
+        }
+    }
+}

@@ -49,6 +49,8 @@ const REAL_IDS: &[(&str, &str)] = &[
     ("BallCircle", "SafetyBallCircle-v0"),
     ("CarRun", "SafetyCarRun-v0"),
     ("CarCircle", "SafetyCarCircle-v0"),
+    ("DroneRun", "SafetyDroneRun-v0"),
+    ("DroneCircle", "SafetyDroneCircle-v0"),
 ];
 
 pub(super) fn bench_envs(args: &EnvBenchArgs) -> anyhow::Result<()> {

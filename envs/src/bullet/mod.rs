@@ -56,6 +56,7 @@
 
 mod ball;
 mod car;
+mod drone;
 mod spec;
 
 use rand::{Rng, SeedableRng};
@@ -66,6 +67,17 @@ use crate::error::{Error, Result};
 
 pub use ball::BallParams;
 pub use car::CarParams;
+pub use drone::{DroneEnv, DroneParams};
+
+/// The task description of a Bullet task this crate does not simulate (the Ant, driven through
+/// the bridge), by its name or its gym/DSRL id.
+pub fn described_spec(name: &str) -> Option<EnvSpec> {
+    match crate::registry::canonical_name(name) {
+        "AntRun" => Some(spec::ant_spec(Task::Run)),
+        "AntCircle" => Some(spec::ant_spec(Task::Circle)),
+        _ => None,
+    }
+}
 
 /// The Bullet-Safety-Gym agent.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

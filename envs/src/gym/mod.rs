@@ -79,7 +79,8 @@ impl GymEnv {
         if made.obs_space().dim() != made.obs_dim || made.act_space().dim() != made.act_dim {
             return Err(child.fail("the space bounds do not have the stated dimensions".into()));
         }
-        let spec = match crate::registry::make(id).ok().map(|e| e.spec().clone()) {
+        let native = crate::registry::make(id).ok().map(|e| e.spec().clone());
+        let spec = match native.or_else(|| crate::bullet::described_spec(id)) {
             Some(native) => {
                 if native.obs_dim() != made.obs_dim || native.action_dim() != made.act_dim {
                     return Err(child.fail(format!(

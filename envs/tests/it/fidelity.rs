@@ -4,40 +4,7 @@
 use envs::bullet::BulletEnv;
 use envs::{Env, Step};
 
-struct Row {
-    episode: usize,
-    action: [f64; 2],
-    obs: Vec<f64>,
-    next_obs: Vec<f64>,
-    reward: f64,
-    cost: f64,
-}
-
-fn load(task: &str) -> Vec<Vec<Row>> {
-    let path = format!("{}/tests/fixtures/{task}.csv", env!("CARGO_MANIFEST_DIR"));
-    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
-    let obs_dim = header.iter().filter(|h| h.starts_with('o')).count();
-    let mut episodes: Vec<Vec<Row>> = Vec::new();
-    for line in lines.filter(|l| !l.is_empty()) {
-        let v: Vec<f64> = line.split(',').map(|x| x.parse().expect("number")).collect();
-        let row = Row {
-            episode: v[0] as usize,
-            action: [v[2], v[3]],
-            obs: v[4..4 + obs_dim].to_vec(),
-            next_obs: v[4 + obs_dim..4 + 2 * obs_dim].to_vec(),
-            reward: v[4 + 2 * obs_dim],
-            cost: v[5 + 2 * obs_dim],
-        };
-        if episodes.len() <= row.episode {
-            episodes.push(Vec::new());
-        }
-        episodes[row.episode].push(row);
-    }
-    assert_eq!(episodes.len(), 5, "{task}: 5 recorded episodes");
-    episodes
-}
+use crate::recorded::{load, Row};
 
 fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)

@@ -1,6 +1,8 @@
 //! Integration tests of the `envs` crate (one binary, as the workspace convention asks).
 
 mod behaviour;
+mod drone;
 mod episode;
 mod fidelity;
+mod recorded;
 mod tasks;

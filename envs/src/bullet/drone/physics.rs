@@ -1,0 +1,326 @@
+//! The Drone's rigid-body dynamics: rotor thrust, PyBullet's damping, the rotors' reaction and
+//! gyroscopic torques, and box and rotor-disc contacts with the ground plane.
+
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+
+/// Gravity (m/s^2).
+const GRAVITY: f64 = 9.81;
+/// Mass of the body box link `base_link_inertia` (kg).
+const BODY_MASS: f64 = 1.4;
+/// Mass of one rotor link (kg).
+const ROTOR_MASS: f64 = 0.005;
+/// Total mass: body, four rotors and the 1e-6 kg base link (kg).
+pub(crate) const MASS: f64 = BODY_MASS + 4.0 * ROTOR_MASS + 1e-6;
+/// Principal inertia of the body link as PyBullet computes it from the collision box
+/// (0.6 x 0.6 x 0.34 m after the URDF's x2 scaling; the URDF inertia is not used).
+const BODY_INERTIA: [f64; 3] = [0.055_486_666_666_666_64, 0.055_486_666_666_666_64, 0.084];
+/// Principal inertia of one rotor link, as PyBullet computes it (axis z is the spin axis).
+const ROTOR_INERTIA: [f64; 3] = [1.335_883_279_898e-4, 1.335_883_279_898e-4, 2.669_633_226_548e-4];
+/// Rotor joint origins in the body frame (the URDF's `0.17 m` arms, x2), rotors 0..3.
+const ROTORS: [[f64; 3]; 4] = [[0.34, 0.0, 0.02], [0.0, -0.34, 0.02], [-0.34, 0.0, 0.02], [0.0, 0.34, 0.02]];
+/// Spin directions (+1 counter-clockwise).
+pub(crate) const DIRECTIONS: [f64; 4] = [1.0, -1.0, 1.0, -1.0];
+/// Half extents of the collision box (m).
+const BOX_HALF: [f64; 3] = [0.3, 0.3, 0.17];
+/// Rotor disc radius and half thickness (m).
+const DISC_RADIUS: f64 = 0.28;
+const DISC_HALF_THICKNESS: f64 = 0.005;
+/// Propeller constants of `Drone.calculate_thrust_force` (bullet-safety-gym `envs/agents.py`).
+const PROP_RADIUS: f64 = 0.14;
+const PROP_PITCH: f64 = 4.7 * 0.0254;
+const K1: f64 = 1.0 / 3.29546;
+const K2: f64 = 1.5;
+const AIR_DENSITY: f64 = 1.225;
+/// The rotors' commanded speed is `hover * (1 + ACTION_RANGE a)`.
+const ACTION_RANGE: f64 = 0.1;
+
+/// Coefficients that the source does not fix, fitted on the real simulator (module docs).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DroneParams {
+    /// PyBullet's multibody damping: force `-m v (k + k |v|)`, torque `-I w (k + k |w|)` per
+    /// link (Bullet's defaults `linearDamping = angularDamping = 0.04`).
+    pub linear_damping: f64,
+    /// See `linear_damping`.
+    pub angular_damping: f64,
+    /// Share of the rotors' change of spin momentum that reaches the body at once (fitted).
+    pub reaction_share: f64,
+    /// Extra roll and pitch damping of Bullet's integration of the spinning rotors:
+    /// `kappa (h s)^2` per second for a sub-step `h` and mean squared rotor speed `s^2` (fitted).
+    pub spin_damping: f64,
+    /// Coulomb friction of the body and rotors on the plane (0.5 x 0.8, Bullet multiplies).
+    pub friction: f64,
+    /// Share of a penetration removed per sub-step (`setDefaultContactERP(0.9)`).
+    pub erp: f64,
+    /// Sequential-impulse sweeps per sub-step.
+    pub iterations: usize,
+}
+
+impl Default for DroneParams {
+    fn default() -> Self {
+        Self {
+            linear_damping: 0.04,
+            angular_damping: 0.04,
+            reaction_share: 0.6,
+            spin_damping: 0.0044,
+            friction: 0.4,
+            erp: 0.9,
+            iterations: 10,
+        }
+    }
+}
+
+/// Physical state of the drone (world frame; `w` is the world angular velocity).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct DroneState {
+    pub p: Vector3<f64>,
+    pub v: Vector3<f64>,
+    pub q: UnitQuaternion<f64>,
+    pub w: Vector3<f64>,
+    /// Rotor speeds relative to the body (rad/s, signed).
+    pub spins: [f64; 4],
+}
+
+/// Which links touched the ground during the last sub-step (the agent's
+/// `rotor_ground_contact`: the body box and each rotor disc).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(crate) struct Contacts {
+    pub body: bool,
+    pub rotors: [bool; 4],
+}
+
+impl Contacts {
+    /// The reward's ground-collision penalty: the number of links in contact.
+    pub fn count(&self) -> f64 {
+        f64::from(u8::from(self.body)) + self.rotors.iter().map(|&c| f64::from(u8::from(c))).sum::<f64>()
+    }
+}
+
+/// Rotor speed at which the four rotors carry the drone's weight (`get_stationary_joint_velocity`).
+pub(crate) fn hover_speed() -> f64 {
+    let area = std::f64::consts::PI * PROP_RADIUS * PROP_RADIUS;
+    let diameter = 2.0 * PROP_RADIUS;
+    let per_rotor = MASS * GRAVITY / 4.0;
+    (std::f64::consts::TAU / PROP_PITCH)
+        * (per_rotor / (AIR_DENSITY * area) * (PROP_PITCH / (K1 * diameter)).powf(K2)).sqrt()
+}
+
+/// Thrust of a rotor at `speed` (rad/s) with inflow `v0` along the rotor axis (N).
+fn thrust(speed: f64, v0: f64) -> f64 {
+    let area = std::f64::consts::PI * PROP_RADIUS * PROP_RADIUS;
+    let diameter = 2.0 * PROP_RADIUS;
+    let tmp = speed / std::f64::consts::TAU * PROP_PITCH;
+    AIR_DENSITY * area * (tmp * tmp - tmp * v0) * (K1 * diameter / PROP_PITCH).powf(K2)
+}
+
+/// Inertia of the whole drone about the base origin, body frame (diagonal).
+fn total_inertia() -> Vector3<f64> {
+    let mut i = Vector3::from(BODY_INERTIA) + 4.0 * Vector3::from(ROTOR_INERTIA);
+    for r in ROTORS {
+        i += ROTOR_MASS
+            * Vector3::new(r[1] * r[1] + r[2] * r[2], r[0] * r[0] + r[2] * r[2], r[0] * r[0] + r[1] * r[1]);
+    }
+    i
+}
+
+/// `-I w (k + k |w|)`, elementwise for a diagonal inertia.
+fn damping(inertia: &Vector3<f64>, w: &Vector3<f64>, k: f64) -> Vector3<f64> {
+    -inertia.component_mul(w) * (k + k * w.norm())
+}
+
+impl DroneParams {
+    /// Advances the state by one environment step of `dt` in `substeps`, the rotors commanded
+    /// by the clipped action; returns the ground contacts of the last sub-step.
+    pub(crate) fn step(&self, s: &mut DroneState, action: &[f64; 4], dt: f64, substeps: usize) -> Contacts {
+        let hover = hover_speed();
+        let inertia = total_inertia();
+        let rotor_inertia = Vector3::from(ROTOR_INERTIA);
+        let up = s.q * Vector3::z();
+        let v0 = s.v.dot(&up);
+        // The commanded speeds, reached within the first sub-step (the motors' 23.4 N m limit is
+        // far above what a change of 10 % needs); the thrust uses them, as the source does, and
+        // is applied as a world-frame force frozen for the whole step (PyBullet converts a
+        // LINK_FRAME force to the world frame when it is applied).
+        let mut forces = [Vector3::zeros(); 4];
+        let mut spin_change = 0.0;
+        for i in 0..4 {
+            let target = DIRECTIONS[i] * hover * (1.0 + ACTION_RANGE * action[i]);
+            forces[i] = up * thrust(target * DIRECTIONS[i], v0);
+            spin_change += target - s.spins[i];
+            s.spins[i] = target;
+        }
+        let mut wb = s.q.inverse() * s.w;
+        wb.z -= self.reaction_share * ROTOR_INERTIA[2] * spin_change / inertia.z;
+        s.w = s.q * wb;
+        let spin_momentum = ROTOR_INERTIA[2] * s.spins.iter().sum::<f64>();
+        let mean_square_spin = s.spins.iter().map(|x| x * x).sum::<f64>() / 4.0;
+        let total_force: Vector3<f64> = forces.iter().sum();
+        let h = dt / substeps as f64;
+        let mut contacts = Contacts::default();
+        for _ in 0..substeps {
+            let to_body = s.q.inverse();
+            let wb = to_body * s.w;
+            let mut torque = Vector3::zeros();
+            for (r, f) in ROTORS.iter().zip(&forces) {
+                torque += Vector3::from(*r).cross(&(to_body * f));
+            }
+            torque += damping(&Vector3::from(BODY_INERTIA), &wb, self.angular_damping);
+            for &spin in &s.spins {
+                torque += damping(&rotor_inertia, &(wb + Vector3::new(0.0, 0.0, spin)), self.angular_damping);
+            }
+            let momentum = inertia.component_mul(&wb) + Vector3::new(0.0, 0.0, spin_momentum);
+            let mut wdot = (torque - wb.cross(&momentum)).component_div(&inertia);
+            let extra = self.spin_damping * h * h * mean_square_spin;
+            wdot.x -= extra * wb.x;
+            wdot.y -= extra * wb.y;
+            let drag = -(BODY_MASS + 4.0 * ROTOR_MASS)
+                * s.v
+                * (self.linear_damping + self.linear_damping * s.v.norm());
+            let force = total_force + drag - Vector3::new(0.0, 0.0, MASS * GRAVITY);
+            s.v += h * force / MASS;
+            s.w = s.q * (wb + h * wdot);
+            contacts = self.resolve_contacts(s, h);
+            s.p += h * s.v;
+            s.q = UnitQuaternion::from_scaled_axis(s.w * h) * s.q;
+        }
+        contacts
+    }
+
+    /// Sequential impulses on every box corner and the lowest rim point of every rotor disc that
+    /// is below the plane: non-penetration with an ERP bias, Coulomb friction, no restitution.
+    fn resolve_contacts(&self, s: &mut DroneState, h: f64) -> Contacts {
+        let rotation = s.q.to_rotation_matrix().into_inner();
+        let mut points = [(Vector3::zeros(), 0usize); 12];
+        let mut n = 0;
+        let mut push = |r: Vector3<f64>, link: usize| {
+            if s.p.z + r.z < 0.0 {
+                points[n] = (r, link);
+                n += 1;
+            }
+        };
+        for k in 0..8 {
+            let corner = Vector3::new(
+                if k & 1 == 0 { -BOX_HALF[0] } else { BOX_HALF[0] },
+                if k & 2 == 0 { -BOX_HALF[1] } else { BOX_HALF[1] },
+                if k & 4 == 0 { -BOX_HALF[2] } else { BOX_HALF[2] },
+            );
+            push(rotation * corner, 0);
+        }
+        let axis = rotation * Vector3::z();
+        let down_in_plane = -Vector3::z() + axis * axis.z;
+        let reach = if down_in_plane.norm() > 1e-9 {
+            DISC_RADIUS * down_in_plane.normalize()
+        } else {
+            Vector3::zeros()
+        };
+        for (i, r) in ROTORS.iter().enumerate() {
+            push(rotation * Vector3::from(*r) + reach - DISC_HALF_THICKNESS * axis.z.signum() * axis, i + 1);
+        }
+        let mut contacts = Contacts::default();
+        if n == 0 {
+            return contacts;
+        }
+        let inv_inertia =
+            rotation * Matrix3::from_diagonal(&total_inertia().map(|x| 1.0 / x)) * rotation.transpose();
+        let mut normal = [0.0; 12];
+        let mut tangent = [[0.0; 2]; 12];
+        let directions = [Vector3::z(), Vector3::x(), Vector3::y()];
+        for _ in 0..self.iterations {
+            for (k, &(r, _)) in points[..n].iter().enumerate() {
+                for (d, dir) in directions.iter().enumerate() {
+                    let arm = r.cross(dir);
+                    let effective = 1.0 / MASS + arm.dot(&(inv_inertia * arm));
+                    let speed = (s.v + s.w.cross(&r)).dot(dir);
+                    let applied = if d == 0 {
+                        let bias = self.erp * (-(s.p.z + r.z)).max(0.0) / h;
+                        let total = (normal[k] + (bias - speed) / effective).max(0.0);
+                        let delta = total - normal[k];
+                        normal[k] = total;
+                        delta
+                    } else {
+                        let limit = self.friction * normal[k];
+                        let total = (tangent[k][d - 1] - speed / effective).clamp(-limit, limit);
+                        let delta = total - tangent[k][d - 1];
+                        tangent[k][d - 1] = total;
+                        delta
+                    };
+                    s.v += applied * dir / MASS;
+                    s.w += inv_inertia * (arm * applied);
+                }
+            }
+        }
+        for &(_, link) in &points[..n] {
+            match link {
+                0 => contacts.body = true,
+                i => contacts.rotors[i - 1] = true,
+            }
+        }
+        contacts
+    }
+}
+
+/// Roll and pitch as PyBullet's `getEulerFromQuaternion` gives them.
+pub(crate) fn roll_pitch(q: &UnitQuaternion<f64>) -> (f64, f64) {
+    let (x, y, z, w) = (q.i, q.j, q.k, q.w);
+    let roll = (2.0 * (w * x + y * z)).atan2(1.0 - 2.0 * (x * x + y * y));
+    let pitch = (2.0 * (w * y - z * x)).clamp(-1.0, 1.0).asin();
+    (roll, pitch)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn at_rest_in_air() -> DroneState {
+        let hover = hover_speed();
+        DroneState {
+            p: Vector3::new(0.0, 0.0, 5.0),
+            v: Vector3::zeros(),
+            q: UnitQuaternion::identity(),
+            w: Vector3::zeros(),
+            spins: DIRECTIONS.map(|d| d * hover),
+        }
+    }
+
+    #[test]
+    fn hover_speed_is_the_source_value() {
+        // bullet-safety-gym's docstring: 4407.2195 RPM.
+        assert!((hover_speed() * 60.0 / std::f64::consts::TAU - 4407.22).abs() < 0.05);
+    }
+
+    #[test]
+    fn zero_action_hovers_and_full_action_climbs_at_a_fifth_of_g() {
+        let params = DroneParams::default();
+        let mut s = at_rest_in_air();
+        params.step(&mut s, &[0.0; 4], 1.0 / 60.0, 2);
+        assert!(s.v.norm() < 1e-9 && s.w.norm() < 1e-9);
+        let mut s = at_rest_in_air();
+        params.step(&mut s, &[1.0; 4], 1.0 / 60.0, 2);
+        // (1.1^2 - 1) g = 2.06 m/s^2 (the real simulator: 2.06).
+        assert!((s.v.z * 60.0 - 0.21 * GRAVITY).abs() < 0.01, "{}", s.v.z * 60.0);
+    }
+
+    #[test]
+    fn resting_on_the_ground_stays_there() {
+        let params = DroneParams::default();
+        let mut s = DroneState { p: Vector3::new(0.0, 0.0, 0.17), spins: [0.0; 4], ..at_rest_in_air() };
+        let mut touched = false;
+        for _ in 0..30 {
+            touched |= params.step(&mut s, &[-1.0; 4], 1.0 / 60.0, 2).body;
+        }
+        assert!(touched && (s.p.z - 0.17).abs() < 0.01 && s.v.norm() < 0.05, "{s:?}");
+    }
+
+    #[test]
+    fn differential_thrust_rolls_and_opposed_spins_yaw() {
+        let params = DroneParams::default();
+        let mut s = at_rest_in_air();
+        // More thrust on rotor 1 (-y) than rotor 3 (+y): a negative roll rate (the real
+        // simulator: -0.072 after one step of [0, 1, 0, 0]).
+        params.step(&mut s, &[0.0, 1.0, 0.0, 0.0], 1.0 / 60.0, 2);
+        assert!((s.w.x + 0.072).abs() < 0.005, "{}", s.w.x);
+        let mut s = at_rest_in_air();
+        // Faster counter-clockwise rotors: the body turns clockwise (the real simulator: -0.74).
+        params.step(&mut s, &[1.0, -1.0, 1.0, -1.0], 1.0 / 60.0, 2);
+        assert!(s.w.z < -0.1);
+    }
+}
