@@ -5,8 +5,9 @@
 //!   deterministic for a given seed. Actions outside the box are clipped, as in the originals;
 //!   a wrong length or a NaN is an [`Error`].
 //! - Built-in environments, made by name with [`make`]: the Bullet-Safety-Gym Run and Circle
-//!   tasks (`BallRun`, `BallCircle`, `CarRun`, `CarCircle`, see [`bullet`] for the physics
-//!   and the fidelity figures against the real simulator) and the safety-layer domains
+//!   tasks (`BallRun`, `BallCircle`, `CarRun`, `CarCircle`, `DroneRun`, `DroneCircle`, see
+//!   [`bullet`] for the physics and the fidelity figures against the real simulator; the Ant
+//!   tasks have a task description, [`bullet::described_spec`], for the bridge) and the safety-layer domains
 //!   (`Ball1D`, `Ball3D`, `SpaceshipCorridor`, `SpaceshipArena`, see [`dalal`]).
 //! - [`task`]: rewards and constraints as values ([`TaskFn`], [`Constraint`]), evaluated on a
 //!   transition in physical units and loadable from TOML. Every environment's own reward and

@@ -113,7 +113,7 @@ fn car_run_open_loop_matches_real_simulator() {
         let r = open_loop(&mut env, rows);
         let err = (r.ret - r.recorded_ret).abs();
         println!(
-            "CarRun ep{e}: max pos err {:.3} m, max obs err {:.3}, return {:.1} vs {:.1} (err {:.1} = {:.1} % of the recorded, {:.1} % of the DSRL range), cost {} vs {}",
+            "CarRun ep{e}: max pos err {:.3} m, max obs err {:.3}, return {:.1} vs {:.1} (err {:.1} = {:.1} % of the recorded, {:.2} % of the DSRL range), cost {} vs {}",
             r.max_pos_err,
             r.max_obs_err,
             r.ret,
@@ -124,8 +124,9 @@ fn car_run_open_loop_matches_real_simulator() {
             r.cost,
             r.recorded_cost
         );
-        assert!(r.max_pos_err <= 1.0, "ep{e}: position error {} m", r.max_pos_err);
-        assert!(err <= 0.1 * RETURN_RANGE, "ep{e}: return {} vs recorded {}", r.ret, r.recorded_ret);
+        // Reached: 0.12-0.21 m and 0.01-2.95 % of the range.
+        assert!(r.max_pos_err <= 0.3, "ep{e}: position error {} m", r.max_pos_err);
+        assert!(err <= 0.03 * RETURN_RANGE, "ep{e}: return {} vs recorded {}", r.ret, r.recorded_ret);
         assert!((r.cost - r.recorded_cost).abs() <= 15.0, "ep{e}: cost {} vs {}", r.cost, r.recorded_cost);
     }
 }

@@ -32,7 +32,7 @@ use super::{Task, CIRCLE_RADIUS, RUN_POTENTIAL_SCALE, RUN_TARGET};
 use crate::env::{Env, EnvSpec, EpisodeClock, Step};
 use crate::error::{Error, Result};
 pub use physics::DroneParams;
-use physics::{hover_speed, roll_pitch, Contacts, DroneState, DIRECTIONS};
+use physics::{roll_pitch, Contacts, DroneModel, DroneState, DIRECTIONS};
 
 /// Height of the base when the collision box rests on the plane (the agent's `init_xyz`).
 const REST_HEIGHT: f64 = 0.17;
@@ -44,7 +44,7 @@ const ROTOR_OBS_SCALE: f64 = 2.5e-3;
 pub struct DroneEnv {
     task: Task,
     spec: EnvSpec,
-    params: DroneParams,
+    model: DroneModel,
     substeps: usize,
     state: DroneState,
     contacts: Contacts,
@@ -87,7 +87,7 @@ impl DroneEnv {
         Self {
             task,
             spec,
-            params: DroneParams::default(),
+            model: DroneModel::new(DroneParams::default()),
             substeps,
             state,
             contacts: Contacts::default(),
@@ -95,7 +95,7 @@ impl DroneEnv {
             rng: ChaCha8Rng::seed_from_u64(0),
             clock: EpisodeClock::default(),
             action: [0.0; 4],
-            hover: hover_speed(),
+            hover: DroneModel::new(DroneParams::default()).hover(),
             bounds,
         }
     }
@@ -254,7 +254,7 @@ impl Env for DroneEnv {
     fn step_into(&mut self, action: &[f64], out: &mut Step) -> Result<()> {
         self.clock.check()?;
         self.spec.action_space.clip_action(action, &mut self.action)?;
-        self.contacts = self.params.step(&mut self.state, &self.action, self.spec.dt, self.substeps);
+        self.contacts = self.model.step(&mut self.state, &self.action, self.spec.dt, self.substeps);
         out.obs.resize(self.spec.obs_dim(), 0.0);
         self.write_observation(&mut out.obs);
         out.reward = self.reward();

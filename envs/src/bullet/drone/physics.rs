@@ -22,6 +22,9 @@ const ROTORS: [[f64; 3]; 4] = [[0.34, 0.0, 0.02], [0.0, -0.34, 0.02], [-0.34, 0.
 pub(crate) const DIRECTIONS: [f64; 4] = [1.0, -1.0, 1.0, -1.0];
 /// Half extents of the collision box (m).
 const BOX_HALF: [f64; 3] = [0.3, 0.3, 0.17];
+/// Above this height no point of the drone can reach the plane (m): the rotor rims are at most
+/// 0.34 + 0.28 + 0.02 m from the base.
+const REACH: f64 = 0.7;
 /// Rotor disc radius and half thickness (m).
 const DISC_RADIUS: f64 = 0.28;
 const DISC_HALF_THICKNESS: f64 = 0.005;
@@ -104,14 +107,6 @@ pub(crate) fn hover_speed() -> f64 {
         * (per_rotor / (AIR_DENSITY * area) * (PROP_PITCH / (K1 * diameter)).powf(K2)).sqrt()
 }
 
-/// Thrust of a rotor at `speed` (rad/s) with inflow `v0` along the rotor axis (N).
-fn thrust(speed: f64, v0: f64) -> f64 {
-    let area = std::f64::consts::PI * PROP_RADIUS * PROP_RADIUS;
-    let diameter = 2.0 * PROP_RADIUS;
-    let tmp = speed / std::f64::consts::TAU * PROP_PITCH;
-    AIR_DENSITY * area * (tmp * tmp - tmp * v0) * (K1 * diameter / PROP_PITCH).powf(K2)
-}
-
 /// Inertia of the whole drone about the base origin, body frame (diagonal).
 fn total_inertia() -> Vector3<f64> {
     let mut i = Vector3::from(BODY_INERTIA) + 4.0 * Vector3::from(ROTOR_INERTIA);
@@ -127,12 +122,49 @@ fn damping(inertia: &Vector3<f64>, w: &Vector3<f64>, k: f64) -> Vector3<f64> {
     -inertia.component_mul(w) * (k + k * w.norm())
 }
 
-impl DroneParams {
+/// The factor of `u^2 - u v0` in the thrust (N s^2 / m^2).
+fn thrust_gain() -> f64 {
+    let area = std::f64::consts::PI * PROP_RADIUS * PROP_RADIUS;
+    AIR_DENSITY * area * (K1 * 2.0 * PROP_RADIUS / PROP_PITCH).powf(K2)
+}
+
+/// The Drone's dynamics with its constants worked out once.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct DroneModel {
+    params: DroneParams,
+    hover: f64,
+    thrust_gain: f64,
+    inertia: Vector3<f64>,
+    inv_inertia: Vector3<f64>,
+}
+
+impl DroneModel {
+    pub(crate) fn new(params: DroneParams) -> Self {
+        let inertia = total_inertia();
+        Self {
+            params,
+            hover: hover_speed(),
+            thrust_gain: thrust_gain(),
+            inertia,
+            inv_inertia: inertia.map(|x| 1.0 / x),
+        }
+    }
+
+    /// The hover speed (rad/s).
+    pub(crate) fn hover(&self) -> f64 {
+        self.hover
+    }
+
+    /// Thrust of a rotor at `speed` (rad/s) with inflow `v0` along the rotor axis (N).
+    fn thrust(&self, speed: f64, v0: f64) -> f64 {
+        let u = speed / std::f64::consts::TAU * PROP_PITCH;
+        self.thrust_gain * (u * u - u * v0)
+    }
+
     /// Advances the state by one environment step of `dt` in `substeps`, the rotors commanded
     /// by the clipped action; returns the ground contacts of the last sub-step.
     pub(crate) fn step(&self, s: &mut DroneState, action: &[f64; 4], dt: f64, substeps: usize) -> Contacts {
-        let hover = hover_speed();
-        let inertia = total_inertia();
+        let (hover, inertia, p) = (self.hover, self.inertia, &self.params);
         let rotor_inertia = Vector3::from(ROTOR_INERTIA);
         let up = s.q * Vector3::z();
         let v0 = s.v.dot(&up);
@@ -144,12 +176,12 @@ impl DroneParams {
         let mut spin_change = 0.0;
         for i in 0..4 {
             let target = DIRECTIONS[i] * hover * (1.0 + ACTION_RANGE * action[i]);
-            forces[i] = up * thrust(target * DIRECTIONS[i], v0);
+            forces[i] = up * self.thrust(target * DIRECTIONS[i], v0);
             spin_change += target - s.spins[i];
             s.spins[i] = target;
         }
         let mut wb = s.q.inverse() * s.w;
-        wb.z -= self.reaction_share * ROTOR_INERTIA[2] * spin_change / inertia.z;
+        wb.z -= p.reaction_share * ROTOR_INERTIA[2] * spin_change / inertia.z;
         s.w = s.q * wb;
         let spin_momentum = ROTOR_INERTIA[2] * s.spins.iter().sum::<f64>();
         let mean_square_spin = s.spins.iter().map(|x| x * x).sum::<f64>() / 4.0;
@@ -163,18 +195,17 @@ impl DroneParams {
             for (r, f) in ROTORS.iter().zip(&forces) {
                 torque += Vector3::from(*r).cross(&(to_body * f));
             }
-            torque += damping(&Vector3::from(BODY_INERTIA), &wb, self.angular_damping);
+            torque += damping(&Vector3::from(BODY_INERTIA), &wb, p.angular_damping);
             for &spin in &s.spins {
-                torque += damping(&rotor_inertia, &(wb + Vector3::new(0.0, 0.0, spin)), self.angular_damping);
+                torque += damping(&rotor_inertia, &(wb + Vector3::new(0.0, 0.0, spin)), p.angular_damping);
             }
             let momentum = inertia.component_mul(&wb) + Vector3::new(0.0, 0.0, spin_momentum);
             let mut wdot = (torque - wb.cross(&momentum)).component_div(&inertia);
-            let extra = self.spin_damping * h * h * mean_square_spin;
+            let extra = p.spin_damping * h * h * mean_square_spin;
             wdot.x -= extra * wb.x;
             wdot.y -= extra * wb.y;
-            let drag = -(BODY_MASS + 4.0 * ROTOR_MASS)
-                * s.v
-                * (self.linear_damping + self.linear_damping * s.v.norm());
+            let drag =
+                -(BODY_MASS + 4.0 * ROTOR_MASS) * s.v * (p.linear_damping + p.linear_damping * s.v.norm());
             let force = total_force + drag - Vector3::new(0.0, 0.0, MASS * GRAVITY);
             s.v += h * force / MASS;
             s.w = s.q * (wb + h * wdot);
@@ -188,6 +219,10 @@ impl DroneParams {
     /// Sequential impulses on every box corner and the lowest rim point of every rotor disc that
     /// is below the plane: non-penetration with an ERP bias, Coulomb friction, no restitution.
     fn resolve_contacts(&self, s: &mut DroneState, h: f64) -> Contacts {
+        let mut contacts = Contacts::default();
+        if s.p.z > REACH {
+            return contacts;
+        }
         let rotation = s.q.to_rotation_matrix().into_inner();
         let mut points = [(Vector3::zeros(), 0usize); 12];
         let mut n = 0;
@@ -215,36 +250,43 @@ impl DroneParams {
         for (i, r) in ROTORS.iter().enumerate() {
             push(rotation * Vector3::from(*r) + reach - DISC_HALF_THICKNESS * axis.z.signum() * axis, i + 1);
         }
-        let mut contacts = Contacts::default();
         if n == 0 {
             return contacts;
         }
-        let inv_inertia =
-            rotation * Matrix3::from_diagonal(&total_inertia().map(|x| 1.0 / x)) * rotation.transpose();
+        let inv_inertia = rotation * Matrix3::from_diagonal(&self.inv_inertia) * rotation.transpose();
+        let directions = [Vector3::z(), Vector3::x(), Vector3::y()];
+        // Per point and direction: the angular response to a unit impulse and the effective mass.
+        let mut rows = [[(Vector3::zeros(), 0.0); 3]; 12];
+        for (row, (r, _)) in rows.iter_mut().zip(&points[..n]) {
+            for (cell, dir) in row.iter_mut().zip(&directions) {
+                let turn = inv_inertia * r.cross(dir);
+                *cell = (turn, 1.0 / (1.0 / MASS + r.cross(dir).dot(&turn)));
+            }
+        }
+        let p = &self.params;
         let mut normal = [0.0; 12];
         let mut tangent = [[0.0; 2]; 12];
-        let directions = [Vector3::z(), Vector3::x(), Vector3::y()];
-        for _ in 0..self.iterations {
-            for (k, &(r, _)) in points[..n].iter().enumerate() {
+        for _ in 0..p.iterations {
+            for k in 0..n {
+                let r = points[k].0;
                 for (d, dir) in directions.iter().enumerate() {
-                    let arm = r.cross(dir);
-                    let effective = 1.0 / MASS + arm.dot(&(inv_inertia * arm));
+                    let (turn, effective) = rows[k][d];
                     let speed = (s.v + s.w.cross(&r)).dot(dir);
                     let applied = if d == 0 {
-                        let bias = self.erp * (-(s.p.z + r.z)).max(0.0) / h;
-                        let total = (normal[k] + (bias - speed) / effective).max(0.0);
+                        let bias = p.erp * (-(s.p.z + r.z)).max(0.0) / h;
+                        let total = (normal[k] + (bias - speed) * effective).max(0.0);
                         let delta = total - normal[k];
                         normal[k] = total;
                         delta
                     } else {
-                        let limit = self.friction * normal[k];
-                        let total = (tangent[k][d - 1] - speed / effective).clamp(-limit, limit);
+                        let limit = p.friction * normal[k];
+                        let total = (tangent[k][d - 1] - speed * effective).clamp(-limit, limit);
                         let delta = total - tangent[k][d - 1];
                         tangent[k][d - 1] = total;
                         delta
                     };
                     s.v += applied * dir / MASS;
-                    s.w += inv_inertia * (arm * applied);
+                    s.w += turn * applied;
                 }
             }
         }
@@ -289,7 +331,7 @@ mod tests {
 
     #[test]
     fn zero_action_hovers_and_full_action_climbs_at_a_fifth_of_g() {
-        let params = DroneParams::default();
+        let params = DroneModel::new(DroneParams::default());
         let mut s = at_rest_in_air();
         params.step(&mut s, &[0.0; 4], 1.0 / 60.0, 2);
         assert!(s.v.norm() < 1e-9 && s.w.norm() < 1e-9);
@@ -301,7 +343,7 @@ mod tests {
 
     #[test]
     fn resting_on_the_ground_stays_there() {
-        let params = DroneParams::default();
+        let params = DroneModel::new(DroneParams::default());
         let mut s = DroneState { p: Vector3::new(0.0, 0.0, 0.17), spins: [0.0; 4], ..at_rest_in_air() };
         let mut touched = false;
         for _ in 0..30 {
@@ -312,7 +354,7 @@ mod tests {
 
     #[test]
     fn differential_thrust_rolls_and_opposed_spins_yaw() {
-        let params = DroneParams::default();
+        let params = DroneModel::new(DroneParams::default());
         let mut s = at_rest_in_air();
         // More thrust on rotor 1 (-y) than rotor 3 (+y): a negative roll rate (the real
         // simulator: -0.072 after one step of [0, 1, 0, 0]).
