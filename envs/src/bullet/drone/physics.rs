@@ -173,10 +173,12 @@ impl DroneModel {
         // is applied as a world-frame force frozen for the whole step (PyBullet converts a
         // LINK_FRAME force to the world frame when it is applied).
         let mut forces = [Vector3::zeros(); 4];
+        let mut thrusts = [0.0; 4];
         let mut spin_change = 0.0;
         for i in 0..4 {
             let target = DIRECTIONS[i] * hover * (1.0 + ACTION_RANGE * action[i]);
-            forces[i] = up * self.thrust(target * DIRECTIONS[i], v0);
+            thrusts[i] = self.thrust(target * DIRECTIONS[i], v0);
+            forces[i] = up * thrusts[i];
             spin_change += target - s.spins[i];
             s.spins[i] = target;
         }
@@ -186,15 +188,15 @@ impl DroneModel {
         let spin_momentum = ROTOR_INERTIA[2] * s.spins.iter().sum::<f64>();
         let mean_square_spin = s.spins.iter().map(|x| x * x).sum::<f64>() / 4.0;
         let total_force: Vector3<f64> = forces.iter().sum();
+        let arm: Vector3<f64> = ROTORS.iter().zip(&thrusts).map(|(r, f)| Vector3::from(*r) * *f).sum();
         let h = dt / substeps as f64;
         let mut contacts = Contacts::default();
         for _ in 0..substeps {
             let to_body = s.q.inverse();
             let wb = to_body * s.w;
-            let mut torque = Vector3::zeros();
-            for (r, f) in ROTORS.iter().zip(&forces) {
-                torque += Vector3::from(*r).cross(&(to_body * f));
-            }
+            // The thrusts are parallel (all along the step's initial up vector), so their moment
+            // is the thrust-weighted arm crossed with that direction in the body frame.
+            let mut torque = arm.cross(&(to_body * up));
             torque += damping(&Vector3::from(BODY_INERTIA), &wb, p.angular_damping);
             for &spin in &s.spins {
                 torque += damping(&rotor_inertia, &(wb + Vector3::new(0.0, 0.0, spin)), p.angular_damping);
@@ -267,6 +269,8 @@ impl DroneModel {
         let mut normal = [0.0; 12];
         let mut tangent = [[0.0; 2]; 12];
         for _ in 0..p.iterations {
+            // Largest impulse change of the sweep: the sweeps stop once they no longer change.
+            let mut change: f64 = 0.0;
             for k in 0..n {
                 let r = points[k].0;
                 for (d, dir) in directions.iter().enumerate() {
@@ -287,7 +291,11 @@ impl DroneModel {
                     };
                     s.v += applied * dir / MASS;
                     s.w += turn * applied;
+                    change = change.max(applied.abs());
                 }
+            }
+            if change < 1e-9 {
+                break;
             }
         }
         for &(_, link) in &points[..n] {
