@@ -172,13 +172,11 @@ impl DroneModel {
         // far above what a change of 10 % needs); the thrust uses them, as the source does, and
         // is applied as a world-frame force frozen for the whole step (PyBullet converts a
         // LINK_FRAME force to the world frame when it is applied).
-        let mut forces = [Vector3::zeros(); 4];
         let mut thrusts = [0.0; 4];
         let mut spin_change = 0.0;
         for i in 0..4 {
             let target = DIRECTIONS[i] * hover * (1.0 + ACTION_RANGE * action[i]);
             thrusts[i] = self.thrust(target * DIRECTIONS[i], v0);
-            forces[i] = up * thrusts[i];
             spin_change += target - s.spins[i];
             s.spins[i] = target;
         }
@@ -187,7 +185,7 @@ impl DroneModel {
         s.w = s.q * wb;
         let spin_momentum = ROTOR_INERTIA[2] * s.spins.iter().sum::<f64>();
         let mean_square_spin = s.spins.iter().map(|x| x * x).sum::<f64>() / 4.0;
-        let total_force: Vector3<f64> = forces.iter().sum();
+        let total_force = up * thrusts.iter().sum::<f64>();
         let arm: Vector3<f64> = ROTORS.iter().zip(&thrusts).map(|(r, f)| Vector3::from(*r) * *f).sum();
         let h = dt / substeps as f64;
         let mut contacts = Contacts::default();
