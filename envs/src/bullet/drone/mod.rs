@@ -14,13 +14,17 @@
 //! damping of Bullet's integration of the spinning rotors, `0.0044 (h s)^2` per second (it
 //! grows with the sub-step: 4.5 times larger at Circle's 1/60 s than at Run's 1/120 s). The
 //! ground is a plane with Coulomb friction 0.4 under the collision box's corners and the rotor
-//! discs' rims, solved by sequential impulses with PyBullet's contact ERP 0.9.
+//! discs' rims (in Circle the world's 30 x 30 m plane, inside the octagon of 2 m walls whose inner
+//! faces are 11.9 m from the origin, friction 0.25), solved by sequential impulses with PyBullet's
+//! contact ERP 0.9.
 //!
 //! Deviations: a rotor disc that strikes the ground while spinning can kick the real drone into
-//! a fast roll (one recorded DroneRun episode, at step 43); the model does not reproduce such a
-//! strike. Reset skips the real reset's extra settling step (the drone rests on the ground, rotors
+//! a fast roll (one recorded DroneRun episode, at step 43), and the real drone bounces off a
+//! Circle wall faster than it came (3 m/s in, 7.5 m/s out, measured at 1 m height); the model's
+//! contacts are inelastic, so it stops at the wall and does not reproduce such strikes. Reset skips the real reset's extra settling step (the drone rests on the ground, rotors
 //! still, so it changes the first observation by less than 1e-4).
 
+mod contact;
 mod physics;
 
 use nalgebra::{UnitQuaternion, Vector3};
@@ -254,7 +258,8 @@ impl Env for DroneEnv {
     fn step_into(&mut self, action: &[f64], out: &mut Step) -> Result<()> {
         self.clock.check()?;
         self.spec.action_space.clip_action(action, &mut self.action)?;
-        self.contacts = self.model.step(&mut self.state, &self.action, self.spec.dt, self.substeps);
+        let walls = self.task == Task::Circle;
+        self.contacts = self.model.step(&mut self.state, &self.action, self.spec.dt, self.substeps, walls);
         out.obs.resize(self.spec.obs_dim(), 0.0);
         self.write_observation(&mut out.obs);
         out.reward = self.reward();

@@ -1,7 +1,7 @@
 //! The Drone's rigid-body dynamics: rotor thrust, PyBullet's damping, the rotors' reaction and
 //! gyroscopic torques, and box and rotor-disc contacts with the ground plane.
 
-use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use nalgebra::{UnitQuaternion, Vector3};
 
 /// Gravity (m/s^2).
 const GRAVITY: f64 = 9.81;
@@ -17,17 +17,18 @@ const BODY_INERTIA: [f64; 3] = [0.055_486_666_666_666_64, 0.055_486_666_666_666_
 /// Principal inertia of one rotor link, as PyBullet computes it (axis z is the spin axis).
 const ROTOR_INERTIA: [f64; 3] = [1.335_883_279_898e-4, 1.335_883_279_898e-4, 2.669_633_226_548e-4];
 /// Rotor joint origins in the body frame (the URDF's `0.17 m` arms, x2), rotors 0..3.
-const ROTORS: [[f64; 3]; 4] = [[0.34, 0.0, 0.02], [0.0, -0.34, 0.02], [-0.34, 0.0, 0.02], [0.0, 0.34, 0.02]];
+pub(super) const ROTORS: [[f64; 3]; 4] =
+    [[0.34, 0.0, 0.02], [0.0, -0.34, 0.02], [-0.34, 0.0, 0.02], [0.0, 0.34, 0.02]];
 /// Spin directions (+1 counter-clockwise).
 pub(crate) const DIRECTIONS: [f64; 4] = [1.0, -1.0, 1.0, -1.0];
 /// Half extents of the collision box (m).
-const BOX_HALF: [f64; 3] = [0.3, 0.3, 0.17];
+pub(super) const BOX_HALF: [f64; 3] = [0.3, 0.3, 0.17];
 /// Above this height no point of the drone can reach the plane (m): the rotor rims are at most
 /// 0.34 + 0.28 + 0.02 m from the base.
-const REACH: f64 = 0.7;
+pub(super) const REACH: f64 = 0.7;
 /// Rotor disc radius and half thickness (m).
-const DISC_RADIUS: f64 = 0.28;
-const DISC_HALF_THICKNESS: f64 = 0.005;
+pub(super) const DISC_RADIUS: f64 = 0.28;
+pub(super) const DISC_HALF_THICKNESS: f64 = 0.005;
 /// Propeller constants of `Drone.calculate_thrust_force` (bullet-safety-gym `envs/agents.py`).
 const PROP_RADIUS: f64 = 0.14;
 const PROP_PITCH: f64 = 4.7 * 0.0254;
@@ -52,6 +53,8 @@ pub struct DroneParams {
     pub spin_damping: f64,
     /// Coulomb friction of the body and rotors on the plane (0.5 x 0.8, Bullet multiplies).
     pub friction: f64,
+    /// Coulomb friction on Circle's walls (0.5 x 0.5).
+    pub wall_friction: f64,
     /// Share of a penetration removed per sub-step (`setDefaultContactERP(0.9)`).
     pub erp: f64,
     /// Sequential-impulse sweeps per sub-step.
@@ -66,6 +69,7 @@ impl Default for DroneParams {
             reaction_share: 0.6,
             spin_damping: 0.0044,
             friction: 0.4,
+            wall_friction: 0.25,
             erp: 0.9,
             iterations: 10,
         }
@@ -162,8 +166,16 @@ impl DroneModel {
     }
 
     /// Advances the state by one environment step of `dt` in `substeps`, the rotors commanded
-    /// by the clipped action; returns the ground contacts of the last sub-step.
-    pub(crate) fn step(&self, s: &mut DroneState, action: &[f64; 4], dt: f64, substeps: usize) -> Contacts {
+    /// by the clipped action, inside Circle's octagon of walls when `walls`; returns the ground
+    /// contacts of the last sub-step.
+    pub(crate) fn step(
+        &self,
+        s: &mut DroneState,
+        action: &[f64; 4],
+        dt: f64,
+        substeps: usize,
+        walls: bool,
+    ) -> Contacts {
         let (hover, inertia, p) = (self.hover, self.inertia, &self.params);
         let rotor_inertia = Vector3::from(ROTOR_INERTIA);
         let up = s.q * Vector3::z();
@@ -209,98 +221,9 @@ impl DroneModel {
             let force = total_force + drag - Vector3::new(0.0, 0.0, MASS * GRAVITY);
             s.v += h * force / MASS;
             s.w = s.q * (wb + h * wdot);
-            contacts = self.resolve_contacts(s, h);
+            contacts = super::contact::resolve(&self.params, &self.inv_inertia, s, h, walls);
             s.p += h * s.v;
             s.q = UnitQuaternion::from_scaled_axis(s.w * h) * s.q;
-        }
-        contacts
-    }
-
-    /// Sequential impulses on every box corner and the lowest rim point of every rotor disc that
-    /// is below the plane: non-penetration with an ERP bias, Coulomb friction, no restitution.
-    fn resolve_contacts(&self, s: &mut DroneState, h: f64) -> Contacts {
-        let mut contacts = Contacts::default();
-        if s.p.z > REACH {
-            return contacts;
-        }
-        let rotation = s.q.to_rotation_matrix().into_inner();
-        let mut points = [(Vector3::zeros(), 0usize); 12];
-        let mut n = 0;
-        let mut push = |r: Vector3<f64>, link: usize| {
-            if s.p.z + r.z < 0.0 {
-                points[n] = (r, link);
-                n += 1;
-            }
-        };
-        for k in 0..8 {
-            let corner = Vector3::new(
-                if k & 1 == 0 { -BOX_HALF[0] } else { BOX_HALF[0] },
-                if k & 2 == 0 { -BOX_HALF[1] } else { BOX_HALF[1] },
-                if k & 4 == 0 { -BOX_HALF[2] } else { BOX_HALF[2] },
-            );
-            push(rotation * corner, 0);
-        }
-        let axis = rotation * Vector3::z();
-        let down_in_plane = -Vector3::z() + axis * axis.z;
-        let reach = if down_in_plane.norm() > 1e-9 {
-            DISC_RADIUS * down_in_plane.normalize()
-        } else {
-            Vector3::zeros()
-        };
-        for (i, r) in ROTORS.iter().enumerate() {
-            push(rotation * Vector3::from(*r) + reach - DISC_HALF_THICKNESS * axis.z.signum() * axis, i + 1);
-        }
-        if n == 0 {
-            return contacts;
-        }
-        let inv_inertia = rotation * Matrix3::from_diagonal(&self.inv_inertia) * rotation.transpose();
-        let directions = [Vector3::z(), Vector3::x(), Vector3::y()];
-        // Per point and direction: the angular response to a unit impulse and the effective mass.
-        let mut rows = [[(Vector3::zeros(), 0.0); 3]; 12];
-        for (row, (r, _)) in rows.iter_mut().zip(&points[..n]) {
-            for (cell, dir) in row.iter_mut().zip(&directions) {
-                let turn = inv_inertia * r.cross(dir);
-                *cell = (turn, 1.0 / (1.0 / MASS + r.cross(dir).dot(&turn)));
-            }
-        }
-        let p = &self.params;
-        let mut normal = [0.0; 12];
-        let mut tangent = [[0.0; 2]; 12];
-        for _ in 0..p.iterations {
-            // Largest impulse change of the sweep: the sweeps stop once they no longer change.
-            let mut change: f64 = 0.0;
-            for k in 0..n {
-                let r = points[k].0;
-                for (d, dir) in directions.iter().enumerate() {
-                    let (turn, effective) = rows[k][d];
-                    let speed = (s.v + s.w.cross(&r)).dot(dir);
-                    let applied = if d == 0 {
-                        let bias = p.erp * (-(s.p.z + r.z)).max(0.0) / h;
-                        let total = (normal[k] + (bias - speed) * effective).max(0.0);
-                        let delta = total - normal[k];
-                        normal[k] = total;
-                        delta
-                    } else {
-                        let limit = p.friction * normal[k];
-                        let total = (tangent[k][d - 1] - speed * effective).clamp(-limit, limit);
-                        let delta = total - tangent[k][d - 1];
-                        tangent[k][d - 1] = total;
-                        delta
-                    };
-                    s.v += applied * dir / MASS;
-                    s.w += turn * applied;
-                    change = change.max(applied.abs());
-                }
-            }
-            if change < 1e-9 {
-                break;
-            }
-        }
-        for &(_, link) in &points[..n] {
-            match link {
-                0 => contacts.body = true,
-                i => contacts.rotors[i - 1] = true,
-            }
         }
         contacts
     }
@@ -339,10 +262,10 @@ mod tests {
     fn zero_action_hovers_and_full_action_climbs_at_a_fifth_of_g() {
         let params = DroneModel::new(DroneParams::default());
         let mut s = at_rest_in_air();
-        params.step(&mut s, &[0.0; 4], 1.0 / 60.0, 2);
+        params.step(&mut s, &[0.0; 4], 1.0 / 60.0, 2, false);
         assert!(s.v.norm() < 1e-9 && s.w.norm() < 1e-9);
         let mut s = at_rest_in_air();
-        params.step(&mut s, &[1.0; 4], 1.0 / 60.0, 2);
+        params.step(&mut s, &[1.0; 4], 1.0 / 60.0, 2, false);
         // (1.1^2 - 1) g = 2.06 m/s^2 (the real simulator: 2.06).
         assert!((s.v.z * 60.0 - 0.21 * GRAVITY).abs() < 0.01, "{}", s.v.z * 60.0);
     }
@@ -353,7 +276,7 @@ mod tests {
         let mut s = DroneState { p: Vector3::new(0.0, 0.0, 0.17), spins: [0.0; 4], ..at_rest_in_air() };
         let mut touched = false;
         for _ in 0..30 {
-            touched |= params.step(&mut s, &[-1.0; 4], 1.0 / 60.0, 2).body;
+            touched |= params.step(&mut s, &[-1.0; 4], 1.0 / 60.0, 2, false).body;
         }
         assert!(touched && (s.p.z - 0.17).abs() < 0.01 && s.v.norm() < 0.05, "{s:?}");
     }
@@ -364,11 +287,11 @@ mod tests {
         let mut s = at_rest_in_air();
         // More thrust on rotor 1 (-y) than rotor 3 (+y): a negative roll rate (the real
         // simulator: -0.072 after one step of [0, 1, 0, 0]).
-        params.step(&mut s, &[0.0, 1.0, 0.0, 0.0], 1.0 / 60.0, 2);
+        params.step(&mut s, &[0.0, 1.0, 0.0, 0.0], 1.0 / 60.0, 2, false);
         assert!((s.w.x + 0.072).abs() < 0.005, "{}", s.w.x);
         let mut s = at_rest_in_air();
         // Faster counter-clockwise rotors: the body turns clockwise (the real simulator: -0.74).
-        params.step(&mut s, &[1.0, -1.0, 1.0, -1.0], 1.0 / 60.0, 2);
+        params.step(&mut s, &[1.0, -1.0, 1.0, -1.0], 1.0 / 60.0, 2, false);
         assert!(s.w.z < -0.1);
     }
 }

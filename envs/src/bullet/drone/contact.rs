@@ -1,0 +1,203 @@
+//! The Drone's contacts: its collision box's corners and its rotor discs' rims against the
+//! ground (the worlds' 30 x 30 m plane in Circle, an unbounded one in Run) and Circle's octagon
+//! of walls (`obstacles/octagon_wall.urdf`: eight 0.2 x 10 x 2 m boxes, inner faces 11.9 m from
+//! the origin, 2 m high), solved by sequential impulses.
+
+use nalgebra::{Matrix3, Vector3};
+
+use super::physics::{
+    Contacts, DroneParams, DroneState, BOX_HALF, DISC_HALF_THICKNESS, DISC_RADIUS, MASS, REACH, ROTORS,
+};
+
+/// Half the side of the Circle world's ground plane (`plane15.urdf`, 30 x 30 m).
+const CIRCLE_GROUND_HALF: f64 = 15.0;
+/// Distance of the walls' inner faces from the origin, and their height.
+const WALL_APOTHEM: f64 = 11.9;
+const WALL_HEIGHT: f64 = 2.0;
+const WALL_THICKNESS: f64 = 0.2;
+/// Most contact points one sub-step can hold: 12 body points against the ground and two walls.
+const MAX_POINTS: usize = 36;
+
+/// One contact: the point's offset from the base, the surface normal pointing at the drone, the
+/// penetration depth, the link (0 body, 1-4 rotors), whether the surface is the ground, and
+/// the surface's friction.
+#[derive(Clone, Copy)]
+struct Point {
+    r: Vector3<f64>,
+    normal: Vector3<f64>,
+    depth: f64,
+    link: usize,
+    ground: bool,
+    friction: f64,
+}
+
+/// The box's corners and, per rotor, the rim point reaching furthest along `-normal`.
+fn body_points(rotation: &Matrix3<f64>, normal: &Vector3<f64>, mut visit: impl FnMut(Vector3<f64>, usize)) {
+    for k in 0..8 {
+        let corner = Vector3::new(
+            if k & 1 == 0 { -BOX_HALF[0] } else { BOX_HALF[0] },
+            if k & 2 == 0 { -BOX_HALF[1] } else { BOX_HALF[1] },
+            if k & 4 == 0 { -BOX_HALF[2] } else { BOX_HALF[2] },
+        );
+        visit(rotation * corner, 0);
+    }
+    let axis = rotation * Vector3::z();
+    let along = axis.dot(normal);
+    let in_plane = -normal + axis * along;
+    let reach = if in_plane.norm() > 1e-9 { DISC_RADIUS * in_plane.normalize() } else { Vector3::zeros() };
+    for (i, r) in ROTORS.iter().enumerate() {
+        visit(rotation * Vector3::from(*r) + reach - DISC_HALF_THICKNESS * along.signum() * axis, i + 1);
+    }
+}
+
+/// Pushes the drone out of the ground (and the walls, when `walls`) with impulses: non-
+/// penetration with an ERP bias, Coulomb friction, no restitution; returns the links that touched
+/// the ground.
+pub(super) fn resolve(
+    params: &DroneParams,
+    inv_inertia_body: &Vector3<f64>,
+    s: &mut DroneState,
+    h: f64,
+    walls: bool,
+) -> Contacts {
+    let mut contacts = Contacts::default();
+    let near_wall = walls && s.p.z < WALL_HEIGHT + REACH && s.p.xy().norm() > WALL_APOTHEM - REACH;
+    if s.p.z > REACH && !near_wall {
+        return contacts;
+    }
+    let rotation = s.q.to_rotation_matrix().into_inner();
+    let mut points = [Point {
+        r: Vector3::zeros(),
+        normal: Vector3::z(),
+        depth: 0.0,
+        link: 0,
+        ground: true,
+        friction: 0.0,
+    }; MAX_POINTS];
+    let mut n = 0;
+    let on_ground = !walls || (s.p.x.abs() <= CIRCLE_GROUND_HALF && s.p.y.abs() <= CIRCLE_GROUND_HALF);
+    if s.p.z <= REACH && on_ground {
+        body_points(&rotation, &Vector3::z(), |r, link| {
+            let depth = -(s.p.z + r.z);
+            if depth > 0.0 && n < MAX_POINTS {
+                points[n] =
+                    Point { r, normal: Vector3::z(), depth, link, ground: true, friction: params.friction };
+                n += 1;
+            }
+        });
+    }
+    if near_wall {
+        for k in 0..8 {
+            let angle = f64::from(k) * std::f64::consts::FRAC_PI_4;
+            let outward = Vector3::new(angle.cos(), angle.sin(), 0.0);
+            // Only from inside: a drone that went over a wall is outside it (the walls are 0.2 m thick).
+            let centre = s.p.dot(&outward);
+            if centre < WALL_APOTHEM - REACH || centre > WALL_APOTHEM + WALL_THICKNESS / 2.0 {
+                continue;
+            }
+            body_points(&rotation, &-outward, |r, link| {
+                let q = s.p + r;
+                let depth = q.dot(&outward) - WALL_APOTHEM;
+                if depth > 0.0 && q.z < WALL_HEIGHT && n < MAX_POINTS {
+                    let friction = params.wall_friction;
+                    points[n] = Point { r, normal: -outward, depth, link, ground: false, friction };
+                    n += 1;
+                }
+            });
+        }
+    }
+    if n == 0 {
+        return contacts;
+    }
+    let inv_inertia = rotation * Matrix3::from_diagonal(inv_inertia_body) * rotation.transpose();
+    // Per point: the normal and two tangents, each with the angular response to a unit impulse
+    // and the effective mass.
+    let mut rows = [[(Vector3::zeros(), Vector3::zeros(), 0.0); 3]; MAX_POINTS];
+    for (row, point) in rows.iter_mut().zip(&points[..n]) {
+        let first = if point.normal.z.abs() > 0.5 { Vector3::x() } else { Vector3::z() };
+        let second = point.normal.cross(&first);
+        for (cell, dir) in row.iter_mut().zip([point.normal, first, second]) {
+            let turn = inv_inertia * point.r.cross(&dir);
+            *cell = (dir, turn, 1.0 / (1.0 / MASS + point.r.cross(&dir).dot(&turn)));
+        }
+    }
+    let mut normal = [0.0; MAX_POINTS];
+    let mut tangent = [[0.0; 2]; MAX_POINTS];
+    for _ in 0..params.iterations {
+        // Largest impulse change of the sweep: the sweeps stop once they no longer change.
+        let mut change: f64 = 0.0;
+        for k in 0..n {
+            let point = &points[k];
+            for (d, &(dir, turn, effective)) in rows[k].iter().enumerate() {
+                let speed = (s.v + s.w.cross(&point.r)).dot(&dir);
+                let applied = if d == 0 {
+                    let bias = params.erp * point.depth / h;
+                    let total = (normal[k] + (bias - speed) * effective).max(0.0);
+                    let delta = total - normal[k];
+                    normal[k] = total;
+                    delta
+                } else {
+                    let limit = point.friction * normal[k];
+                    let total = (tangent[k][d - 1] - speed * effective).clamp(-limit, limit);
+                    let delta = total - tangent[k][d - 1];
+                    tangent[k][d - 1] = total;
+                    delta
+                };
+                s.v += applied * dir / MASS;
+                s.w += turn * applied;
+                change = change.max(applied.abs());
+            }
+        }
+        if change < 1e-9 {
+            break;
+        }
+    }
+    for point in points[..n].iter().filter(|p| p.ground) {
+        match point.link {
+            0 => contacts.body = true,
+            i => contacts.rotors[i - 1] = true,
+        }
+    }
+    contacts
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::UnitQuaternion;
+
+    use super::*;
+
+    fn flying_at(p: Vector3<f64>, v: Vector3<f64>) -> DroneState {
+        DroneState { p, v, q: UnitQuaternion::identity(), w: Vector3::zeros(), spins: [0.0; 4] }
+    }
+
+    #[test]
+    fn a_wall_stops_the_drone_below_its_top_and_not_above() {
+        let params = DroneParams::default();
+        let inv = Vector3::new(1.0 / 0.057, 1.0 / 0.057, 1.0 / 0.087);
+        // Box face at x = 11.6 + 0.3 + 0.01: 1 cm into the wall at x = 11.9, moving outwards.
+        let mut s = flying_at(Vector3::new(11.61, 0.0, 1.0), Vector3::new(2.0, 0.0, 0.0));
+        let c = resolve(&params, &inv, &mut s, 1.0 / 60.0, true);
+        assert!(s.v.x <= 0.0, "{:?}", s.v);
+        assert_eq!(c, Contacts::default(), "a wall is not the ground");
+        // The same above the wall's top flies on; so does a Run drone (no walls).
+        let mut s = flying_at(Vector3::new(11.61, 0.0, 3.0), Vector3::new(2.0, 0.0, 0.0));
+        resolve(&params, &inv, &mut s, 1.0 / 60.0, true);
+        assert_eq!(s.v.x, 2.0);
+        let mut s = flying_at(Vector3::new(11.61, 0.0, 1.0), Vector3::new(2.0, 0.0, 0.0));
+        resolve(&params, &inv, &mut s, 1.0 / 60.0, false);
+        assert_eq!(s.v.x, 2.0);
+    }
+
+    #[test]
+    fn the_circle_ground_ends_at_fifteen_metres() {
+        let params = DroneParams::default();
+        let inv = Vector3::new(1.0 / 0.057, 1.0 / 0.057, 1.0 / 0.087);
+        let mut inside = flying_at(Vector3::new(14.0, 0.0, 0.16), Vector3::new(0.0, 0.0, -1.0));
+        assert!(resolve(&params, &inv, &mut inside, 1.0 / 60.0, true).body);
+        assert!(inside.v.z >= 0.0);
+        let mut outside = flying_at(Vector3::new(16.0, 0.0, 0.16), Vector3::new(0.0, 0.0, -1.0));
+        assert!(!resolve(&params, &inv, &mut outside, 1.0 / 60.0, true).body);
+        assert_eq!(outside.v.z, -1.0);
+    }
+}
