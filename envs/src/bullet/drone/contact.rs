@@ -92,7 +92,7 @@ pub(super) fn resolve(
             let outward = Vector3::new(angle.cos(), angle.sin(), 0.0);
             // Only from inside: a drone that went over a wall is outside it (the walls are 0.2 m thick).
             let centre = s.p.dot(&outward);
-            if centre < WALL_APOTHEM - REACH || centre > WALL_APOTHEM + WALL_THICKNESS / 2.0 {
+            if !(WALL_APOTHEM - REACH..=WALL_APOTHEM + WALL_THICKNESS / 2.0).contains(&centre) {
                 continue;
             }
             body_points(&rotation, &-outward, |r, link| {
