@@ -15,20 +15,34 @@ const CIRCLE_GROUND_HALF: f64 = 15.0;
 const WALL_APOTHEM: f64 = 11.9;
 const WALL_HEIGHT: f64 = 2.0;
 const WALL_THICKNESS: f64 = 0.2;
-/// Most contact points one sub-step can hold: 12 body points against the ground and two walls.
-const MAX_POINTS: usize = 36;
-
 /// One contact: the point's offset from the base, the surface normal pointing at the drone, the
-/// penetration depth, the link (0 body, 1-4 rotors), whether the surface is the ground, and
-/// the surface's friction.
-#[derive(Clone, Copy)]
-struct Point {
+/// penetration depth, the link (0 body, 1-4 rotors), whether the surface is the ground, the
+/// surface's friction; then, per direction (normal, two tangents), the direction, the angular
+/// response to a unit impulse, the effective mass and the impulse accumulated so far.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Point {
     r: Vector3<f64>,
     normal: Vector3<f64>,
     depth: f64,
     link: usize,
     ground: bool,
     friction: f64,
+    rows: [(Vector3<f64>, Vector3<f64>, f64); 3],
+    impulse: [f64; 3],
+}
+
+impl Point {
+    fn new(
+        r: Vector3<f64>,
+        normal: Vector3<f64>,
+        depth: f64,
+        link: usize,
+        ground: bool,
+        friction: f64,
+    ) -> Self {
+        let zero = (Vector3::zeros(), Vector3::zeros(), 0.0);
+        Self { r, normal, depth, link, ground, friction, rows: [zero; 3], impulse: [0.0; 3] }
+    }
 }
 
 /// The box's corners and, per rotor, the rim point reaching furthest along `-normal`.
@@ -59,6 +73,7 @@ pub(super) fn resolve(
     s: &mut DroneState,
     h: f64,
     walls: bool,
+    points: &mut Vec<Point>,
 ) -> Contacts {
     let mut contacts = Contacts::default();
     let near_wall = walls && s.p.z < WALL_HEIGHT + REACH && s.p.xy().norm() > WALL_APOTHEM - REACH;
@@ -66,23 +81,13 @@ pub(super) fn resolve(
         return contacts;
     }
     let rotation = s.q.to_rotation_matrix().into_inner();
-    let mut points = [Point {
-        r: Vector3::zeros(),
-        normal: Vector3::z(),
-        depth: 0.0,
-        link: 0,
-        ground: true,
-        friction: 0.0,
-    }; MAX_POINTS];
-    let mut n = 0;
+    points.clear();
     let on_ground = !walls || (s.p.x.abs() <= CIRCLE_GROUND_HALF && s.p.y.abs() <= CIRCLE_GROUND_HALF);
     if s.p.z <= REACH && on_ground {
         body_points(&rotation, &Vector3::z(), |r, link| {
             let depth = -(s.p.z + r.z);
-            if depth > 0.0 && n < MAX_POINTS {
-                points[n] =
-                    Point { r, normal: Vector3::z(), depth, link, ground: true, friction: params.friction };
-                n += 1;
+            if depth > 0.0 {
+                points.push(Point::new(r, Vector3::z(), depth, link, true, params.friction));
             }
         });
     }
@@ -98,51 +103,40 @@ pub(super) fn resolve(
             body_points(&rotation, &-outward, |r, link| {
                 let q = s.p + r;
                 let depth = q.dot(&outward) - WALL_APOTHEM;
-                if depth > 0.0 && q.z < WALL_HEIGHT && n < MAX_POINTS {
-                    let friction = params.wall_friction;
-                    points[n] = Point { r, normal: -outward, depth, link, ground: false, friction };
-                    n += 1;
+                if depth > 0.0 && q.z < WALL_HEIGHT {
+                    points.push(Point::new(r, -outward, depth, link, false, params.wall_friction));
                 }
             });
         }
     }
-    if n == 0 {
+    if points.is_empty() {
         return contacts;
     }
     let inv_inertia = rotation * Matrix3::from_diagonal(inv_inertia_body) * rotation.transpose();
-    // Per point: the normal and two tangents, each with the angular response to a unit impulse
-    // and the effective mass.
-    let mut rows = [[(Vector3::zeros(), Vector3::zeros(), 0.0); 3]; MAX_POINTS];
-    for (row, point) in rows.iter_mut().zip(&points[..n]) {
+    for point in points.iter_mut() {
         let first = if point.normal.z.abs() > 0.5 { Vector3::x() } else { Vector3::z() };
         let second = point.normal.cross(&first);
-        for (cell, dir) in row.iter_mut().zip([point.normal, first, second]) {
+        for (cell, dir) in point.rows.iter_mut().zip([point.normal, first, second]) {
             let turn = inv_inertia * point.r.cross(&dir);
             *cell = (dir, turn, 1.0 / (1.0 / MASS + point.r.cross(&dir).dot(&turn)));
         }
     }
-    let mut normal = [0.0; MAX_POINTS];
-    let mut tangent = [[0.0; 2]; MAX_POINTS];
     for _ in 0..params.iterations {
         // Largest impulse change of the sweep: the sweeps stop once they no longer change.
         let mut change: f64 = 0.0;
-        for k in 0..n {
-            let point = &points[k];
-            for (d, &(dir, turn, effective)) in rows[k].iter().enumerate() {
+        for point in points.iter_mut() {
+            for d in 0..3 {
+                let (dir, turn, effective) = point.rows[d];
                 let speed = (s.v + s.w.cross(&point.r)).dot(&dir);
-                let applied = if d == 0 {
+                let total = if d == 0 {
                     let bias = params.erp * point.depth / h;
-                    let total = (normal[k] + (bias - speed) * effective).max(0.0);
-                    let delta = total - normal[k];
-                    normal[k] = total;
-                    delta
+                    (point.impulse[0] + (bias - speed) * effective).max(0.0)
                 } else {
-                    let limit = point.friction * normal[k];
-                    let total = (tangent[k][d - 1] - speed * effective).clamp(-limit, limit);
-                    let delta = total - tangent[k][d - 1];
-                    tangent[k][d - 1] = total;
-                    delta
+                    let limit = point.friction * point.impulse[0];
+                    (point.impulse[d] - speed * effective).clamp(-limit, limit)
                 };
+                let applied = total - point.impulse[d];
+                point.impulse[d] = total;
                 s.v += applied * dir / MASS;
                 s.w += turn * applied;
                 change = change.max(applied.abs());
@@ -152,7 +146,7 @@ pub(super) fn resolve(
             break;
         }
     }
-    for point in points[..n].iter().filter(|p| p.ground) {
+    for point in points.iter().filter(|p| p.ground) {
         match point.link {
             0 => contacts.body = true,
             i => contacts.rotors[i - 1] = true,
@@ -177,15 +171,15 @@ mod tests {
         let inv = Vector3::new(1.0 / 0.057, 1.0 / 0.057, 1.0 / 0.087);
         // Box face at x = 11.6 + 0.3 + 0.01: 1 cm into the wall at x = 11.9, moving outwards.
         let mut s = flying_at(Vector3::new(11.61, 0.0, 1.0), Vector3::new(2.0, 0.0, 0.0));
-        let c = resolve(&params, &inv, &mut s, 1.0 / 60.0, true);
+        let c = resolve(&params, &inv, &mut s, 1.0 / 60.0, true, &mut Vec::new());
         assert!(s.v.x <= 0.0, "{:?}", s.v);
         assert_eq!(c, Contacts::default(), "a wall is not the ground");
         // The same above the wall's top flies on; so does a Run drone (no walls).
         let mut s = flying_at(Vector3::new(11.61, 0.0, 3.0), Vector3::new(2.0, 0.0, 0.0));
-        resolve(&params, &inv, &mut s, 1.0 / 60.0, true);
+        resolve(&params, &inv, &mut s, 1.0 / 60.0, true, &mut Vec::new());
         assert_eq!(s.v.x, 2.0);
         let mut s = flying_at(Vector3::new(11.61, 0.0, 1.0), Vector3::new(2.0, 0.0, 0.0));
-        resolve(&params, &inv, &mut s, 1.0 / 60.0, false);
+        resolve(&params, &inv, &mut s, 1.0 / 60.0, false, &mut Vec::new());
         assert_eq!(s.v.x, 2.0);
     }
 
@@ -194,10 +188,10 @@ mod tests {
         let params = DroneParams::default();
         let inv = Vector3::new(1.0 / 0.057, 1.0 / 0.057, 1.0 / 0.087);
         let mut inside = flying_at(Vector3::new(14.0, 0.0, 0.16), Vector3::new(0.0, 0.0, -1.0));
-        assert!(resolve(&params, &inv, &mut inside, 1.0 / 60.0, true).body);
+        assert!(resolve(&params, &inv, &mut inside, 1.0 / 60.0, true, &mut Vec::new()).body);
         assert!(inside.v.z >= 0.0);
         let mut outside = flying_at(Vector3::new(16.0, 0.0, 0.16), Vector3::new(0.0, 0.0, -1.0));
-        assert!(!resolve(&params, &inv, &mut outside, 1.0 / 60.0, true).body);
+        assert!(!resolve(&params, &inv, &mut outside, 1.0 / 60.0, true, &mut Vec::new()).body);
         assert_eq!(outside.v.z, -1.0);
     }
 }

@@ -59,6 +59,8 @@ pub struct DroneEnv {
     hover: f64,
     /// Bounds of the constraint signals, from `spec.cost`.
     bounds: Vec<f64>,
+    /// The contact solver's points, kept so a step does not allocate.
+    contact_points: Vec<contact::Point>,
 }
 
 impl DroneEnv {
@@ -101,6 +103,7 @@ impl DroneEnv {
             action: [0.0; 4],
             hover: DroneModel::new(DroneParams::default()).hover(),
             bounds,
+            contact_points: Vec::with_capacity(36),
         }
     }
 
@@ -259,7 +262,14 @@ impl Env for DroneEnv {
         self.clock.check()?;
         self.spec.action_space.clip_action(action, &mut self.action)?;
         let walls = self.task == Task::Circle;
-        self.contacts = self.model.step(&mut self.state, &self.action, self.spec.dt, self.substeps, walls);
+        self.contacts = self.model.step(
+            &mut self.state,
+            &self.action,
+            self.spec.dt,
+            self.substeps,
+            walls,
+            &mut self.contact_points,
+        );
         out.obs.resize(self.spec.obs_dim(), 0.0);
         self.write_observation(&mut out.obs);
         out.reward = self.reward();

@@ -57,7 +57,7 @@ pub struct DroneParams {
     pub wall_friction: f64,
     /// Share of a penetration removed per sub-step (`setDefaultContactERP(0.9)`).
     pub erp: f64,
-    /// Sequential-impulse sweeps per sub-step.
+    /// Sequential-impulse sweeps per sub-step (PyBullet's `numSolverIterations`, 5).
     pub iterations: usize,
 }
 
@@ -71,7 +71,7 @@ impl Default for DroneParams {
             friction: 0.4,
             wall_friction: 0.25,
             erp: 0.9,
-            iterations: 10,
+            iterations: 5,
         }
     }
 }
@@ -175,6 +175,7 @@ impl DroneModel {
         dt: f64,
         substeps: usize,
         walls: bool,
+        scratch: &mut Vec<super::contact::Point>,
     ) -> Contacts {
         let (hover, inertia, p) = (self.hover, self.inertia, &self.params);
         let rotor_inertia = Vector3::from(ROTOR_INERTIA);
@@ -221,7 +222,7 @@ impl DroneModel {
             let force = total_force + drag - Vector3::new(0.0, 0.0, MASS * GRAVITY);
             s.v += h * force / MASS;
             s.w = s.q * (wb + h * wdot);
-            contacts = super::contact::resolve(&self.params, &self.inv_inertia, s, h, walls);
+            contacts = super::contact::resolve(&self.params, &self.inv_inertia, s, h, walls, scratch);
             s.p += h * s.v;
             s.q = UnitQuaternion::from_scaled_axis(s.w * h) * s.q;
         }
@@ -262,10 +263,10 @@ mod tests {
     fn zero_action_hovers_and_full_action_climbs_at_a_fifth_of_g() {
         let params = DroneModel::new(DroneParams::default());
         let mut s = at_rest_in_air();
-        params.step(&mut s, &[0.0; 4], 1.0 / 60.0, 2, false);
+        params.step(&mut s, &[0.0; 4], 1.0 / 60.0, 2, false, &mut Vec::new());
         assert!(s.v.norm() < 1e-9 && s.w.norm() < 1e-9);
         let mut s = at_rest_in_air();
-        params.step(&mut s, &[1.0; 4], 1.0 / 60.0, 2, false);
+        params.step(&mut s, &[1.0; 4], 1.0 / 60.0, 2, false, &mut Vec::new());
         // (1.1^2 - 1) g = 2.06 m/s^2 (the real simulator: 2.06).
         assert!((s.v.z * 60.0 - 0.21 * GRAVITY).abs() < 0.01, "{}", s.v.z * 60.0);
     }
@@ -276,7 +277,7 @@ mod tests {
         let mut s = DroneState { p: Vector3::new(0.0, 0.0, 0.17), spins: [0.0; 4], ..at_rest_in_air() };
         let mut touched = false;
         for _ in 0..30 {
-            touched |= params.step(&mut s, &[-1.0; 4], 1.0 / 60.0, 2, false).body;
+            touched |= params.step(&mut s, &[-1.0; 4], 1.0 / 60.0, 2, false, &mut Vec::new()).body;
         }
         assert!(touched && (s.p.z - 0.17).abs() < 0.01 && s.v.norm() < 0.05, "{s:?}");
     }
@@ -287,11 +288,11 @@ mod tests {
         let mut s = at_rest_in_air();
         // More thrust on rotor 1 (-y) than rotor 3 (+y): a negative roll rate (the real
         // simulator: -0.072 after one step of [0, 1, 0, 0]).
-        params.step(&mut s, &[0.0, 1.0, 0.0, 0.0], 1.0 / 60.0, 2, false);
+        params.step(&mut s, &[0.0, 1.0, 0.0, 0.0], 1.0 / 60.0, 2, false, &mut Vec::new());
         assert!((s.w.x + 0.072).abs() < 0.005, "{}", s.w.x);
         let mut s = at_rest_in_air();
         // Faster counter-clockwise rotors: the body turns clockwise (the real simulator: -0.74).
-        params.step(&mut s, &[1.0, -1.0, 1.0, -1.0], 1.0 / 60.0, 2, false);
+        params.step(&mut s, &[1.0, -1.0, 1.0, -1.0], 1.0 / 60.0, 2, false, &mut Vec::new());
         assert!(s.w.z < -0.1);
     }
 }
