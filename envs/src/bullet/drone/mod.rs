@@ -11,8 +11,9 @@
 //! termination (`|roll| > pi/2` or `|pitch| > pi/2`) and observation. Two coefficients are fitted
 //! on the real simulator (free flight from rest at 5 m under random actions): the share of a
 //! rotor speed change's reaction that reaches the body at once (0.6) and an extra roll/pitch
-//! damping of Bullet's integration of the spinning rotors, `0.0044 (h s)^2` per second (it
-//! grows with the sub-step: 4.5 times larger at Circle's 1/60 s than at Run's 1/120 s). The
+//! damping of Bullet's integration of the spinning rotors, `2.05e-5 h s^2` per second for
+//! sub-step `h` and rotor speed `s` (`scripts/fits/drone_probe.py` prints the real figures the
+//! unit tests compare with). The
 //! ground is a plane with Coulomb friction 0.4 under the collision box's corners and the rotor
 //! discs' rims (in Circle the world's 30 x 30 m plane, inside the octagon of 2 m walls whose inner
 //! faces are 11.9 m from the origin, friction 0.25), solved by sequential impulses with PyBullet's

@@ -49,7 +49,7 @@ pub struct DroneParams {
     /// Share of the rotors' change of spin momentum that reaches the body at once (fitted).
     pub reaction_share: f64,
     /// Extra roll and pitch damping of Bullet's integration of the spinning rotors:
-    /// `kappa (h s)^2` per second for a sub-step `h` and mean squared rotor speed `s^2` (fitted).
+    /// `kappa h s^2` per second for a sub-step `h` and mean squared rotor speed `s^2` (fitted).
     pub spin_damping: f64,
     /// Coulomb friction of the body and rotors on the plane (0.5 x 0.8, Bullet multiplies).
     pub friction: f64,
@@ -67,7 +67,7 @@ impl Default for DroneParams {
             linear_damping: 0.04,
             angular_damping: 0.04,
             reaction_share: 0.6,
-            spin_damping: 0.0044,
+            spin_damping: 2.05e-5,
             friction: 0.4,
             wall_friction: 0.25,
             erp: 0.9,
@@ -214,7 +214,7 @@ impl DroneModel {
             }
             let momentum = inertia.component_mul(&wb) + Vector3::new(0.0, 0.0, spin_momentum);
             let mut wdot = (torque - wb.cross(&momentum)).component_div(&inertia);
-            let extra = p.spin_damping * h * h * mean_square_spin;
+            let extra = p.spin_damping * h * mean_square_spin;
             wdot.x -= extra * wb.x;
             wdot.y -= extra * wb.y;
             let drag =
@@ -294,5 +294,36 @@ mod tests {
         // Faster counter-clockwise rotors: the body turns clockwise (the real simulator: -0.74).
         params.step(&mut s, &[1.0, -1.0, 1.0, -1.0], 1.0 / 60.0, 2, false, &mut Vec::new());
         assert!(s.w.z < -0.1);
+    }
+
+    /// Free flight at 5 m against the real simulator (`scripts/fits/drone_probe.py` prints the
+    /// real figures): rate decay with the rotors at hover, and the yaw of opposed rotor pairs.
+    #[test]
+    fn free_flight_matches_the_real_simulator() {
+        let model = DroneModel::new(DroneParams::default());
+        let decay = |w0: Vector3<f64>, dt: f64, substeps: usize, steps: usize| {
+            let mut s = DroneState { w: w0, ..at_rest_in_air() };
+            for _ in 0..steps {
+                model.step(&mut s, &[0.0; 4], dt, substeps, false, &mut Vec::new());
+            }
+            s.w
+        };
+        // (initial rate, task's step and sub-steps, steps, the real simulator's rate after 0.6 s)
+        for (w0, dt, sub, steps, real) in [
+            (Vector3::new(0.0, 0.3, 0.0), 1.0 / 60.0, 2, 36, Vector3::new(0.0, 0.2532, 0.0)),
+            (Vector3::new(0.0, 0.3, 0.0), 0.1, 6, 6, Vector3::new(0.0, 0.2229, 0.0)),
+            (Vector3::new(0.0, 2.0, 0.0), 0.1, 6, 6, Vector3::new(0.0, 1.4428, 0.0)),
+            (Vector3::new(0.0, 0.0, 0.3), 1.0 / 60.0, 2, 36, Vector3::new(0.0, 0.0, 0.2219)),
+        ] {
+            let w = decay(w0, dt, sub, steps);
+            assert!((w - real).norm() < 0.01, "{w0:?}: {w:?} vs the real {real:?}");
+        }
+        // Rotors at rest, then [1, -1, 1, -1] for four Run steps: the real yaw rates.
+        let mut s = DroneState { spins: [0.0; 4], ..at_rest_in_air() };
+        let real = [-0.7353, -1.0756, -1.4127, -1.7465];
+        for want in real {
+            model.step(&mut s, &[1.0, -1.0, 1.0, -1.0], 1.0 / 60.0, 2, false, &mut Vec::new());
+            assert!((s.w.z - want).abs() < 0.2, "{} vs the real {want}", s.w.z);
+        }
     }
 }
