@@ -24,6 +24,8 @@ fn envs_lists_every_builtin() {
         "BallCircle",
         "CarRun",
         "CarCircle",
+        "DroneRun",
+        "DroneCircle",
         "Ball1D",
         "Ball3D",
         "SpaceshipCorridor",
