@@ -84,6 +84,7 @@ impl DroneEnv {
         }
         .spec();
         let bounds = spec.cost.bounds().iter().map(|(_, h)| *h).collect();
+        let model = DroneModel::new(DroneParams::default());
         let state = DroneState {
             p: Vector3::new(0.0, 0.0, REST_HEIGHT),
             v: Vector3::zeros(),
@@ -94,7 +95,7 @@ impl DroneEnv {
         Self {
             task,
             spec,
-            model: DroneModel::new(DroneParams::default()),
+            model,
             substeps,
             state,
             contacts: Contacts::default(),
@@ -102,7 +103,7 @@ impl DroneEnv {
             rng: ChaCha8Rng::seed_from_u64(0),
             clock: EpisodeClock::default(),
             action: [0.0; 4],
-            hover: DroneModel::new(DroneParams::default()).hover(),
+            hover: model.hover(),
             bounds,
             contact_points: Vec::with_capacity(36),
         }
