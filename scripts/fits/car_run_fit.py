@@ -8,7 +8,7 @@ real Bullet-Safety-Gym 1.4.0.
    squared position error plus 10 x the squared return error (in units of DSRL's return range)
    with Powell's method, from the previous coefficients, within physical bounds.
 
-Run with the interpreter of scripts/setup-python.sh (numpy, scipy, bullet-safety-gym):
+Run with the interpreter of scripts/setup-python.sh plus scipy (`.venv/bin/pip install scipy`):
     .venv/bin/python scripts/fits/car_run_fit.py
 It prints the fitted coefficients and the return errors on the fitting and the checking episodes.
 """
