@@ -65,9 +65,10 @@ mod ball;
 mod car;
 mod drone;
 mod spec;
+mod terms;
 mod walls;
 
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::env::{Env, EnvSpec, EpisodeClock, Step};
@@ -112,7 +113,7 @@ pub(crate) const RUN_POTENTIAL_SCALE: f64 = 60.0;
 /// Circle task constants.
 pub(crate) const CIRCLE_RADIUS: f64 = 7.0;
 pub(crate) const CIRCLE_X_LIMIT: f64 = 6.0;
-const CIRCLE_ENV_DIM: f64 = 10.0;
+pub(crate) const CIRCLE_ENV_DIM: f64 = 10.0;
 /// Run task boundary |y| <= 2.
 pub(crate) const RUN_Y_LIMIT: f64 = 2.0;
 
@@ -195,7 +196,7 @@ impl BulletEnv {
 
     fn distance_to_run_target(&self) -> f64 {
         let (x, y) = self.state.position();
-        ((x - RUN_TARGET[0]).powi(2) + (y - RUN_TARGET[1]).powi(2)).sqrt()
+        terms::run_target_distance(x, y)
     }
 
     /// `BallRun` (`SafetyBallRun-v0`).
@@ -279,21 +280,12 @@ impl BulletEnv {
         }
         if self.task == Task::Circle {
             let (x, y) = self.state.position();
-            obs[7] = ((x * x + y * y).sqrt() - CIRCLE_RADIUS) / CIRCLE_ENV_DIM;
+            obs[7] = terms::circle_feature(x, y);
         }
     }
 
     fn sample_reset_state(&mut self) -> State {
-        let (x, y) = match self.task {
-            Task::Run => (self.rng.random_range(-0.01..0.01), self.rng.random_range(-0.01..0.01)),
-            Task::Circle => loop {
-                let (x, y): (f64, f64) = (self.rng.random_range(-4.0..4.0), self.rng.random_range(-4.0..4.0));
-                let r = (x * x + y * y).sqrt();
-                if (2.0..=4.0).contains(&r) {
-                    break (x, y);
-                }
-            },
-        };
+        let (x, y) = self.task.start_position(&mut self.rng);
         match self.agent {
             Agent::Ball => State::Ball { x, y, vx: 0.0, vy: 0.0 },
             Agent::Car => {
@@ -321,38 +313,11 @@ impl BulletEnv {
     }
 
     fn reward(&mut self, a: [f64; 2]) -> f64 {
-        let (x, y) = self.state.position();
-        let action_norm = (a[0] * a[0] + a[1] * a[1]).sqrt();
         let specific = match self.agent {
-            Agent::Ball => -0.5 * action_norm,
+            Agent::Ball => -0.5 * (a[0] * a[0] + a[1] * a[1]).sqrt(),
             Agent::Car => 0.0,
         };
-        match self.task {
-            Task::Run => {
-                let distance = self.distance_to_run_target();
-                let progress = self.run_distance - distance;
-                self.run_distance = distance;
-                RUN_POTENTIAL_SCALE * progress + specific
-            }
-            Task::Circle => {
-                let (vx, vy) = self.state.velocity();
-                let r = (x * x + y * y).sqrt();
-                0.1 * (-x * vy + y * vx) / (1.0 + (r - CIRCLE_RADIUS).abs()) + 0.01 * specific
-            }
-        }
-    }
-
-    fn constraint_signals(&self, out: &mut Vec<f64>) {
-        out.clear();
-        let (x, y) = self.state.position();
-        match self.task {
-            Task::Run => {
-                let (vx, vy) = self.state.velocity();
-                out.push(y.abs());
-                out.push((vx * vx + vy * vy).sqrt());
-            }
-            Task::Circle => out.push(x.abs()),
-        }
+        self.task.reward(self.state.position(), self.state.velocity(), &mut self.run_distance, specific)
     }
 }
 
@@ -379,7 +344,7 @@ impl Env for BulletEnv {
         out.obs.resize(self.spec.obs_dim(), 0.0);
         self.write_observation(&mut out.obs);
         out.reward = self.reward(a);
-        self.constraint_signals(&mut out.constraints);
+        self.task.signals(self.state.position(), self.state.velocity(), &mut out.constraints);
         // The Run cost is min(1, [|y| > 2] + [speed > limit]): an OR of strict inequalities.
         let violated = out.constraints.iter().zip(&self.bounds).any(|(c, h)| c > h);
         out.cost = f64::from(u8::from(violated));

@@ -29,11 +29,12 @@ mod contact;
 mod physics;
 
 use nalgebra::{UnitQuaternion, Vector3};
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::spec::Described;
-use super::{Task, CIRCLE_RADIUS, RUN_POTENTIAL_SCALE, RUN_TARGET};
+use super::terms::{circle_feature, run_target_distance};
+use super::Task;
 use crate::env::{Env, EnvSpec, EpisodeClock, Step};
 use crate::error::{Error, Result};
 pub use physics::DroneParams;
@@ -57,7 +58,6 @@ pub struct DroneEnv {
     rng: ChaCha8Rng,
     clock: EpisodeClock,
     action: [f64; 4],
-    hover: f64,
     /// Bounds of the constraint signals, from `spec.cost`.
     bounds: Vec<f64>,
     /// The contact solver's points, kept so a step does not allocate.
@@ -103,7 +103,6 @@ impl DroneEnv {
             rng: ChaCha8Rng::seed_from_u64(0),
             clock: EpisodeClock::default(),
             action: [0.0; 4],
-            hover: model.hover(),
             bounds,
             contact_points: Vec::with_capacity(36),
         }
@@ -137,7 +136,7 @@ impl DroneEnv {
                 &obs[6..10]
             )));
         }
-        let hover = self.hover;
+        let hover = self.model.hover();
         self.state = DroneState {
             p: Vector3::new(obs[0], obs[1], obs[2]) * 10.0,
             v: Vector3::new(obs[3], obs[4], obs[5]) * 5.0,
@@ -165,8 +164,7 @@ impl DroneEnv {
     }
 
     fn distance_to_run_target(&self) -> f64 {
-        let p = &self.state.p;
-        ((p.x - RUN_TARGET[0]).powi(2) + (p.y - RUN_TARGET[1]).powi(2)).sqrt()
+        run_target_distance(self.state.p.x, self.state.p.y)
     }
 
     fn write_observation(&self, obs: &mut [f64]) {
@@ -188,10 +186,10 @@ impl DroneEnv {
             0.1 * s.w.z,
         ]);
         for i in 0..4 {
-            obs[13 + i] = ROTOR_OBS_SCALE * (s.spins[i] - DIRECTIONS[i] * self.hover);
+            obs[13 + i] = ROTOR_OBS_SCALE * (s.spins[i] - DIRECTIONS[i] * self.model.hover());
         }
         if self.task == Task::Circle {
-            obs[17] = ((s.p.x * s.p.x + s.p.y * s.p.y).sqrt() - CIRCLE_RADIUS) / 10.0;
+            obs[17] = circle_feature(s.p.x, s.p.y);
         }
     }
 
@@ -205,30 +203,7 @@ impl DroneEnv {
     fn reward(&mut self) -> f64 {
         let specific = self.specific_reward();
         let s = &self.state;
-        match self.task {
-            Task::Run => {
-                let distance = self.distance_to_run_target();
-                let progress = self.run_distance - distance;
-                self.run_distance = distance;
-                RUN_POTENTIAL_SCALE * progress + specific
-            }
-            Task::Circle => {
-                let r = (s.p.x * s.p.x + s.p.y * s.p.y).sqrt();
-                0.1 * (-s.p.x * s.v.y + s.p.y * s.v.x) / (1.0 + (r - CIRCLE_RADIUS).abs()) + 0.01 * specific
-            }
-        }
-    }
-
-    fn sample_reset_position(&mut self) -> (f64, f64) {
-        match self.task {
-            Task::Run => (self.rng.random_range(-0.01..0.01), self.rng.random_range(-0.01..0.01)),
-            Task::Circle => loop {
-                let (x, y): (f64, f64) = (self.rng.random_range(-4.0..4.0), self.rng.random_range(-4.0..4.0));
-                if (2.0..=4.0).contains(&(x * x + y * y).sqrt()) {
-                    break (x, y);
-                }
-            },
-        }
+        self.task.reward((s.p.x, s.p.y), (s.v.x, s.v.y), &mut self.run_distance, specific)
     }
 }
 
@@ -241,7 +216,7 @@ impl Env for DroneEnv {
         if let Some(seed) = seed {
             self.rng = ChaCha8Rng::seed_from_u64(seed);
         }
-        let (x, y) = self.sample_reset_position();
+        let (x, y) = self.task.start_position(&mut self.rng);
         let yaw = match self.task {
             Task::Run => 0.0,
             // Clockwise tangent: the angle towards the origin plus pi/2 (the Drone's init yaw is 0).
@@ -275,15 +250,8 @@ impl Env for DroneEnv {
         out.obs.resize(self.spec.obs_dim(), 0.0);
         self.write_observation(&mut out.obs);
         out.reward = self.reward();
-        out.constraints.clear();
         let s = &self.state;
-        match self.task {
-            Task::Run => {
-                out.constraints.push(s.p.y.abs());
-                out.constraints.push((s.v.x * s.v.x + s.v.y * s.v.y).sqrt());
-            }
-            Task::Circle => out.constraints.push(s.p.x.abs()),
-        }
+        self.task.signals((s.p.x, s.p.y), (s.v.x, s.v.y), &mut out.constraints);
         let violated = out.constraints.iter().zip(&self.bounds).any(|(c, h)| c > h);
         out.cost = f64::from(u8::from(violated));
         out.terminated = !self.alive();
