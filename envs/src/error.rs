@@ -27,6 +27,9 @@ pub enum Error {
         /// Length that was passed.
         found: usize,
     },
+    /// An observation passed to a state-setting hook does not encode a valid state.
+    #[error("observation: {0}")]
+    InvalidObservation(String),
     /// `step` was called before the first `reset`.
     #[error("step called before reset: call reset(seed) first")]
     NotReset,

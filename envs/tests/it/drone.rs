@@ -150,3 +150,26 @@ fn drone_reset_matches_the_recorded_first_observations() {
         }
     }
 }
+
+#[test]
+fn drone_reset_to_observation_refuses_bad_observations() {
+    let mut env = DroneEnv::run();
+    let good = env.reset(Some(0));
+    assert!(matches!(
+        env.reset_to_observation(&good[..16]),
+        Err(envs::Error::ObservationDim { expected: 17, found: 16 })
+    ));
+    let mut nan = good.clone();
+    nan[3] = f64::NAN;
+    assert!(matches!(env.reset_to_observation(&nan), Err(envs::Error::ObservationDim { .. })));
+    let mut zero_quaternion = good.clone();
+    zero_quaternion[6..10].copy_from_slice(&[0.0; 4]);
+    let err = env.reset_to_observation(&zero_quaternion).unwrap_err();
+    assert!(
+        matches!(err, envs::Error::InvalidObservation(_)) && err.to_string().contains("quaternion"),
+        "{err}"
+    );
+    // A refused observation leaves the env usable.
+    env.reset_to_observation(&good).unwrap();
+    assert!(env.step(&[0.0; 4]).is_ok());
+}

@@ -131,9 +131,10 @@ impl DroneEnv {
         }
         let q = nalgebra::Quaternion::new(obs[9], obs[6], obs[7], obs[8]);
         if q.norm() < 0.5 {
-            return Err(Error::InvalidTask(format!(
-                "the observation's quaternion {:?} is not a rotation",
-                &obs[6..10]
+            return Err(Error::InvalidObservation(format!(
+                "the quaternion at components 6..10, {:?}, has norm {:.3}, not a rotation (norm 1)",
+                &obs[6..10],
+                q.norm()
             )));
         }
         let hover = self.model.hover();
