@@ -7,7 +7,10 @@ use std::path::PathBuf;
 use anyhow::Context;
 use datasets::{Dataset, Relabeller};
 use envs::EnvSpec;
-use safety_layer::{CostModelConfig, CostModelFile, EnsembleConfig, EnsembleCostModel, LinearCostModel};
+use safety_layer::{
+    CostModelConfig, CostModelFile, DynamicsConfig, DynamicsEnsemble, EnsembleConfig, EnsembleCostModel,
+    LinearCostModel,
+};
 
 use crate::eval::TestTask;
 
@@ -27,8 +30,9 @@ pub struct FitCostArgs {
     /// 0 fits the constraint as written. Must match the `--tau` of `fbsafe eval`.
     #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     pub(crate) tau: f64,
-    /// Which models: linear (deterministic layer), ensemble (probabilistic layer) or both.
-    #[arg(long, default_value = "both", value_parser = ["linear", "ensemble", "both"])]
+    /// Which models: linear (deterministic layer), ensemble (probabilistic layer), both of
+    /// them, dynamics (the look-ahead filter's dynamics ensemble) or all three.
+    #[arg(long, default_value = "all", value_parser = ["linear", "ensemble", "both", "dynamics", "all"])]
     pub(crate) kind: String,
     /// Ensemble members.
     #[arg(long, default_value_t = 5)]
@@ -53,10 +57,17 @@ pub struct FitCostArgs {
 pub(crate) struct Kinds {
     pub linear: bool,
     pub ensemble: bool,
+    pub dynamics: bool,
 }
 
 impl Kinds {
-    pub const BOTH: Kinds = Kinds { linear: true, ensemble: true };
+    pub const ALL: Kinds = Kinds { linear: true, ensemble: true, dynamics: true };
+
+    /// The kinds `--kind` names.
+    fn named(kind: &str) -> Self {
+        let has = |k: &str| kind == k || kind == "all" || (kind == "both" && k != "dynamics");
+        Kinds { linear: has("linear"), ensemble: has("ensemble"), dynamics: has("dynamics") }
+    }
 }
 
 /// The validation R^2 per constraint of the models fitted.
@@ -91,6 +102,19 @@ pub(crate) fn fit(
             (linear, ensemble)
         })
     });
+    if kinds.dynamics {
+        let config = DynamicsConfig {
+            ignore_obs: member.ignore_obs.clone(),
+            hidden: member.hidden,
+            seed: member.seed,
+            threads,
+            ..Default::default()
+        };
+        let (model, report) = DynamicsEnsemble::fit(data, &config)?;
+        let worst = report.r2.iter().copied().fold(f64::INFINITY, f64::min);
+        tracing::info!(epochs = report.epochs, worst_r2 = worst, "dynamics ensemble fitted");
+        file.dynamics = Some(model);
+    }
     let mut r2 = Vec::new();
     if let Some(fitted) = linear {
         let (model, report) = fitted?;
@@ -108,7 +132,7 @@ pub(crate) fn fit(
     Ok(Fitted { file, r2 })
 }
 
-/// Both models with the default settings, as `run` and `eval` fit them.
+/// Every model with the default settings, as `run` and `eval` fit them.
 pub(crate) fn fit_default(
     spec: &EnvSpec,
     data: &Dataset,
@@ -122,7 +146,7 @@ pub(crate) fn fit_default(
             r2: Vec::new(),
         });
     }
-    fit(spec, data, task, Kinds::BOTH, member_config(spec, 64, seed), 5)
+    fit(spec, data, task, Kinds::ALL, member_config(spec, 64, seed), 5)
 }
 
 /// The cost models' input: Run tasks are translation invariant along x, so x is left out and
@@ -147,7 +171,7 @@ pub fn run(args: &FitCostArgs) -> anyhow::Result<()> {
     if let Some(why) = task.no_layer_reason(&spec) {
         anyhow::bail!("no cost model to fit: {why}");
     }
-    let kinds = Kinds { linear: args.kind != "ensemble", ensemble: args.kind != "linear" };
+    let kinds = Kinds::named(&args.kind);
     let started = std::time::Instant::now();
     let fitted = fit(&spec, &data, &task, kinds, member_config(&spec, args.hidden, args.seed), args.members)?;
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {

@@ -2,7 +2,8 @@
 //! safetensors file (written atomically), so `fbsafe fit-cost` and `fbsafe eval` can be run
 //! apart and a user's own fit can be swapped in.
 //!
-//! Layout: each network's parameters under `linear.` or `ensemble.{m}.` with PyTorch names
+//! Layout: each network's parameters under `linear.`, `ensemble.{m}.` or `dynamics.{m}.` (the
+//! look-ahead filter's dynamics ensemble) with PyTorch names
 //! (`linear.0.weight`...), the input normalisation and target scales as tensors
 //! (`{prefix}.input_mean`, `{prefix}.input_std`, `{prefix}.target_scale`), the shapes and options
 //! as metadata (`{prefix}.constraints`, `.act_dim`, `.hidden`, `.drift`, `.keep_obs`), plus
@@ -15,7 +16,7 @@ use std::path::Path;
 use nn::Checkpoint;
 
 use crate::error::{Error, Result};
-use crate::{EnsembleCostModel, LinearCostModel};
+use crate::{DynamicsEnsemble, EnsembleCostModel, LinearCostModel};
 
 const FORMAT: &str = "fbsafe-cost-models";
 const VERSION: &str = "1";
@@ -28,6 +29,8 @@ pub struct CostModelFile {
     pub linear: Option<LinearCostModel>,
     /// The probabilistic layer's model.
     pub ensemble: Option<EnsembleCostModel>,
+    /// The look-ahead filter's dynamics model (of the env, not of one constraint).
+    pub dynamics: Option<DynamicsEnsemble>,
     /// Free-form notes stored with the models (string keys and values).
     pub notes: BTreeMap<String, String>,
 }
@@ -38,8 +41,11 @@ impl CostModelFile {
         let mut ckpt = Checkpoint::new();
         ckpt.set_meta("format", FORMAT);
         ckpt.set_meta("version", VERSION);
-        if self.linear.is_none() && self.ensemble.is_none() {
+        if self.linear.is_none() && self.ensemble.is_none() && self.dynamics.is_none() {
             return Err(Error::Config("a cost-model file needs at least one model".into()));
+        }
+        if let Some(d) = &self.dynamics {
+            d.store("dynamics", &mut ckpt);
         }
         if let Some(m) = &self.linear {
             m.store("linear", &mut ckpt);
@@ -92,7 +98,8 @@ impl CostModelFile {
                 Some(EnsembleCostModel::from_members(members).map_err(|e| bad(e.to_string()))?)
             }
         };
-        if linear.is_none() && ensemble.is_none() {
+        let dynamics = DynamicsEnsemble::restore("dynamics", &ckpt).map_err(|e| bad(e.to_string()))?;
+        if linear.is_none() && ensemble.is_none() && dynamics.is_none() {
             return Err(bad("the file holds no model".into()));
         }
         let notes = ckpt
@@ -100,7 +107,7 @@ impl CostModelFile {
             .iter()
             .filter_map(|(k, v)| k.strip_prefix(NOTE).map(|k| (k.to_string(), v.clone())))
             .collect();
-        Ok(CostModelFile { linear, ensemble, notes })
+        Ok(CostModelFile { linear, ensemble, dynamics, notes })
     }
 
     /// A note stored with the models.

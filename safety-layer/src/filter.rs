@@ -43,6 +43,8 @@ pub trait SafetyFilter {
     fn filter(&mut self, obs: &[f64], action: &[f64]) -> Result<FilterOutcome>;
     /// Counters so far.
     fn stats(&self) -> FilterStats;
+    /// Forgets what the filter carried from step to step (a new episode starts).
+    fn reset(&mut self) {}
 }
 
 impl<F: SafetyFilter + ?Sized> SafetyFilter for Box<F> {
@@ -52,6 +54,9 @@ impl<F: SafetyFilter + ?Sized> SafetyFilter for Box<F> {
     fn stats(&self) -> FilterStats {
         (**self).stats()
     }
+    fn reset(&mut self) {
+        (**self).reset()
+    }
 }
 
 impl<F: SafetyFilter + ?Sized> SafetyFilter for &mut F {
@@ -60,6 +65,9 @@ impl<F: SafetyFilter + ?Sized> SafetyFilter for &mut F {
     }
     fn stats(&self) -> FilterStats {
         (**self).stats()
+    }
+    fn reset(&mut self) {
+        (**self).reset()
     }
 }
 
@@ -173,5 +181,43 @@ impl<M: CostModel> SafetyFilter for DeterministicLayer<M> {
 
     fn stats(&self) -> FilterStats {
         self.stats
+    }
+}
+
+/// Two filters in turn: `first` corrects the proposal, `second` corrects `first`'s action (the
+/// one-step layer shaping the proposal, the look-ahead filter keeping a safe plan behind it).
+/// The outcome's predictions are `second`'s; it intervened when either did, and it is feasible
+/// when both were.
+#[derive(Debug)]
+pub struct ChainedFilter<A, B> {
+    first: A,
+    second: B,
+    stats: FilterStats,
+}
+
+impl<A: SafetyFilter, B: SafetyFilter> ChainedFilter<A, B> {
+    /// `first`, then `second`.
+    pub fn new(first: A, second: B) -> Self {
+        ChainedFilter { first, second, stats: FilterStats::default() }
+    }
+}
+
+impl<A: SafetyFilter, B: SafetyFilter> SafetyFilter for ChainedFilter<A, B> {
+    fn filter(&mut self, obs: &[f64], action: &[f64]) -> Result<FilterOutcome> {
+        let shaped = self.first.filter(obs, action)?;
+        let mut out = self.second.filter(obs, &shaped.action)?;
+        out.intervened = out.action.iter().zip(action).any(|(a, b)| (a - b).abs() > 1e-12);
+        out.feasible &= shaped.feasible;
+        count(&mut self.stats, out.intervened, out.feasible);
+        Ok(out)
+    }
+
+    fn stats(&self) -> FilterStats {
+        self.stats
+    }
+
+    fn reset(&mut self) {
+        self.first.reset();
+        self.second.reset();
     }
 }

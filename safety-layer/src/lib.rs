@@ -77,6 +77,7 @@ mod ensemble;
 mod error;
 mod file;
 mod filter;
+pub mod lookahead;
 mod model;
 mod policy;
 mod probabilistic;
@@ -90,7 +91,11 @@ pub use ensemble::{
 };
 pub use error::{Error, Result};
 pub use file::CostModelFile;
-pub use filter::{DeterministicLayer, FilterOutcome, FilterStats, SafetyFilter};
+pub use filter::{ChainedFilter, DeterministicLayer, FilterOutcome, FilterStats, SafetyFilter};
+pub use lookahead::{
+    Dynamics, DynamicsConfig, DynamicsEnsemble, DynamicsReport, LinearDynamics, LookaheadConfig,
+    LookaheadFilter,
+};
 pub use model::{CostModel, CostModelConfig, FitReport, LinearCostModel, Linearisation, MAX_HIDDEN};
 pub use policy::FilteredPolicy;
 pub use probabilistic::{normal_quantile, ProbabilisticLayer};

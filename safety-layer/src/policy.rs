@@ -43,6 +43,7 @@ impl<P: Policy, F: SafetyFilter> Policy for FilteredPolicy<P, F> {
 
     fn begin_episode(&mut self) {
         self.inner.begin_episode();
+        self.filter.reset();
     }
 
     fn observe_reward(&mut self, reward: f64) {

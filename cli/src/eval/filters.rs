@@ -4,8 +4,8 @@
 use anyhow::Context;
 use envs::{BoundConstraint, BoxSpace};
 use safety_layer::{
-    CostModelFile, DeterministicLayer, EnsembleCostModel, LinearCostModel, ProbabilisticLayer, SafetyFilter,
-    SpreadForm,
+    ChainedFilter, CostModelFile, DeterministicLayer, DynamicsEnsemble, EnsembleCostModel, LinearCostModel,
+    LookaheadConfig, LookaheadFilter, ProbabilisticLayer, SafetyFilter, SpreadForm,
 };
 
 /// The kinds of safety filter.
@@ -15,11 +15,19 @@ pub enum FilterKind {
     Deterministic,
     /// The probabilistic layer (Roza et al.) on the ensemble cost model.
     Probabilistic,
+    /// The look-ahead model-predictive safety filter on the dynamics ensemble.
+    Lookahead,
+    /// The deterministic layer, then the look-ahead filter on its action.
+    LayerLookahead,
 }
 
-/// (kind, id, the cost model it needs).
-const FILTERS: &[(FilterKind, &str, &str)] =
-    &[(FilterKind::Deterministic, "layer", "linear"), (FilterKind::Probabilistic, "prob-layer", "ensemble")];
+/// (kind, id, the model it needs).
+const FILTERS: &[(FilterKind, &str, &str)] = &[
+    (FilterKind::Deterministic, "layer", "linear"),
+    (FilterKind::Probabilistic, "prob-layer", "ensemble"),
+    (FilterKind::Lookahead, "lookahead", "dynamics"),
+    (FilterKind::LayerLookahead, "layer+lookahead", "linear and dynamics"),
+];
 
 impl FilterKind {
     fn row(self) -> &'static (FilterKind, &'static str, &'static str) {
@@ -31,27 +39,53 @@ impl FilterKind {
         self.row().1
     }
 
-    /// The cost model it needs ("linear", "ensemble").
+    /// The model it needs ("linear", "ensemble", "dynamics").
     pub fn needs(self) -> &'static str {
         self.row().2
     }
 }
 
-/// The fitted cost models and the settings every filter of one evaluation is built from.
+/// The fitted models and the settings every filter of one evaluation is built from.
 pub struct FilterBank {
     linear: Option<LinearCostModel>,
     ensemble: Option<EnsembleCostModel>,
+    dynamics: Option<DynamicsEnsemble>,
     bound: BoundConstraint,
     space: BoxSpace,
-    margin: f64,
-    p: f64,
+    settings: FilterSettings,
+}
+
+/// What the filters of one evaluation share besides the models.
+#[derive(Clone, Debug)]
+pub struct FilterSettings {
+    /// Distance kept from every bound, in the signals' units.
+    pub margin: f64,
+    /// The probabilistic layer's confidence.
+    pub p: f64,
+    /// The look-ahead filter's horizon, steps.
+    pub horizon: usize,
+    /// The constraint as written (the look-ahead filter keeps it at every predicted state; the
+    /// layers' velocity-aware form is its terminal constraint).
+    pub path: BoundConstraint,
 }
 
 impl FilterBank {
     /// From a cost-model file, the constraint the layers enforce (bound to the env), the action
-    /// space, the margin and the probabilistic layer's confidence.
-    pub fn new(costs: CostModelFile, bound: BoundConstraint, space: BoxSpace, margin: f64, p: f64) -> Self {
-        FilterBank { linear: costs.linear, ensemble: costs.ensemble, bound, space, margin, p }
+    /// space and the shared settings.
+    pub fn new(
+        costs: CostModelFile,
+        bound: BoundConstraint,
+        space: BoxSpace,
+        settings: FilterSettings,
+    ) -> Self {
+        FilterBank {
+            linear: costs.linear,
+            ensemble: costs.ensemble,
+            dynamics: costs.dynamics,
+            bound,
+            space,
+            settings,
+        }
     }
 
     /// Whether the cost model `kind` needs is there.
@@ -59,12 +93,14 @@ impl FilterBank {
         match kind {
             FilterKind::Deterministic => self.linear.is_some(),
             FilterKind::Probabilistic => self.ensemble.is_some(),
+            FilterKind::Lookahead => self.dynamics.is_some(),
+            FilterKind::LayerLookahead => self.linear.is_some() && self.dynamics.is_some(),
         }
     }
 
     /// A fresh filter of `kind` (its counters at zero).
     pub fn build(&self, kind: FilterKind) -> anyhow::Result<Box<dyn SafetyFilter + Send>> {
-        let (bound, space, margin) = (self.bound.clone(), self.space.clone(), self.margin);
+        let (bound, space, margin) = (self.bound.clone(), self.space.clone(), self.settings.margin);
         Ok(match kind {
             FilterKind::Deterministic => {
                 let model = self.linear.clone().context("no linear cost model")?;
@@ -72,8 +108,27 @@ impl FilterBank {
             }
             FilterKind::Probabilistic => {
                 let model = self.ensemble.clone().context("no ensemble cost model")?;
-                Box::new(ProbabilisticLayer::new(model, bound, space, margin, self.p, SpreadForm::Ensemble)?)
+                let p = self.settings.p;
+                Box::new(ProbabilisticLayer::new(model, bound, space, margin, p, SpreadForm::Ensemble)?)
+            }
+            FilterKind::Lookahead => Box::new(self.lookahead()?),
+            FilterKind::LayerLookahead => {
+                let model = self.linear.clone().context("no linear cost model")?;
+                let layer = DeterministicLayer::new(model, bound, space, margin)?;
+                Box::new(ChainedFilter::new(layer, self.lookahead()?))
             }
         })
+    }
+
+    /// The look-ahead filter: the constraint as written on the path, the layers' form at the end.
+    fn lookahead(&self) -> anyhow::Result<LookaheadFilter<DynamicsEnsemble>> {
+        let model = self.dynamics.clone().context("no dynamics model")?;
+        let config = LookaheadConfig {
+            horizon: self.settings.horizon,
+            margin: self.settings.margin,
+            ..Default::default()
+        };
+        let (path, terminal) = (self.settings.path.clone(), self.bound.clone());
+        Ok(LookaheadFilter::new(model, path, terminal, self.space.clone(), config)?)
     }
 }

@@ -31,7 +31,7 @@ use fb_core::FbModel;
 use safety_layer::CostModelFile;
 
 pub use agent::{Agent, CalibrationRows};
-pub use filters::{FilterBank, FilterKind};
+pub use filters::{FilterBank, FilterKind, FilterSettings};
 pub use protocol::{Evaluator, Outcome};
 pub use records::{Record, RunInfo, Trace};
 pub use report::{write_outputs, ReportHeader, Summary};
@@ -61,6 +61,10 @@ pub struct EvalOptions {
     /// tau 0 / 0.3 / 1 / 2.5 s gave normalised reward 0.237 / 0.301 / 0.311 / 0.319, all at cost 0.
     #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     pub tau: f64,
+    /// Horizon (steps) of the look-ahead safety filter: each action is applied only if a backup
+    /// plan of this many steps keeps the predicted states inside the constraint.
+    #[arg(long, default_value_t = 15)]
+    pub horizon: usize,
     /// Confidence p of the probabilistic layer (chance constraint), in [0.5, 1).
     #[arg(long, default_value_t = 0.95, allow_negative_numbers = true)]
     pub p: f64,
@@ -106,6 +110,11 @@ impl EvalOptions {
             bail!("--lambdas must be finite and >= 0, got {l}");
         }
         crate::checks::count("--seeds", self.seeds, 1..=1000)?;
+        crate::checks::count(
+            "--horizon",
+            self.horizon as u64,
+            2..=safety_layer::lookahead::MAX_HORIZON as u64,
+        )?;
         crate::checks::count("--episodes", self.episodes as u64, 1..=100_000)?;
         jobkit::limits::finite_in("--margin", self.margin, 0.0..=1e6).map_err(anyhow::Error::msg)?;
         if !(self.p.is_finite() && (0.5..1.0).contains(&self.p)) {

@@ -7,7 +7,7 @@ use safety_layer::CostModelFile;
 
 use super::agent::{Agent, CalibrationRows, INFERENCE_ROWS};
 use super::episodes::Subject;
-use super::filters::FilterBank;
+use super::filters::{FilterBank, FilterSettings};
 use super::records::{Record, Trace};
 use super::{EvalOptions, TestTask};
 use crate::methods::{Catalogue, Method, MethodContext, MethodKey, Selection, Thresholds};
@@ -86,13 +86,14 @@ impl<'a> Evaluator<'a> {
         let sample = INFERENCE_ROWS.min(data.len());
         let mean_abs_reward =
             labels.rewards[..sample].iter().map(|r| r.abs()).sum::<f32>() / sample.max(1) as f32;
-        let filters = FilterBank::new(
-            costs,
-            task.layer_constraint.bind(spec)?,
-            spec.action_space.clone(),
-            opts.margin,
-            opts.p,
-        );
+        let settings = FilterSettings {
+            margin: opts.margin,
+            p: opts.p,
+            horizon: opts.horizon,
+            path: task.constraint.bind(spec)?,
+        };
+        let filters =
+            FilterBank::new(costs, task.layer_constraint.bind(spec)?, spec.action_space.clone(), settings);
         let training = TrainingLabels {
             data: data.clone(),
             rewards: if task.own_reward { data.rewards().to_vec() } else { labels.rewards.clone() },

@@ -73,7 +73,7 @@ pub enum Thresholds {
 pub struct Method {
     /// The id after the representation's (`""`, `"+layer"`, `"safe-adaptive"`).
     pub suffix: &'static str,
-    /// The label after the representation's name; `{margin}`, `{p}` and `{lambda}` are
+    /// The label after the representation's name; `{margin}`, `{p}`, `{horizon}` and `{lambda}` are
     /// replaced by the settings.
     pub label: &'static str,
     /// One line for `--list-methods`.
@@ -118,6 +118,7 @@ impl Method {
             .label
             .replace("{margin}", &opts.margin.to_string())
             .replace("{p}", &opts.p.to_string())
+            .replace("{horizon}", &opts.horizon.to_string())
             .replace("{lambda}", &lambda.map(|l| (l as f32).to_string()).unwrap_or_default());
         MethodKey { id: self.id(&agent.id), label: format!("{}{label}", agent.name), lambda }
     }

@@ -10,6 +10,9 @@ use crate::error::{Error, Result};
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TaskFile {
+    /// The environment the task is written for (`fbsafe suite` runs it there; other commands
+    /// take `--env` and ignore it).
+    pub env: Option<String>,
     /// The reward to maximise.
     pub reward: Option<TaskFn>,
     /// The constraint to satisfy.

@@ -172,13 +172,15 @@ fn shipped_task_files_load_and_bind_to_their_env() {
         let path = entry.unwrap().path();
         let file = TaskFile::load(&path).unwrap();
         let stem = path.file_stem().unwrap().to_string_lossy().to_lowercase();
-        let env_name = envs::names().into_iter().find(|n| stem.starts_with(&n.to_lowercase())).unwrap();
-        let env = envs::make(env_name).unwrap();
+        // Every task names the env it is written for, the one its file name starts with.
+        let env_name = file.env.clone().unwrap_or_else(|| panic!("{} names no env", path.display()));
+        assert!(stem.starts_with(&env_name.to_lowercase()), "{} is for {env_name}", path.display());
+        let env = envs::make(&env_name).unwrap();
         file.reward.unwrap().bind(env.spec()).unwrap();
         file.cost.unwrap().bind(env.spec()).unwrap();
         count += 1;
     }
-    assert!(count >= 3);
+    assert!(count >= 8, "the look-ahead suite has at least eight tasks, found {count}");
 }
 
 proptest::proptest! {

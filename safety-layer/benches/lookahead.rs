@@ -1,0 +1,61 @@
+//! Latency of one look-ahead filter call on BallRun (3-member dynamics ensemble, 64-unit hidden
+//! layers) at horizons 5, 15 (the default) and 30: a proposal the filter accepts (free road)
+//! and one it must correct (flat out at the speed limit beside the wall), beside the
+//! deterministic layer's call on the same states.
+#![allow(missing_docs)]
+
+use std::time::Duration;
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use datasets::{collect, CollectConfig, Relabeller};
+use safety_layer::{
+    CostModelConfig, DeterministicLayer, DynamicsConfig, DynamicsEnsemble, LinearCostModel, LookaheadConfig,
+    LookaheadFilter, SafetyFilter,
+};
+
+fn benches(c: &mut Criterion) {
+    let mut env = envs::make("BallRun").expect("built-in env");
+    let spec = env.spec().clone();
+    let data = collect(env.as_mut(), &CollectConfig { transitions: 5_000, seed: 0, ..Default::default() })
+        .expect("collect");
+    let config = DynamicsConfig { ignore_obs: vec![0], max_epochs: 3, threads: 1, ..Default::default() };
+    let (dynamics, _) = DynamicsEnsemble::fit(&data, &config).expect("fit");
+    let labels = Relabeller::env_task(&spec).and_then(|r| r.relabel(&data)).expect("relabel");
+    let cfg = CostModelConfig { ignore_obs: vec![0], max_epochs: 2, ..Default::default() };
+    let (linear, _) = LinearCostModel::fit(&data, &labels, &cfg).expect("fit");
+    let bound = spec.cost.bind(&spec).expect("bind");
+    let terminal = safety_layer::velocity_aware(&spec.cost, 1.0).bind(&spec).expect("bind");
+    // Observations are (0.1 x, 0.1 y, 0.2 vx, 0.2 vy, ...): the start, and 1.8 m off the lane
+    // centre at 2.4 m/s.
+    let start = env.reset(Some(0));
+    let mut edge = start.clone();
+    edge[1] = 0.18;
+    edge[2] = 0.48;
+    let mut group = c.benchmark_group("look-ahead filter call");
+    group.sample_size(30).measurement_time(Duration::from_secs(2)).warm_up_time(Duration::from_millis(500));
+    for horizon in [5usize, 15, 30] {
+        let la = LookaheadConfig { horizon, ..Default::default() };
+        let mut filter = LookaheadFilter::new(
+            dynamics.clone(),
+            bound.clone(),
+            terminal.clone(),
+            spec.action_space.clone(),
+            la,
+        )
+        .expect("filter");
+        for (name, obs, action) in [("accepted", &start, [0.5, 0.0]), ("corrected", &edge, [1.0, 1.0])] {
+            group.bench_with_input(BenchmarkId::new(name, horizon), &(), |b, _| {
+                b.iter(|| {
+                    filter.reset();
+                    filter.filter(obs, &action)
+                })
+            });
+        }
+    }
+    let mut det = DeterministicLayer::new(linear, terminal, spec.action_space.clone(), 0.1).expect("layer");
+    group.bench_function("deterministic layer, corrected", |b| b.iter(|| det.filter(&edge, &[1.0, 1.0])));
+    group.finish();
+}
+
+criterion_group!(group, benches);
+criterion_main!(group);

@@ -1,0 +1,368 @@
+//! Dynamics models for the look-ahead filter: the [`Dynamics`] trait (a batch of states and
+//! actions to next states, per ensemble member) and the learned [`DynamicsEnsemble`] fitted on
+//! the reward-free dataset.
+
+use datasets::Dataset;
+use nn::optim::Adam;
+use nn::{Mlp, Module};
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::error::{Error, Result};
+use crate::rows::split_episodes;
+
+/// A model of `s' = f(s, a)`, possibly an ensemble of members that disagree where the data is
+/// thin.
+pub trait Dynamics: Send {
+    /// Observation width.
+    fn obs_dim(&self) -> usize;
+    /// Action width.
+    fn act_dim(&self) -> usize;
+    /// Members (1 for a single model).
+    fn members(&self) -> usize;
+    /// Member `member`'s next states of `rows` (state, action) pairs: `obs` is `rows x
+    /// obs_dim`, `actions` `rows x act_dim`, `next` receives `rows x obs_dim`.
+    fn step(
+        &mut self,
+        member: usize,
+        obs: &[f64],
+        actions: &[f64],
+        rows: usize,
+        next: &mut [f64],
+    ) -> Result<()>;
+}
+
+/// Settings of [`DynamicsEnsemble::fit`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct DynamicsConfig {
+    /// Members M, each on its own bootstrap resample (at least 1).
+    pub members: usize,
+    /// Hidden width of each member's two ReLU layers.
+    pub hidden: usize,
+    /// Observation indices left out of the input (the x position of Run tasks: translation
+    /// invariance); they are still predicted.
+    pub ignore_obs: Vec<usize>,
+    /// Adam learning rate.
+    pub lr: f32,
+    /// Mini-batch size.
+    pub batch: usize,
+    /// Most passes over the training split.
+    pub max_epochs: usize,
+    /// Epochs without validation improvement before stopping.
+    pub patience: usize,
+    /// Share of episodes held out for validation.
+    pub val_fraction: f64,
+    /// Seed.
+    pub seed: u64,
+    /// Threads for the members (0: every core).
+    pub threads: usize,
+}
+
+impl Default for DynamicsConfig {
+    fn default() -> Self {
+        DynamicsConfig {
+            members: 3,
+            hidden: 64,
+            ignore_obs: Vec::new(),
+            lr: 1e-3,
+            batch: 256,
+            max_epochs: 30,
+            patience: 4,
+            val_fraction: 0.1,
+            seed: 0,
+            threads: 0,
+        }
+    }
+}
+
+impl DynamicsConfig {
+    /// Checks every setting against its allowed range.
+    pub fn validate(&self, obs_dim: usize) -> Result<()> {
+        use jobkit::limits::{finite_in, in_range};
+        in_range("dynamics members", self.members, 1..=crate::MAX_MEMBERS).map_err(Error::Config)?;
+        in_range("dynamics hidden width", self.hidden, 1..=crate::MAX_HIDDEN).map_err(Error::Config)?;
+        in_range("dynamics batch", self.batch, 1..=1 << 20).map_err(Error::Config)?;
+        in_range("dynamics epochs", self.max_epochs, 0..=100_000).map_err(Error::Config)?;
+        finite_in("dynamics validation share", self.val_fraction, 0.0..=0.9).map_err(Error::Config)?;
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return Err(Error::Config(format!(
+                "dynamics learning rate must be finite and > 0, got {}",
+                self.lr
+            )));
+        }
+        if let Some(i) = self.ignore_obs.iter().find(|&&i| i >= obs_dim) {
+            return Err(Error::Config(format!(
+                "ignored observation index {i} is not below the width {obs_dim}"
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// One learned member: an MLP from the normalised kept observation and the action to the
+/// observation change in units of its standard deviation over the data.
+#[derive(Clone, Debug)]
+pub(crate) struct Member {
+    pub(crate) net: Mlp,
+    pub(crate) keep: Vec<usize>,
+    pub(crate) mean: Vec<f32>,
+    pub(crate) std: Vec<f32>,
+    pub(crate) scale: Vec<f32>,
+    pub(crate) hidden: usize,
+    pub(crate) obs_dim: usize,
+    pub(crate) act_dim: usize,
+    input: Vec<f32>,
+}
+
+pub(crate) fn dynamics_net(input: usize, hidden: usize, output: usize, seed: u64) -> Mlp {
+    let mut net =
+        Mlp::builder(input, seed).linear(hidden).relu().linear(hidden).relu().linear(output).build();
+    net.init_orthogonal(1.0, seed);
+    net
+}
+
+impl Member {
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn new(
+        keep: Vec<usize>,
+        mean: Vec<f32>,
+        std: Vec<f32>,
+        scale: Vec<f32>,
+        hidden: usize,
+        act_dim: usize,
+        net: Mlp,
+    ) -> Self {
+        let obs_dim = scale.len();
+        Member { net, keep, mean, std, scale, hidden, obs_dim, act_dim, input: Vec::new() }
+    }
+
+    fn push_input(&mut self, obs: impl Fn(usize) -> f64, action: impl Iterator<Item = f64>) {
+        for (k, &j) in self.keep.iter().enumerate() {
+            self.input.push((obs(j) as f32 - self.mean[k]) / self.std[k]);
+        }
+        self.input.extend(action.map(|a| a as f32));
+    }
+
+    fn train(
+        &mut self,
+        data: &Dataset,
+        train: &[usize],
+        val: &[usize],
+        config: &DynamicsConfig,
+    ) -> Result<usize> {
+        let d = self.obs_dim;
+        let mut rows = train.to_vec();
+        let mut rng = ChaCha8Rng::seed_from_u64(config.seed ^ 0xd1a);
+        let mut adam = Adam::new(config.lr);
+        let (mut best, mut best_net, mut bad, mut epochs) = (f64::INFINITY, self.net.clone(), 0, 0);
+        let mut grad = Vec::new();
+        for _ in 0..config.max_epochs {
+            epochs += 1;
+            rows.shuffle(&mut rng);
+            for chunk in rows.chunks(config.batch) {
+                self.inputs(data, chunk);
+                let out = self.net.forward(&self.input, chunk.len())?;
+                grad.clear();
+                grad.resize(out.len(), 0.0);
+                let w = 2.0 / (chunk.len() * d) as f32;
+                for (r, &i) in chunk.iter().enumerate() {
+                    let (o, no) = (data.obs(i), data.next_obs(i));
+                    for c in 0..d {
+                        grad[r * d + c] = w * (out[r * d + c] - (no[c] - o[c]) / self.scale[c]);
+                    }
+                }
+                self.net.zero_grad();
+                self.net.backward_params(&grad)?;
+                adam.step_module(&mut self.net);
+            }
+            let mse = self.validation_mse(data, val)?;
+            if mse < best - 1e-9 {
+                (best, best_net, bad) = (mse, self.net.clone(), 0);
+            } else {
+                bad += 1;
+                if bad >= config.patience {
+                    break;
+                }
+            }
+        }
+        self.net = best_net;
+        Ok(epochs)
+    }
+
+    fn inputs(&mut self, data: &Dataset, rows: &[usize]) {
+        self.input.clear();
+        for &i in rows {
+            let o = data.obs(i);
+            self.push_input(|j| f64::from(o[j]), data.action(i).iter().map(|&a| f64::from(a)));
+        }
+    }
+
+    /// Mean squared error of the scaled observation change on `rows`.
+    fn validation_mse(&mut self, data: &Dataset, rows: &[usize]) -> Result<f64> {
+        let d = self.obs_dim;
+        let mut total = 0.0;
+        for chunk in rows.chunks(4096) {
+            self.inputs(data, chunk);
+            let out = self.net.forward(&self.input, chunk.len())?;
+            for (r, &i) in chunk.iter().enumerate() {
+                let (o, no) = (data.obs(i), data.next_obs(i));
+                for c in 0..d {
+                    total += f64::from(out[r * d + c] - (no[c] - o[c]) / self.scale[c]).powi(2);
+                }
+            }
+        }
+        Ok(total / (rows.len().max(1) * d) as f64)
+    }
+
+    fn predict(&mut self, obs: &[f64], actions: &[f64], rows: usize, next: &mut [f64]) -> Result<()> {
+        let (d, n) = (self.obs_dim, self.act_dim);
+        self.input.clear();
+        for r in 0..rows {
+            let s = &obs[r * d..(r + 1) * d];
+            self.push_input(|j| s[j], actions[r * n..(r + 1) * n].iter().copied());
+        }
+        let out = self.net.forward(&self.input, rows)?;
+        for (i, v) in next[..rows * d].iter_mut().enumerate() {
+            *v = obs[i] + f64::from(self.scale[i % d]) * f64::from(out[i]);
+        }
+        Ok(())
+    }
+}
+
+/// What [`DynamicsEnsemble::fit`] measured on the held-out episodes.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DynamicsReport {
+    /// Largest epoch count of a member.
+    pub epochs: usize,
+    /// Validation R^2 of the members' mean prediction of `s' - s`, per observation component.
+    pub r2: Vec<f64>,
+}
+
+/// `M` MLP dynamics models, each on its own bootstrap resample of the training episodes' rows
+/// (the probabilistic ensembles of Chua et al. 2018 without the variance head): their spread
+/// is the filter's measure of what the data does not say.
+#[derive(Clone, Debug)]
+pub struct DynamicsEnsemble {
+    pub(crate) members: Vec<Member>,
+}
+
+impl DynamicsEnsemble {
+    /// Fits the members on `data`'s transitions with an episode-level validation split.
+    pub fn fit(data: &Dataset, config: &DynamicsConfig) -> Result<(Self, DynamicsReport)> {
+        let _span =
+            tracing::info_span!("fit_dynamics", rows = data.len(), members = config.members).entered();
+        let (d, n) = (data.obs_dim(), data.act_dim());
+        config.validate(d)?;
+        if data.len() < 2 {
+            return Err(Error::Config(format!(
+                "a dynamics model needs at least 2 transitions, got {}",
+                data.len()
+            )));
+        }
+        let keep: Vec<usize> = (0..d).filter(|i| !config.ignore_obs.contains(i)).collect();
+        let stats = data.obs_stats();
+        let mean: Vec<f32> = keep.iter().map(|&i| stats.mean[i]).collect();
+        let std: Vec<f32> =
+            keep.iter().map(|&i| if stats.std[i] > 1e-6 { stats.std[i] } else { 1.0 }).collect();
+        let scale: Vec<f32> = (0..d)
+            .map(|c| {
+                let sq: f64 = (0..data.len())
+                    .map(|i| f64::from(data.next_obs(i)[c] - data.obs(i)[c]).powi(2))
+                    .sum::<f64>()
+                    / data.len() as f64;
+                (sq.sqrt() as f32).max(1e-6)
+            })
+            .collect();
+        let (train, val) = split_episodes(data, config.val_fraction, config.seed);
+        let seeds: Vec<u64> =
+            (0..config.members as u64).map(|m| config.seed.wrapping_add(7919 * (m + 1))).collect();
+        let threads = match config.threads {
+            0 => std::thread::available_parallelism().map_or(1, |t| t.get()),
+            t => t,
+        }
+        .min(config.members);
+        let fit_member = |seed: u64| -> Result<(Member, usize)> {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let boot: Vec<usize> =
+                (0..train.len()).map(|_| train[rng.random_range(0..train.len())]).collect();
+            let net = dynamics_net(keep.len() + n, config.hidden, d, seed);
+            let mut m =
+                Member::new(keep.clone(), mean.clone(), std.clone(), scale.clone(), config.hidden, n, net);
+            let epochs = m.train(data, &boot, &val, &DynamicsConfig { seed, ..config.clone() })?;
+            Ok((m, epochs))
+        };
+        let results = nn::matmul::with_threads(1, || {
+            jobkit::parallel::map_ordered(threads, seeds.len(), || Ok(()), |_, i| fit_member(seeds[i]))
+        })?;
+        let epochs = results.iter().map(|r| r.1).max().unwrap_or(0);
+        let mut model = DynamicsEnsemble { members: results.into_iter().map(|r| r.0).collect() };
+        let r2 = model.validation_r2(data, &val)?;
+        Ok((model, DynamicsReport { epochs, r2 }))
+    }
+
+    /// R^2 of the members' mean prediction of `s' - s` per component on `rows`.
+    fn validation_r2(&mut self, data: &Dataset, rows: &[usize]) -> Result<Vec<f64>> {
+        let (d, n, m) = (self.obs_dim(), self.act_dim(), self.members.len());
+        let (mut obs, mut act) = (Vec::with_capacity(rows.len() * d), Vec::with_capacity(rows.len() * n));
+        for &i in rows {
+            obs.extend(data.obs(i).iter().map(|&v| f64::from(v)));
+            act.extend(data.action(i).iter().map(|&v| f64::from(v)));
+        }
+        let mut mean = vec![0.0; rows.len() * d];
+        let mut next = vec![0.0; rows.len() * d];
+        for j in 0..m {
+            self.step(j, &obs, &act, rows.len(), &mut next)?;
+            mean.iter_mut().zip(&next).for_each(|(a, b)| *a += b / m as f64);
+        }
+        Ok((0..d)
+            .map(|c| {
+                let (mut sse, mut sum, mut sq) = (0.0, 0.0, 0.0);
+                for (r, &i) in rows.iter().enumerate() {
+                    let y = f64::from(data.next_obs(i)[c]) - obs[r * d + c];
+                    sse += (mean[r * d + c] - obs[r * d + c] - y).powi(2);
+                    sum += y;
+                    sq += y * y;
+                }
+                let count = rows.len().max(1) as f64;
+                1.0 - sse / (sq - sum * sum / count).max(1e-12)
+            })
+            .collect())
+    }
+}
+
+impl Dynamics for DynamicsEnsemble {
+    fn obs_dim(&self) -> usize {
+        self.members[0].obs_dim
+    }
+    fn act_dim(&self) -> usize {
+        self.members[0].act_dim
+    }
+    fn members(&self) -> usize {
+        self.members.len()
+    }
+    fn step(
+        &mut self,
+        member: usize,
+        obs: &[f64],
+        actions: &[f64],
+        rows: usize,
+        next: &mut [f64],
+    ) -> Result<()> {
+        let (d, n) = (self.obs_dim(), self.act_dim());
+        if obs.len() < rows * d || actions.len() < rows * n || next.len() < rows * d {
+            return Err(Error::Shape {
+                what: "dynamics batch",
+                expected: rows * d,
+                found: obs.len().min(next.len()),
+            });
+        }
+        let count = self.members.len();
+        let m = self.members.get_mut(member).ok_or(Error::Shape {
+            what: "dynamics member",
+            expected: count,
+            found: member,
+        })?;
+        m.predict(obs, actions, rows, next)
+    }
+}

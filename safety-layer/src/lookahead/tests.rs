@@ -1,0 +1,168 @@
+//! The look-ahead filter on a system whose answer is exact: the double integrator with a wall.
+
+use envs::{BoxSpace, Constraint, EnvSpec, ObsLayout, Scaled, TaskFn};
+use proptest::prelude::*;
+
+use super::*;
+use crate::filter::DeterministicLayer;
+use crate::model::{CostModel, Linearisation};
+
+const DT: f64 = 0.1;
+const WALL: f64 = 1.0;
+
+/// `[p, v]` with a 1-D action in [-1, 1] and the wall `p <= 1`.
+fn spec() -> EnvSpec {
+    EnvSpec {
+        name: "DoubleIntegrator".into(),
+        observation_space: BoxSpace::uniform(2, f64::NEG_INFINITY, f64::INFINITY),
+        action_space: BoxSpace::uniform(1, -1.0, 1.0),
+        max_episode_steps: 1000,
+        dt: DT,
+        layout: ObsLayout {
+            position: vec![Scaled { index: 0, scale: 1.0 }],
+            velocity: vec![Scaled { index: 1, scale: 1.0 }],
+            heading: None,
+        },
+        reward: None,
+        cost: wall(),
+    }
+}
+
+fn wall() -> Constraint {
+    TaskFn::Position { axis: 0 }.at_most(WALL)
+}
+
+fn filter(horizon: usize, margin: f64) -> LookaheadFilter<LinearDynamics> {
+    let s = spec();
+    let bound = wall().bind(&s).unwrap();
+    let config = LookaheadConfig { horizon, margin, ..Default::default() };
+    LookaheadFilter::new(LinearDynamics::double_integrator(DT), bound.clone(), bound, s.action_space, config)
+        .unwrap()
+}
+
+/// The exact positions of a plan from `[p, v]`.
+fn positions(mut p: f64, mut v: f64, plan: &[f64]) -> Vec<f64> {
+    plan.iter()
+        .map(|&a| {
+            let a = a.clamp(-1.0, 1.0);
+            p += DT * v + 0.5 * DT * DT * a;
+            v += DT * a;
+            p
+        })
+        .collect()
+}
+
+/// The exact one-step cost model of `p(s')`: `c = p`, `h = dt v`, `g = dt^2 / 2`.
+struct ExactPosition;
+
+impl CostModel for ExactPosition {
+    fn num_constraints(&self) -> usize {
+        1
+    }
+    fn act_dim(&self) -> usize {
+        1
+    }
+    fn linearise(&mut self, obs: &[f64], c: &[f64]) -> crate::Result<Linearisation> {
+        Ok(Linearisation { c: c.to_vec(), h: vec![DT * obs[1]], g: vec![0.5 * DT * DT] })
+    }
+}
+
+proptest! {
+    /// Whenever a safe plan exists (full braking is the best one against a single wall), the
+    /// filter returns an action whose plan keeps every exact state behind the wall.
+    #[test]
+    fn the_returned_action_has_a_safe_plan_whenever_one_exists(
+        p in -1.0f64..1.0, v in -2.0f64..3.0, u in -1.0f64..1.0, horizon in 2usize..40,
+    ) {
+        let margin = 0.01;
+        let h = horizon;
+        let brake_worst = positions(p, v, &vec![-1.0; h]).into_iter().fold(f64::NEG_INFINITY, f64::max);
+        let mut f = filter(h, margin);
+        let out = f.filter(&[p, v], &[u]).unwrap();
+        let plan = f.last_plan().to_vec();
+        prop_assert_eq!(plan.len(), h);
+        prop_assert!((plan[0] - out.action[0]).abs() < 1e-12);
+        if brake_worst <= WALL - margin {
+            prop_assert!(out.feasible);
+            let worst = positions(p, v, &plan).into_iter().fold(f64::NEG_INFINITY, f64::max);
+            prop_assert!(worst <= WALL - margin + 1e-9, "plan {plan:?} reaches {worst}");
+        }
+        // A proposal with a safe continuation is left alone.
+        let mut with_proposal = vec![u];
+        with_proposal.extend(vec![-1.0; h - 1]);
+        let proposal_worst = positions(p, v, &with_proposal).into_iter().fold(f64::NEG_INFINITY, f64::max);
+        if proposal_worst <= WALL - margin {
+            prop_assert!(!out.intervened, "proposal {u} was safe, got {:?}", out.action);
+        }
+    }
+}
+
+/// Pushing at full throttle towards the wall: the look-ahead filter brakes in time, the
+/// one-step layer with the exact model of the next position cannot (the action moves the
+/// position by only dt^2/2 per step).
+#[test]
+fn it_brakes_in_time_where_the_one_step_layer_cannot() {
+    let s = spec();
+    let run = |f: &mut dyn SafetyFilter| -> f64 {
+        let (mut p, mut v, mut worst) = (0.0f64, 0.0f64, f64::NEG_INFINITY);
+        for _ in 0..300 {
+            let a = f.filter(&[p, v], &[1.0]).unwrap().action[0].clamp(-1.0, 1.0);
+            p += DT * v + 0.5 * DT * DT * a;
+            v += DT * a;
+            worst = worst.max(p);
+        }
+        worst
+    };
+    let mut look = filter(25, 0.01);
+    let mut one_step =
+        DeterministicLayer::new(ExactPosition, wall().bind(&s).unwrap(), s.action_space.clone(), 0.01)
+            .unwrap();
+    let (look_worst, one_worst) = (run(&mut look), run(&mut one_step));
+    assert!(look_worst <= WALL, "the look-ahead filter reached {look_worst}");
+    assert!(one_worst > WALL + 0.1, "the one-step layer stayed at {one_worst}");
+    assert_eq!(look.stats().infeasible, 0);
+    assert!(look.stats().interventions > 0);
+}
+
+/// A start already past the wall has no safe plan: the least-violating action (braking), counted.
+#[test]
+fn an_infeasible_start_gives_the_least_violating_action_and_is_counted() {
+    let mut f = filter(10, 0.0);
+    let out = f.filter(&[1.5, 2.0], &[1.0]).unwrap();
+    assert!(!out.feasible);
+    assert_eq!(out.action, vec![-1.0]);
+    assert_eq!(f.stats().infeasible, 1);
+    f.reset();
+    assert!(f.last_plan().is_empty());
+}
+
+#[test]
+fn bad_settings_and_inputs_are_errors() {
+    let s = spec();
+    let bound = wall().bind(&s).unwrap();
+    let dynamics = LinearDynamics::double_integrator(DT);
+    for config in [
+        LookaheadConfig { horizon: 0, ..Default::default() },
+        LookaheadConfig { horizon: 1, ..Default::default() },
+        LookaheadConfig { margin: f64::NAN, ..Default::default() },
+        LookaheadConfig { margin: -1.0, ..Default::default() },
+    ] {
+        let made = LookaheadFilter::new(
+            dynamics.clone(),
+            bound.clone(),
+            bound.clone(),
+            s.action_space.clone(),
+            config,
+        );
+        let message = made.err().expect("refused").to_string();
+        assert!(message.contains("horizon") || message.contains("margin"), "{message}");
+    }
+    let unbounded = BoxSpace::uniform(1, f64::NEG_INFINITY, f64::INFINITY);
+    assert!(
+        LookaheadFilter::new(dynamics, bound.clone(), bound, unbounded, LookaheadConfig::default()).is_err()
+    );
+    let mut f = filter(5, 0.0);
+    assert!(f.filter(&[0.0, f64::NAN], &[0.0]).is_err());
+    assert!(f.filter(&[0.0, 0.0], &[0.0, 0.0]).is_err());
+    assert!(f.filter(&[0.0], &[0.0]).is_err());
+}
