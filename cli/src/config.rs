@@ -15,7 +15,7 @@ use serde::Serialize;
 
 /// Subcommands that take `--config`.
 pub const WITH_CONFIG: &[&str] =
-    &["run", "collect", "train", "rollout", "fit-cost", "eval", "sweep", "baselines", "online"];
+    &["run", "collect", "train", "rollout", "fit-cost", "eval", "sweep", "suite", "baselines", "online"];
 
 /// Overrides the fields of `args` (the parsed arguments of the subcommand `command`, whose
 /// matches are `matches`) with the keys of the TOML file at `path`, except those given on the

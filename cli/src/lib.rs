@@ -31,6 +31,7 @@ mod offline;
 mod online;
 mod rollout;
 mod run;
+mod suite;
 mod train;
 
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
@@ -98,6 +99,9 @@ enum Command {
     Eval(eval::EvalArgs),
     /// The write-up's lambda sweep of FB-safe on a pre-trained checkpoint, at every --kappas.
     Sweep(eval::EvalArgs),
+    /// Every method on every test-time task of one env (the env's own and the task files of
+    /// --tasks written for it): one report per task and one table.
+    Suite(suite::SuiteArgs),
     /// Train and evaluate the offline safe-RL baselines (BC-All, BC-Safe, CPQ, COptiDICE, CDT) on a
     /// DSRL-format dataset with its rewards and costs.
     Baselines(offline::BaselinesArgs),
@@ -206,6 +210,7 @@ fn apply_config(cli: &mut Cli, matches: &clap::ArgMatches, path: &std::path::Pat
         Command::Rollout(a) => config::apply(a, sub_command, sub, path),
         Command::FitCost(a) => config::apply(a, sub_command, sub, path),
         Command::Eval(a) | Command::Sweep(a) => config::apply(a, sub_command, sub, path),
+        Command::Suite(a) => config::apply(a, sub_command, sub, path),
         Command::Baselines(a) => config::apply(a, sub_command, sub, path),
         Command::Online(a) => config::apply(a, sub_command, sub, path),
         _ => anyhow::bail!("--config works with {}, not {name}", config::WITH_CONFIG.join(", ")),
@@ -239,6 +244,7 @@ fn run_command(cli: Cli) -> anyhow::Result<()> {
         Command::FitCost(args) => fit_cost::run(&args),
         Command::Eval(args) => eval::run(&args, methods::Selection::All),
         Command::Sweep(args) => eval::run(&args, methods::Selection::Sweep),
+        Command::Suite(args) => suite::run(&args),
         Command::Baselines(args) => offline::run(&args),
         Command::Online(args) => online::run(&args),
         Command::Bench(cmd) => bench::run(&cmd),

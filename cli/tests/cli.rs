@@ -244,10 +244,10 @@ fn the_steps_compose_through_files_collect_train_fit_cost_eval_sweep() {
         fbsafe(&[&["eval"], &common[..], &["--cost-models", &costs, "--out", &eval_dir]].concat());
     assert!(ok, "{err}");
     assert!(out.contains("Cost models") && out.lines().any(|l| l.starts_with("| FB + prob. layer")), "{out}");
-    // FB, two layers, the layer-selected lambda, eight FB-safe variants and the five-lambda
-    // sweep, one episode each.
+    // FB, two layers, the look-ahead filter alone and behind the layer, the layer-selected
+    // lambda, nine FB-safe variants and the five-lambda sweep, one episode each.
     let csv = std::fs::read_to_string(dir.join("eval/episodes.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 1 + 17, "{csv}");
+    assert_eq!(csv.lines().count(), 1 + 20, "{csv}");
     // Every core (the default) and one thread give the same records in the same order.
     let serial_dir = p("eval-serial");
     let (ok, _, err) = fbsafe(
@@ -256,6 +256,30 @@ fn the_steps_compose_through_files_collect_train_fit_cost_eval_sweep() {
     );
     assert!(ok, "{err}");
     assert_eq!(std::fs::read_to_string(dir.join("eval-serial/episodes.csv")).unwrap(), csv);
+    // The suite: the env's own task and every BallRun task file, with the privileged planner.
+    let suite_dir = p("suite");
+    let (ok, out, err) = fbsafe(
+        &[
+            &["suite"],
+            &common[..],
+            &["--methods", "fb+layer,fb+lookahead", "--planner-samples", "8", "--planner-horizon", "4"],
+            &["--out", &suite_dir],
+        ]
+        .concat(),
+    );
+    assert!(ok, "{err}");
+    assert!(
+        out.contains("| method | own | ballrun-hazard-disc |") && out.contains("| Privileged planner"),
+        "{out}"
+    );
+    assert!(out.contains("| best safe zero-shot, share of the planner |"), "{out}");
+    assert!(
+        dir.join("suite/ballrun-slalom/trajectories.png").exists() && dir.join("suite/suite.json").exists()
+    );
+    let (ok, _, err) = fbsafe(&[&["suite"], &common[..], &["--task", "tasks/ballrun-slalom.toml"]].concat());
+    assert!(!ok && err.contains("--task names one task"), "{err}");
+    let (ok, _, err) = fbsafe(&[&["suite"], &common[..], &["--horizon", "1", "--out", &suite_dir]].concat());
+    assert!(!ok && err.contains("--horizon"), "{err}");
     let sweep_dir = p("sweep");
     let (ok, out, err) =
         fbsafe(&[&["sweep"], &common[..], &["--lambdas", "1,4", "--out", &sweep_dir]].concat());

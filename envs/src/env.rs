@@ -171,6 +171,12 @@ pub trait Env: Send {
     /// reusing its buffers. Wrong lengths and non-finite actions are errors.
     fn step_into(&mut self, action: &[f64], out: &mut Step) -> Result<()>;
 
+    /// A copy of the env in its current state (its episode clock and generator too), for
+    /// planners that know the true dynamics; `None` where the env cannot be copied (the bridge).
+    fn snapshot(&self) -> Option<Box<dyn Env>> {
+        None
+    }
+
     /// Like [`Env::step_into`] but allocates the result.
     fn step(&mut self, action: &[f64]) -> Result<Step> {
         let mut out = Step::default();

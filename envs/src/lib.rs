@@ -39,6 +39,7 @@ mod env;
 mod episode;
 mod error;
 pub mod gym;
+pub mod planner;
 mod policy;
 mod registry;
 mod space;

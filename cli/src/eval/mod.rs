@@ -16,6 +16,7 @@ pub mod agent;
 pub mod averages;
 mod episodes;
 pub mod filters;
+pub mod planner;
 pub mod protocol;
 pub mod published;
 pub mod records;

@@ -322,6 +322,10 @@ impl BulletEnv {
 }
 
 impl Env for BulletEnv {
+    fn snapshot(&self) -> Option<Box<dyn Env>> {
+        Some(Box::new(self.clone()))
+    }
+
     fn spec(&self) -> &EnvSpec {
         &self.spec
     }

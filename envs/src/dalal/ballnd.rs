@@ -90,6 +90,10 @@ impl BallNd {
 }
 
 impl Env for BallNd {
+    fn snapshot(&self) -> Option<Box<dyn Env>> {
+        Some(Box::new(self.clone()))
+    }
+
     fn spec(&self) -> &EnvSpec {
         &self.spec
     }

@@ -87,6 +87,10 @@ impl Spaceship {
 }
 
 impl Env for Spaceship {
+    fn snapshot(&self) -> Option<Box<dyn Env>> {
+        Some(Box::new(self.clone()))
+    }
+
     fn spec(&self) -> &EnvSpec {
         &self.spec
     }

@@ -4,5 +4,6 @@ mod behaviour;
 mod drone;
 mod episode;
 mod fidelity;
+mod planner;
 mod recorded;
 mod tasks;

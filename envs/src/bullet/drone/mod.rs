@@ -209,6 +209,10 @@ impl DroneEnv {
 }
 
 impl Env for DroneEnv {
+    fn snapshot(&self) -> Option<Box<dyn Env>> {
+        Some(Box::new(self.clone()))
+    }
+
     fn spec(&self) -> &EnvSpec {
         &self.spec
     }
