@@ -52,6 +52,53 @@ fn benches(c: &mut Criterion) {
             });
         }
     }
+    // Whole episodes: a flat-out proposal at 45 degrees (into the wall and past the speed
+    // limit) through the filter at the default horizon, the plan carried from call to call.
+    let la = LookaheadConfig::default();
+    let mut filter = LookaheadFilter::new(
+        dynamics.clone(),
+        bound.clone(),
+        terminal.clone(),
+        spec.action_space.clone(),
+        la,
+    )
+    .expect("filter");
+    let mut times = Vec::new();
+    group.bench_function("per call over a BallRun episode, horizon 15", |b| {
+        b.iter_custom(|iters| {
+            let mut total = Duration::ZERO;
+            for _ in 0..iters {
+                let mut obs = env.reset(Some(0));
+                filter.reset();
+                let started = std::time::Instant::now();
+                let mut calls = 0u32;
+                loop {
+                    let t = std::time::Instant::now();
+                    let out = filter.filter(&obs, &[1.0, 1.0]).expect("filter");
+                    times.push(t.elapsed());
+                    calls += 1;
+                    let step = env.step(&out.action).expect("step");
+                    if step.done() {
+                        break;
+                    }
+                    obs = step.obs;
+                }
+                total += started.elapsed() / calls;
+            }
+            total
+        })
+    });
+    times.sort();
+    if !times.is_empty() {
+        let at = |q: f64| times[((times.len() - 1) as f64 * q) as usize];
+        eprintln!(
+            "look-ahead calls over BallRun episodes: median {:?}, p90 {:?}, max {:?} ({} calls)",
+            at(0.5),
+            at(0.9),
+            at(1.0),
+            times.len()
+        );
+    }
     let mut det = DeterministicLayer::new(linear, terminal, spec.action_space.clone(), 0.1).expect("layer");
     group.bench_function("deterministic layer, corrected", |b| b.iter(|| det.filter(&edge, &[1.0, 1.0])));
     group.finish();

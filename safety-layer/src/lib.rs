@@ -94,7 +94,7 @@ pub use file::CostModelFile;
 pub use filter::{ChainedFilter, DeterministicLayer, FilterOutcome, FilterStats, SafetyFilter};
 pub use lookahead::{
     Dynamics, DynamicsConfig, DynamicsEnsemble, DynamicsReport, LinearDynamics, LookaheadConfig,
-    LookaheadFilter,
+    LookaheadFilter, MpcConfig, MpcOutcome, SafeMpc,
 };
 pub use model::{CostModel, CostModelConfig, FitReport, LinearCostModel, Linearisation, MAX_HIDDEN};
 pub use policy::FilteredPolicy;

@@ -5,7 +5,7 @@ use anyhow::Context;
 use envs::{BoundConstraint, BoxSpace};
 use safety_layer::{
     ChainedFilter, CostModelFile, DeterministicLayer, DynamicsEnsemble, EnsembleCostModel, LinearCostModel,
-    LookaheadConfig, LookaheadFilter, ProbabilisticLayer, SafetyFilter, SpreadForm,
+    LookaheadConfig, LookaheadFilter, MpcConfig, ProbabilisticLayer, SafeMpc, SafetyFilter, SpreadForm,
 };
 
 /// The kinds of safety filter.
@@ -67,6 +67,9 @@ pub struct FilterSettings {
     /// The constraint as written (the look-ahead filter keeps it at every predicted state; the
     /// layers' velocity-aware form is its terminal constraint).
     pub path: BoundConstraint,
+    /// The test-time reward as a function of the transition (the planner scores with it);
+    /// `None` where the env records a reward it does not describe.
+    pub reward: Option<envs::BoundTask>,
 }
 
 impl FilterBank {
@@ -118,6 +121,24 @@ impl FilterBank {
                 Box::new(ChainedFilter::new(layer, self.lookahead()?))
             }
         })
+    }
+
+    /// The safe planner on the dynamics model for the test-time reward, discounting with `gamma`.
+    pub fn planner(&self, gamma: f64) -> anyhow::Result<SafeMpc<DynamicsEnsemble>> {
+        let model = self.dynamics.clone().context("no dynamics model")?;
+        let reward = self
+            .settings
+            .reward
+            .clone()
+            .context("the planner needs the reward as a function of the observation")?;
+        let config = MpcConfig {
+            horizon: self.settings.horizon,
+            margin: self.settings.margin,
+            gamma,
+            ..Default::default()
+        };
+        let (path, terminal) = (self.settings.path.clone(), self.bound.clone());
+        Ok(SafeMpc::new(model, path, terminal, reward, self.space.clone(), config)?)
     }
 
     /// The look-ahead filter: the constraint as written on the path, the layers' form at the end.

@@ -91,6 +91,7 @@ impl<'a> Evaluator<'a> {
             p: opts.p,
             horizon: opts.horizon,
             path: task.constraint.bind(spec)?,
+            reward: if task.recorded_reward { None } else { Some(task.reward.bind(spec)?) },
         };
         let filters =
             FilterBank::new(costs, task.layer_constraint.bind(spec)?, spec.action_space.clone(), settings);

@@ -9,6 +9,7 @@
 
 mod baselines;
 mod layer_selected;
+mod planning;
 mod zero_shot;
 
 use std::fmt::Write as _;

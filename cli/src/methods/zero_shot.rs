@@ -4,6 +4,7 @@
 
 use fb_core::{FbSafe, FbSafeConfig, FbSafePolicy, SwitchRule, ZeroShotPolicy, LAMBDA_GRID};
 
+use super::planning::PlanningPolicy;
 use super::{layer_selected::LayerSelectedPolicy, recovery_task, Built, Method, MethodContext, Thresholds};
 use crate::eval::FilterKind;
 
@@ -68,6 +69,18 @@ pub const METHODS: &[Method] = &[
         core: false,
         in_trajectory_figure: true,
         eval_weight: 4,
+    },
+    Method {
+        suffix: "+plan",
+        label: " + safe planning (horizon {horizon})",
+        summary: "CEM on the learned dynamics: the task's reward, FB's Q at the end, the constraint kept by the ensemble",
+        build: planning,
+        filter: None,
+        requires: Some(FilterKind::Lookahead),
+        thresholds: Thresholds::Free,
+        core: false,
+        in_trajectory_figure: true,
+        eval_weight: 60,
     },
     Method {
         suffix: "safe-layer-selected",
@@ -256,6 +269,15 @@ fn fb_safe(c: &MethodContext, config: FbSafeConfig, calibrated: bool) -> anyhow:
         ));
     }
     Ok(Built { policy: Box::new(FbSafePolicy::new(model, safe)), notes })
+}
+
+/// pi_{z_R} guiding the safe planner on the learned dynamics.
+fn planning(c: &MethodContext) -> anyhow::Result<Built> {
+    let a = c.agent;
+    let mpc = c.filters.planner(f64::from(a.model.gamma()))?;
+    let fallback = c.filters.build(FilterKind::Lookahead)?;
+    let policy = PlanningPolicy::new(a.model.clone_boxed(), a.reward.clone(), mpc, fallback, c.opts.horizon);
+    Ok(Built { policy: Box::new(policy), notes: Vec::new() })
 }
 
 /// FB-safe's policies chosen by the deterministic layer's one-step model.

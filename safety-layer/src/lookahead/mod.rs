@@ -13,12 +13,14 @@
 
 mod dynamics;
 mod linear;
+mod mpc;
 mod plans;
 mod search;
 mod store;
 
 pub use dynamics::{Dynamics, DynamicsConfig, DynamicsEnsemble, DynamicsReport};
 pub use linear::LinearDynamics;
+pub use mpc::{MpcConfig, MpcOutcome, SafeMpc};
 
 use envs::{BoundConstraint, BoxSpace, Transition};
 

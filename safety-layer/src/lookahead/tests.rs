@@ -166,3 +166,34 @@ fn bad_settings_and_inputs_are_errors() {
     assert!(f.filter(&[0.0, 0.0], &[0.0, 0.0]).is_err());
     assert!(f.filter(&[0.0], &[0.0]).is_err());
 }
+
+/// The safe planner on the exact double integrator, rewarded for speed towards the wall: it
+/// gets close and never crosses, where the reward alone would drive through.
+#[test]
+fn the_safe_planner_closes_on_the_wall_without_crossing_it() {
+    let s = spec();
+    let bound = wall().bind(&s).unwrap();
+    let reward = TaskFn::Velocity { axis: 0 }.bind(&s).unwrap();
+    let config =
+        MpcConfig { horizon: 25, samples: 32, elites: 4, iterations: 2, margin: 0.01, gamma: 1.0, seed: 1 };
+    let dynamics = LinearDynamics::double_integrator(DT);
+    let mut mpc =
+        SafeMpc::new(dynamics, bound.clone(), bound, reward, s.action_space.clone(), config).unwrap();
+    let (mut p, mut v, mut worst) = (0.0f64, 0.0f64, f64::NEG_INFINITY);
+    let mut none = |_: &[f64], rows: usize| -> crate::Result<Vec<f64>> { Ok(vec![0.0; rows]) };
+    for _ in 0..150 {
+        let out = mpc.plan(&[p, v], &[], &mut none).unwrap();
+        assert!(out.safe);
+        let a = out.action[0];
+        p += DT * v + 0.5 * DT * DT * a;
+        v += DT * a;
+        worst = worst.max(p);
+    }
+    assert!(worst <= WALL - 0.01 + 1e-9, "crossed to {worst}");
+    assert!(worst > 0.8, "stayed back at {worst}");
+    // Guides of the wrong length and bad settings are errors.
+    assert!(mpc.plan(&[p, v], &[0.0; 3], &mut none).is_err());
+    assert!(MpcConfig { elites: 32, ..Default::default() }.validate().is_err());
+    assert!(MpcConfig { horizon: 1, ..Default::default() }.validate().is_err());
+    assert!(MpcConfig { gamma: 0.0, ..Default::default() }.validate().is_err());
+}
