@@ -20,7 +20,7 @@ mod store;
 
 pub use dynamics::{Dynamics, DynamicsConfig, DynamicsEnsemble, DynamicsReport};
 pub use linear::LinearDynamics;
-pub use mpc::{MpcConfig, MpcOutcome, SafeMpc};
+pub use mpc::{MpcConfig, MpcOutcome, SafeMpc, TerminalValue};
 
 use envs::{BoundConstraint, BoxSpace, Transition};
 

@@ -14,6 +14,9 @@ use rand_distr::{Distribution, StandardNormal};
 use super::{margin_of, Dynamics};
 use crate::error::{Error, Result};
 
+/// The values of `rows` final states (`rows x obs_dim`), one per row.
+pub type TerminalValue<'a> = dyn FnMut(&[f64], usize) -> Result<Vec<f64>> + 'a;
+
 /// Settings of [`SafeMpc`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct MpcConfig {
@@ -47,7 +50,8 @@ impl MpcConfig {
         in_range("planning samples", self.samples, 2..=100_000).map_err(Error::Config)?;
         in_range("planning elites", self.elites, 1..=self.samples - 1).map_err(Error::Config)?;
         in_range("planning iterations", self.iterations, 1..=100).map_err(Error::Config)?;
-        if !(self.margin.is_finite() && self.margin >= 0.0) || !(self.gamma > 0.0 && self.gamma <= 1.0) {
+        let margin_ok = self.margin.is_finite() && self.margin >= 0.0;
+        if !(margin_ok && self.gamma > 0.0 && self.gamma <= 1.0) {
             return Err(Error::Config(format!(
                 "planning margin {} must be finite and >= 0, gamma {} in (0, 1]",
                 self.margin, self.gamma
@@ -125,7 +129,7 @@ impl<D: Dynamics> SafeMpc<D> {
         &mut self,
         obs: &[f64],
         guides: &[f64],
-        terminal_value: &mut dyn FnMut(&[f64], usize) -> Result<Vec<f64>>,
+        terminal_value: &mut TerminalValue,
     ) -> Result<MpcOutcome> {
         let (n, h, s) = (self.space.dim(), self.config.horizon, self.config.samples);
         let len = h * n;
@@ -139,10 +143,10 @@ impl<D: Dynamics> SafeMpc<D> {
             let mut plans: Vec<f64> = if iteration == 0 { guides.to_vec() } else { Vec::new() };
             plans.extend_from_slice(&self.mean);
             while plans.len() < (s + if iteration == 0 { guides.len() / len } else { 0 }) * len {
-                for k in 0..len {
+                for (k, (m, sd)) in self.mean.iter().zip(&std).enumerate() {
                     let noise: f64 = StandardNormal.sample(&mut self.rng);
                     let (lo, hi) = (self.space.low[k % n], self.space.high[k % n]);
-                    plans.push((self.mean[k] + std[k] * noise).clamp(lo, hi));
+                    plans.push((m + sd * noise).clamp(lo, hi));
                 }
             }
             let count = plans.len() / len;
@@ -192,7 +196,7 @@ impl<D: Dynamics> SafeMpc<D> {
         obs: &[f64],
         plans: &[f64],
         count: usize,
-        terminal_value: &mut dyn FnMut(&[f64], usize) -> Result<Vec<f64>>,
+        terminal_value: &mut TerminalValue,
     ) -> Result<Scored> {
         let (d, n, h) = (self.dynamics.obs_dim(), self.space.dim(), self.config.horizon);
         let members = self.dynamics.members();
