@@ -263,7 +263,7 @@ mod tests {
         assert!(err.contains("Nope") && err.contains("fb+layer"), "{err}");
         let core: Vec<String> =
             catalogue.select(&Selection::Core, "vcfb", &[]).iter().map(|m| m.id("vcfb")).collect();
-        assert_eq!(core, ["vcfb", "vcfb+layer", "vcfbsafe"]);
+        assert_eq!(core, ["vcfb", "vcfb+layer", "vcfb+lookahead", "vcfbsafe"]);
         let sweep: Vec<String> =
             catalogue.select(&Selection::Sweep, "fb", &[]).iter().map(|m| m.id("fb")).collect();
         assert_eq!(sweep, ["fbsafe", "fbsafe-lambda"]);
