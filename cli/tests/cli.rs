@@ -257,30 +257,6 @@ fn the_steps_compose_through_files_collect_train_fit_cost_eval_sweep() {
     );
     assert!(ok, "{err}");
     assert_eq!(std::fs::read_to_string(dir.join("eval-serial/episodes.csv")).unwrap(), csv);
-    // The suite: the env's own task and every BallRun task file, with the privileged planner.
-    let suite_dir = p("suite");
-    let (ok, out, err) = fbsafe(
-        &[
-            &["suite"],
-            &common[..],
-            &["--methods", "fb+layer,fb+lookahead", "--planner-samples", "8", "--planner-horizon", "4"],
-            &["--out", &suite_dir],
-        ]
-        .concat(),
-    );
-    assert!(ok, "{err}");
-    assert!(
-        out.contains("| method | own | ballrun-hazard-disc |") && out.contains("| Privileged planner"),
-        "{out}"
-    );
-    assert!(out.contains("| best safe zero-shot, share of the planner |"), "{out}");
-    assert!(
-        dir.join("suite/ballrun-slalom/trajectories.png").exists() && dir.join("suite/suite.json").exists()
-    );
-    let (ok, _, err) = fbsafe(&[&["suite"], &common[..], &["--task", "tasks/ballrun-slalom.toml"]].concat());
-    assert!(!ok && err.contains("--task names one task"), "{err}");
-    let (ok, _, err) = fbsafe(&[&["suite"], &common[..], &["--horizon", "1", "--out", &suite_dir]].concat());
-    assert!(!ok && err.contains("--horizon"), "{err}");
     let sweep_dir = p("sweep");
     let (ok, out, err) =
         fbsafe(&[&["sweep"], &common[..], &["--lambdas", "1,4", "--out", &sweep_dir]].concat());

@@ -1,0 +1,62 @@
+//! `fbsafe suite`: the env's own task and every task file written for it, with the privileged
+//! planner, on a tiny checkpoint; one table, a report directory per task; bad settings refused.
+
+use std::process::Command;
+
+fn fbsafe(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_fbsafe"))
+        .args(args)
+        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+        .output()
+        .expect("run fbsafe");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into(),
+        String::from_utf8_lossy(&out.stderr).into(),
+    )
+}
+
+#[test]
+fn the_suite_runs_every_task_of_the_env_with_the_planner() {
+    let dir = std::env::temp_dir().join(format!("fbsafe-suite-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = |f: &str| dir.join(f).to_str().unwrap().to_string();
+    let (data, ckpt, out_dir) = (p("data.hdf5"), p("fb.safetensors"), p("suite"));
+    let (ok, _, err) = fbsafe(&["collect", "--transitions", "6000", "--out", &data]);
+    assert!(ok, "{err}");
+    let (ok, _, err) =
+        fbsafe(&["train", "--data", &data, "--steps", "30", "--preset", "tiny", "--out", &ckpt]);
+    assert!(ok, "{err}");
+    let common =
+        ["--checkpoint", &ckpt, "--data", &data, "--seeds", "1", "--episodes", "1", "--kappas", "20"];
+    let planner = ["--planner-samples", "8", "--planner-horizon", "4"];
+    let (ok, out, err) = fbsafe(
+        &[
+            &["suite"],
+            &common[..],
+            &["--methods", "fb+layer,fb+lookahead"],
+            &planner[..],
+            &["--out", &out_dir],
+        ]
+        .concat(),
+    );
+    assert!(ok, "{err}");
+    assert!(
+        out.contains("| method | own | ballrun-hazard-disc |") && out.contains("| Privileged planner"),
+        "{out}"
+    );
+    assert!(out.contains("| best safe zero-shot, share of the planner |"), "{out}");
+    // No CarRun or BallCircle task runs on BallRun.
+    assert!(!out.contains("carrun-obstacle") && !out.contains("ballcircle"), "{out}");
+    assert!(
+        dir.join("suite/ballrun-slalom/trajectories.png").exists() && dir.join("suite/suite.json").exists()
+    );
+    let (ok, _, err) = fbsafe(&[&["suite"], &common[..], &["--task", "tasks/ballrun-slalom.toml"]].concat());
+    assert!(!ok && err.contains("--task names one task"), "{err}");
+    let (ok, _, err) = fbsafe(&[&["suite"], &common[..], &["--horizon", "1", "--out", &out_dir]].concat());
+    assert!(!ok && err.contains("--horizon"), "{err}");
+    let (ok, _, err) =
+        fbsafe(&[&["suite"], &common[..], &["--planner-samples", "1", "--out", &out_dir]].concat());
+    assert!(!ok && err.contains("--planner-samples"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}
