@@ -197,3 +197,27 @@ fn the_safe_planner_closes_on_the_wall_without_crossing_it() {
     assert!(MpcConfig { horizon: 1, ..Default::default() }.validate().is_err());
     assert!(MpcConfig { gamma: 0.0, ..Default::default() }.validate().is_err());
 }
+
+/// A constraint no reachable state satisfies: every call is the least-violating action,
+/// counted as infeasible, never a panic; the planner says its best sequence is unsafe.
+#[test]
+fn an_unsatisfiable_constraint_is_a_counted_fallback() {
+    let s = spec();
+    let never = TaskFn::Position { axis: 0 }.at_most(-100.0).bind(&s).unwrap();
+    let config = LookaheadConfig { horizon: 8, margin: 0.0, ..Default::default() };
+    let dynamics = LinearDynamics::double_integrator(DT);
+    let mut f =
+        LookaheadFilter::new(dynamics.clone(), never.clone(), never.clone(), s.action_space.clone(), config)
+            .unwrap();
+    for _ in 0..5 {
+        let out = f.filter(&[0.0, 0.0], &[1.0]).unwrap();
+        assert!(!out.feasible && out.action[0] == -1.0, "{out:?}");
+    }
+    assert_eq!(f.stats().infeasible, 5);
+    let reward = TaskFn::Velocity { axis: 0 }.bind(&s).unwrap();
+    let mut mpc =
+        SafeMpc::new(dynamics, never.clone(), never, reward, s.action_space.clone(), MpcConfig::default())
+            .unwrap();
+    let mut none = |_: &[f64], rows: usize| -> crate::Result<Vec<f64>> { Ok(vec![0.0; rows]) };
+    assert!(!mpc.plan(&[0.0, 0.0], &[], &mut none).unwrap().safe);
+}
