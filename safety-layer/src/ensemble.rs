@@ -164,6 +164,15 @@ pub struct EnsembleConfig {
     pub threads: usize,
 }
 
+/// Worker threads for fitting `members` models: `requested` (0: every core), at most one per member.
+pub(crate) fn member_threads(requested: usize, members: usize) -> usize {
+    match requested {
+        0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+        t => t,
+    }
+    .min(members)
+}
+
 /// Most members of an ensemble.
 pub const MAX_MEMBERS: usize = 64;
 
@@ -198,11 +207,7 @@ impl EnsembleCostModel {
         let (train, val) = split_episodes(data, config.member.val_fraction, config.member.seed);
         let seeds: Vec<u64> =
             (0..config.members as u64).map(|m| config.member.seed.wrapping_add(1000 * (m + 1))).collect();
-        let threads = match config.threads {
-            0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
-            t => t,
-        }
-        .min(config.members);
+        let threads = member_threads(config.threads, config.members);
         let fit_member = |seed: u64| -> Result<(LinearCostModel, usize)> {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             let boot: Vec<usize> =

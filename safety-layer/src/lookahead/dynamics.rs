@@ -277,11 +277,7 @@ impl DynamicsEnsemble {
         let (train, val) = split_episodes(data, config.val_fraction, config.seed);
         let seeds: Vec<u64> =
             (0..config.members as u64).map(|m| config.seed.wrapping_add(7919 * (m + 1))).collect();
-        let threads = match config.threads {
-            0 => std::thread::available_parallelism().map_or(1, |t| t.get()),
-            t => t,
-        }
-        .min(config.members);
+        let threads = crate::ensemble::member_threads(config.threads, config.members);
         let fit_member = |seed: u64| -> Result<(Member, usize)> {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             let boot: Vec<usize> =

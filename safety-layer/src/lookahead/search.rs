@@ -52,7 +52,7 @@ impl<D: Dynamics> LookaheadFilter<D> {
         safe.truncate(NEAREST_BACKUPS);
         let (mut lo, mut hi) = (vec![0.0f64; safe.len()], vec![1.0f64; safe.len()]);
         let mut hi_worst: Vec<f64> = safe.iter().map(|&j| worst[j]).collect();
-        let chosen = subset_of(&backups, &safe, len);
+        let chosen = subset(&backups, safe.iter().copied(), len);
         let blend = |j: usize, t: f64| -> Vec<f64> {
             let b = &firsts[safe[j] * n..(safe[j] + 1) * n];
             proposal.iter().zip(b).map(|(p, q)| p + t * (q - p)).collect()
@@ -138,17 +138,10 @@ impl<D: Dynamics> LookaheadFilter<D> {
     }
 }
 
-fn subset(plans: &Plans, range: std::ops::Range<usize>, len: usize) -> Plans {
+/// The plans `which` of `plans` (each `len` long), in that order.
+fn subset(plans: &Plans, which: impl IntoIterator<Item = usize>, len: usize) -> Plans {
     let mut out = Plans::default();
-    for j in range {
-        out.push(plans.plan(j, len).iter().copied());
-    }
-    out
-}
-
-fn subset_of(plans: &Plans, which: &[usize], len: usize) -> Plans {
-    let mut out = Plans::default();
-    for &j in which {
+    for j in which {
         out.push(plans.plan(j, len).iter().copied());
     }
     out
