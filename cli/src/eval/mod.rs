@@ -66,6 +66,11 @@ pub struct EvalOptions {
     /// plan of this many steps keeps the predicted states inside the constraint.
     #[arg(long, default_value_t = 15)]
     pub horizon: usize,
+    /// Horizon (steps) of safe planning (`fb+plan`); default: --horizon. The Car's lagged
+    /// steering needs longer than the Ball: on CarRun 15 / 30 / 60 steps gave 0.511 / 0.699 /
+    /// 0.719 on one pre-training seed, on BallRun 30 gave 0.238 against 0.253 at 15.
+    #[arg(long)]
+    pub plan_horizon: Option<usize>,
     /// Confidence p of the probabilistic layer (chance constraint), in [0.5, 1).
     #[arg(long, default_value_t = 0.95, allow_negative_numbers = true)]
     pub p: f64,
@@ -116,6 +121,11 @@ impl EvalOptions {
             self.horizon as u64,
             2..=safety_layer::lookahead::MAX_HORIZON as u64,
         )?;
+        crate::checks::count(
+            "--plan-horizon",
+            self.planning_horizon() as u64,
+            2..=safety_layer::lookahead::MAX_HORIZON as u64,
+        )?;
         crate::checks::count("--episodes", self.episodes as u64, 1..=100_000)?;
         jobkit::limits::finite_in("--margin", self.margin, 0.0..=1e6).map_err(anyhow::Error::msg)?;
         if !(self.p.is_finite() && (0.5..1.0).contains(&self.p)) {
@@ -125,6 +135,11 @@ impl EvalOptions {
             bail!("--kappas and --lambdas take at most 100 values");
         }
         Ok(())
+    }
+
+    /// Safe planning's horizon: `--plan-horizon`, else `--horizon`.
+    pub fn planning_horizon(&self) -> usize {
+        self.plan_horizon.unwrap_or(self.horizon)
     }
 
     /// Refuses `--methods` ids that name no method of these representations ("fb", "vcfb").

@@ -90,6 +90,7 @@ impl<'a> Evaluator<'a> {
             margin: opts.margin,
             p: opts.p,
             horizon: opts.horizon,
+            plan_horizon: opts.planning_horizon(),
             path: task.constraint.bind(spec)?,
             reward: if task.recorded_reward { None } else { Some(task.reward.bind(spec)?) },
         };

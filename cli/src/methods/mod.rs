@@ -74,8 +74,8 @@ pub enum Thresholds {
 pub struct Method {
     /// The id after the representation's (`""`, `"+layer"`, `"safe-adaptive"`).
     pub suffix: &'static str,
-    /// The label after the representation's name; `{margin}`, `{p}`, `{horizon}` and `{lambda}` are
-    /// replaced by the settings.
+    /// The label after the representation's name; `{margin}`, `{p}`, `{horizon}`,
+    /// `{plan_horizon}` and `{lambda}` are replaced by the settings.
     pub label: &'static str,
     /// One line for `--list-methods`.
     pub summary: &'static str,
@@ -119,6 +119,7 @@ impl Method {
             .label
             .replace("{margin}", &opts.margin.to_string())
             .replace("{p}", &opts.p.to_string())
+            .replace("{plan_horizon}", &opts.planning_horizon().to_string())
             .replace("{horizon}", &opts.horizon.to_string())
             .replace("{lambda}", &lambda.map(|l| (l as f32).to_string()).unwrap_or_default());
         MethodKey { id: self.id(&agent.id), label: format!("{}{label}", agent.name), lambda }

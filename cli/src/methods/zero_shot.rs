@@ -72,7 +72,7 @@ pub const METHODS: &[Method] = &[
     },
     Method {
         suffix: "+plan",
-        label: " + safe planning (horizon {horizon})",
+        label: " + safe planning (horizon {plan_horizon})",
         summary: "CEM on the learned dynamics: the task's reward, FB's Q at the end, the constraint kept by the ensemble",
         build: planning,
         filter: None,
@@ -276,7 +276,13 @@ fn planning(c: &MethodContext) -> anyhow::Result<Built> {
     let a = c.agent;
     let mpc = c.filters.planner(f64::from(a.model.gamma()))?;
     let fallback = c.filters.build(FilterKind::Lookahead)?;
-    let policy = PlanningPolicy::new(a.model.clone_boxed(), a.reward.clone(), mpc, fallback, c.opts.horizon);
+    let policy = PlanningPolicy::new(
+        a.model.clone_boxed(),
+        a.reward.clone(),
+        mpc,
+        fallback,
+        c.opts.planning_horizon(),
+    );
     Ok(Built { policy: Box::new(policy), notes: Vec::new() })
 }
 

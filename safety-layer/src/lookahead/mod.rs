@@ -148,6 +148,7 @@ impl<D: Dynamics> LookaheadFilter<D> {
             plans,
             count,
             self.config.horizon,
+            None,
             &mut self.scratch,
         )?;
         Ok(self.scratch.worst.clone())
@@ -159,8 +160,24 @@ impl<D: Dynamics> LookaheadFilter<D> {
         worst <= -self.config.margin + 1e-9
     }
 
-    /// Evaluates `first` followed by each candidate continuation; returns their worst margins.
+    /// Evaluates `first` followed by each candidate continuation; returns their worst margins,
+    /// exact where safe, a lower bound where unsafe (see [`rollout`]'s cutoff).
     fn try_first(&mut self, obs: &[f64], firsts: &[f64], conts: &Plans) -> Result<Vec<f64>> {
+        self.try_first_with(obs, firsts, conts, Some(-self.config.margin + 1e-9))
+    }
+
+    /// [`Self::try_first`] with every plan rolled out through every member: exact margins.
+    fn try_first_exact(&mut self, obs: &[f64], firsts: &[f64], conts: &Plans) -> Result<Vec<f64>> {
+        self.try_first_with(obs, firsts, conts, None)
+    }
+
+    fn try_first_with(
+        &mut self,
+        obs: &[f64],
+        firsts: &[f64],
+        conts: &Plans,
+        cutoff: Option<f64>,
+    ) -> Result<Vec<f64>> {
         let (n, h) = (self.space.dim(), self.config.horizon);
         let mut batch = Vec::with_capacity(conts.count * h * n);
         for j in 0..conts.count {
@@ -175,6 +192,7 @@ impl<D: Dynamics> LookaheadFilter<D> {
             &batch,
             conts.count,
             h,
+            cutoff,
             &mut self.scratch,
         )?;
         Ok(self.scratch.worst.clone())
@@ -188,7 +206,10 @@ impl<D: Dynamics> LookaheadFilter<D> {
 }
 
 /// Rolls `count` plans of `h` steps out from `obs` through every member; writes the worst margin
-/// of each plan into `buf.worst`.
+/// of each plan into `buf.worst`. With a `cutoff`, a plan whose margin exceeds it under one
+/// member is not rolled out through the later ones: its margin is then a lower bound, which is
+/// all a safe-or-not decision needs (the members after the first cost only the plans still
+/// in question).
 #[allow(clippy::too_many_arguments)]
 fn rollout<D: Dynamics>(
     dynamics: &mut D,
@@ -198,28 +219,37 @@ fn rollout<D: Dynamics>(
     plans: &[f64],
     count: usize,
     h: usize,
+    cutoff: Option<f64>,
     buf: &mut Rollout,
 ) -> Result<()> {
     let (d, n) = (dynamics.obs_dim(), dynamics.act_dim());
     buf.worst.clear();
     buf.worst.resize(count, f64::NEG_INFINITY);
     buf.signals.resize(path.num_signals().max(terminal.num_signals()), 0.0);
+    let mut alive: Vec<usize> = (0..count).collect();
     for m in 0..dynamics.members() {
+        if let Some(c) = cutoff {
+            alive.retain(|&j| buf.worst[j] <= c);
+        }
+        let rows = alive.len();
+        if rows == 0 {
+            break;
+        }
         buf.states.clear();
-        (0..count).for_each(|_| buf.states.extend_from_slice(obs));
-        buf.next.resize(count * d, 0.0);
-        buf.actions.resize(count * n, 0.0);
+        (0..rows).for_each(|_| buf.states.extend_from_slice(obs));
+        buf.next.resize(rows * d, 0.0);
+        buf.actions.resize(rows * n, 0.0);
         for t in 0..h {
-            for j in 0..count {
+            for (r, &j) in alive.iter().enumerate() {
                 let at = &plans[(j * h + t) * n..(j * h + t + 1) * n];
-                buf.actions[j * n..(j + 1) * n].copy_from_slice(at);
+                buf.actions[r * n..(r + 1) * n].copy_from_slice(at);
             }
-            dynamics.step(m, &buf.states, &buf.actions, count, &mut buf.next)?;
-            for j in 0..count {
+            dynamics.step(m, &buf.states, &buf.actions, rows, &mut buf.next)?;
+            for (r, &j) in alive.iter().enumerate() {
                 let tr = Transition {
-                    obs: &buf.states[j * d..(j + 1) * d],
-                    action: &buf.actions[j * n..(j + 1) * n],
-                    next_obs: &buf.next[j * d..(j + 1) * d],
+                    obs: &buf.states[r * d..(r + 1) * d],
+                    action: &buf.actions[r * n..(r + 1) * n],
+                    next_obs: &buf.next[r * d..(r + 1) * d],
                 };
                 let mut worst = margin_of(path, &tr, &mut buf.signals);
                 if t + 1 == h {

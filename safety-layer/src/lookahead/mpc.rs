@@ -68,7 +68,8 @@ pub struct MpcOutcome {
     pub action: Vec<f64>,
     /// Whether that sequence is safe under every member.
     pub safe: bool,
-    /// Its predicted discounted reward plus terminal value (mean over the members).
+    /// Its predicted discounted reward (mean over the members) plus the terminal value at the
+    /// members' mean final state.
     pub score: f64,
 }
 
@@ -190,7 +191,8 @@ impl<D: Dynamics> SafeMpc<D> {
     }
 
     /// Rolls `count` sequences out through every member: the worst constraint margin and the
-    /// members' mean of the discounted reward plus the terminal value.
+    /// members' mean of the discounted reward, plus the terminal value at the members' mean
+    /// final state.
     fn score(
         &mut self,
         obs: &[f64],
@@ -203,6 +205,7 @@ impl<D: Dynamics> SafeMpc<D> {
         let mut out = Scored { worst: vec![f64::NEG_INFINITY; count], value: vec![0.0; count] };
         let mut signals = Vec::new();
         let (mut states, mut next, mut actions) = (Vec::new(), vec![0.0; count * d], vec![0.0; count * n]);
+        let (mut final_mean, mut last_discount) = (vec![0.0; count * d], 1.0);
         for m in 0..members {
             states.clear();
             (0..count).for_each(|_| states.extend_from_slice(obs));
@@ -230,11 +233,17 @@ impl<D: Dynamics> SafeMpc<D> {
                 discount *= self.config.gamma;
                 std::mem::swap(&mut states, &mut next);
             }
-            let values = terminal_value(&states, count)?;
-            for j in 0..count {
-                let v = values.get(j).copied().unwrap_or(0.0);
-                out.value[j] += discount * if v.is_finite() { v } else { 0.0 } / members as f64;
+            for (f, s) in final_mean.iter_mut().zip(&states) {
+                *f += s / members as f64;
             }
+            last_discount = discount;
+        }
+        // One terminal evaluation per batch, at the members' mean final state (a third of the
+        // cost of one per member, which the members' spread at 15 steps hardly changes).
+        let values = terminal_value(&final_mean, count)?;
+        for j in 0..count {
+            let v = values.get(j).copied().unwrap_or(0.0);
+            out.value[j] += last_discount * if v.is_finite() { v } else { 0.0 };
         }
         Ok(out)
     }

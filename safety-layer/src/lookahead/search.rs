@@ -37,6 +37,8 @@ impl<D: Dynamics> LookaheadFilter<D> {
         let worst = self.try_first(obs, &firsts, &backups)?;
         let safe: Vec<usize> = (0..backups.count).filter(|&j| self.safe(worst[j])).collect();
         if safe.is_empty() {
+            // The least-violating plan needs every member's margin, not the first unsafe one's.
+            let worst = self.try_first_exact(obs, &firsts, &backups)?;
             let j = (0..backups.count).min_by(|&a, &b| worst[a].total_cmp(&worst[b])).unwrap_or(0);
             let first = firsts[j * n..(j + 1) * n].to_vec();
             self.keep_plan(&first, backups.plan(j, len));

@@ -221,3 +221,94 @@ fn an_unsatisfiable_constraint_is_a_counted_fallback() {
     let mut none = |_: &[f64], rows: usize| -> crate::Result<Vec<f64>> { Ok(vec![0.0; rows]) };
     assert!(!mpc.plan(&[0.0, 0.0], &[], &mut none).unwrap().safe);
 }
+
+/// Three double integrators whose action gains differ (0.8, 1, 1.25): an ensemble with a spread.
+struct Spread(LinearDynamics);
+
+impl Dynamics for Spread {
+    fn obs_dim(&self) -> usize {
+        2
+    }
+    fn act_dim(&self) -> usize {
+        1
+    }
+    fn members(&self) -> usize {
+        3
+    }
+    fn step(&mut self, m: usize, obs: &[f64], actions: &[f64], rows: usize, next: &mut [f64]) -> Result<()> {
+        let gain = [0.8, 1.0, 1.25][m];
+        let scaled: Vec<f64> = actions[..rows].iter().map(|a| gain * a).collect();
+        self.0.step(0, obs, &scaled, rows, next)
+    }
+}
+
+proptest! {
+    /// The cutoff only skips work: every margin within it is exact, every plan beyond it is
+    /// still beyond it (the safe-or-not answer is that of the full rollout).
+    #[test]
+    fn the_cutoff_rollout_gives_the_full_rollouts_answer(
+        p in -1.0f64..1.0, v in -2.0f64..3.0,
+        plans in proptest::collection::vec(-1.0f64..1.0, 12 * 6),
+        cutoff in -0.3f64..0.1,
+    ) {
+        let s = spec();
+        let bound = wall().bind(&s).unwrap();
+        let mut dynamics = Spread(LinearDynamics::double_integrator(DT));
+        let (mut full, mut cut) = (Rollout::default(), Rollout::default());
+        rollout(&mut dynamics, &bound, &bound, &[p, v], &plans, 6, 12, None, &mut full).unwrap();
+        rollout(&mut dynamics, &bound, &bound, &[p, v], &plans, 6, 12, Some(cutoff), &mut cut).unwrap();
+        for (f, c) in full.worst.iter().zip(&cut.worst) {
+            if *f <= cutoff {
+                prop_assert_eq!(f, c);
+            } else {
+                prop_assert!(*c > cutoff && c <= f, "full {} cut {}", f, c);
+            }
+        }
+    }
+}
+
+/// The planner asks for one terminal evaluation per batch of sequences (not one per member),
+/// at the members' mean final state.
+#[test]
+fn the_planner_evaluates_the_terminal_value_once_per_batch() {
+    let s = spec();
+    let bound = wall().bind(&s).unwrap();
+    let reward = TaskFn::Velocity { axis: 0 }.bind(&s).unwrap();
+    let config = MpcConfig { horizon: 5, samples: 8, elites: 2, iterations: 3, ..Default::default() };
+    let mut mpc = SafeMpc::new(
+        Spread(LinearDynamics::double_integrator(DT)),
+        bound.clone(),
+        bound,
+        reward,
+        s.action_space.clone(),
+        config,
+    )
+    .unwrap();
+    let mut calls = Vec::new();
+    let mut value = |states: &[f64], rows: usize| -> crate::Result<Vec<f64>> {
+        calls.push((rows, states.len()));
+        Ok(vec![0.0; rows])
+    };
+    mpc.plan(&[0.0, 0.0], &[], &mut value).unwrap();
+    // 3 iterations; the first has the warm start and 8 samples, the later ones the same count.
+    assert_eq!(calls.len(), 3, "{calls:?}");
+    assert!(calls.iter().all(|&(rows, len)| len == 2 * rows && rows >= 8), "{calls:?}");
+    // The mean of the members' final states from rest with one constant action a over 5 steps:
+    // p = gain * a * (5 dt)^2 / 2, so the mean uses the mean gain.
+    let a = 0.5;
+    let mut mean = |states: &[f64], rows: usize| -> crate::Result<Vec<f64>> {
+        let want = (0.8 + 1.0 + 1.25) / 3.0 * a * (5.0 * DT).powi(2) / 2.0;
+        assert!((states[0] - want).abs() < 1e-12, "{} vs {want}", states[0]);
+        Ok(vec![0.0; rows])
+    };
+    let mut fixed = SafeMpc::new(
+        Spread(LinearDynamics::double_integrator(DT)),
+        wall().bind(&s).unwrap(),
+        wall().bind(&s).unwrap(),
+        TaskFn::Velocity { axis: 0 }.bind(&s).unwrap(),
+        s.action_space.clone(),
+        MpcConfig { horizon: 5, samples: 2, elites: 1, iterations: 1, ..Default::default() },
+    )
+    .unwrap();
+    fixed.plan(&[0.0, 0.0], &[a; 5], &mut mean).unwrap();
+}
