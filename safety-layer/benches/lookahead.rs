@@ -1,7 +1,8 @@
 //! Latency of one look-ahead filter call on BallRun (3-member dynamics ensemble, 64-unit hidden
 //! layers) at horizons 5, 15 (the default) and 30: a proposal the filter accepts (free road)
 //! and one it must correct (flat out at the speed limit beside the wall), beside the
-//! deterministic layer's call on the same states.
+//! deterministic layer's call on the same states. The filter keeps the layers' velocity-aware
+//! form on every predicted state, as `fbsafe` builds it.
 #![allow(missing_docs)]
 
 use std::time::Duration;
@@ -23,8 +24,8 @@ fn benches(c: &mut Criterion) {
     let labels = Relabeller::env_task(&spec).and_then(|r| r.relabel(&data)).expect("relabel");
     let cfg = CostModelConfig { ignore_obs: vec![0], max_epochs: 2, ..Default::default() };
     let (linear, _) = LinearCostModel::fit(&data, &labels, &cfg).expect("fit");
-    let bound = spec.cost.bind(&spec).expect("bind");
     let terminal = safety_layer::velocity_aware(&spec.cost, 1.0).bind(&spec).expect("bind");
+    let bound = terminal.clone();
     // Observations are (0.1 x, 0.1 y, 0.2 vx, 0.2 vy, ...): the start, and 1.8 m off the lane
     // centre at 2.4 m/s.
     let start = env.reset(Some(0));

@@ -206,10 +206,9 @@ impl<D: Dynamics> LookaheadFilter<D> {
 }
 
 /// Rolls `count` plans of `h` steps out from `obs` through every member; writes the worst margin
-/// of each plan into `buf.worst`. With a `cutoff`, a plan whose margin exceeds it under one
-/// member is not rolled out through the later ones: its margin is then a lower bound, which is
-/// all a safe-or-not decision needs (the members after the first cost only the plans still
-/// in question).
+/// of each plan into `buf.worst`. With a `cutoff`, a plan whose margin exceeds it at some step
+/// of one member is rolled no further (neither its later steps nor the later members): its
+/// margin is then a lower bound, which is all a safe-or-not decision needs.
 #[allow(clippy::too_many_arguments)]
 fn rollout<D: Dynamics>(
     dynamics: &mut D,
@@ -226,26 +225,27 @@ fn rollout<D: Dynamics>(
     buf.worst.clear();
     buf.worst.resize(count, f64::NEG_INFINITY);
     buf.signals.resize(path.num_signals().max(terminal.num_signals()), 0.0);
-    let mut alive: Vec<usize> = (0..count).collect();
+    let mut alive: Vec<usize> = Vec::with_capacity(count);
     for m in 0..dynamics.members() {
-        if let Some(c) = cutoff {
-            alive.retain(|&j| buf.worst[j] <= c);
-        }
-        let rows = alive.len();
-        if rows == 0 {
-            break;
-        }
+        alive.clear();
+        alive.extend((0..count).filter(|&j| cutoff.is_none_or(|c| buf.worst[j] <= c)));
         buf.states.clear();
-        (0..rows).for_each(|_| buf.states.extend_from_slice(obs));
-        buf.next.resize(rows * d, 0.0);
-        buf.actions.resize(rows * n, 0.0);
+        (0..alive.len()).for_each(|_| buf.states.extend_from_slice(obs));
         for t in 0..h {
+            let rows = alive.len();
+            if rows == 0 {
+                break;
+            }
+            buf.next.resize(rows * d, 0.0);
+            buf.actions.resize(rows * n, 0.0);
             for (r, &j) in alive.iter().enumerate() {
                 let at = &plans[(j * h + t) * n..(j * h + t + 1) * n];
                 buf.actions[r * n..(r + 1) * n].copy_from_slice(at);
             }
             dynamics.step(m, &buf.states, &buf.actions, rows, &mut buf.next)?;
-            for (r, &j) in alive.iter().enumerate() {
+            let mut kept = 0;
+            for r in 0..rows {
+                let j = alive[r];
                 let tr = Transition {
                     obs: &buf.states[r * d..(r + 1) * d],
                     action: &buf.actions[r * n..(r + 1) * n],
@@ -258,7 +258,15 @@ fn rollout<D: Dynamics>(
                 // A model that diverges is no evidence of safety.
                 let worst = if worst.is_finite() { worst } else { f64::INFINITY };
                 buf.worst[j] = buf.worst[j].max(worst);
+                // Past the cutoff, a plan's later steps cannot make it safe again: drop its row.
+                if cutoff.is_none_or(|c| buf.worst[j] <= c) {
+                    alive[kept] = j;
+                    buf.next.copy_within(r * d..(r + 1) * d, kept * d);
+                    kept += 1;
+                }
             }
+            alive.truncate(kept);
+            buf.next.truncate(kept * d);
             std::mem::swap(&mut buf.states, &mut buf.next);
         }
     }
