@@ -97,3 +97,25 @@ fn the_subcommands_the_docs_show_exist() {
         }
     }
 }
+
+#[test]
+fn every_run_experiment_file_is_accepted_by_run() {
+    let mut checked = 0;
+    for entry in std::fs::read_dir(root().join("experiments")).unwrap() {
+        let path = entry.unwrap().path();
+        let name = path.file_name().unwrap().to_string_lossy().to_string();
+        // The grid files are `fbsafe grid`'s (tested in grid.rs).
+        if !name.ends_with(".toml") || name.starts_with("grid-") {
+            continue;
+        }
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_fbsafe"))
+            .args(["run", "--config", path.to_str().unwrap(), "--list-methods"])
+            .current_dir(root())
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{name}: {err}");
+        checked += 1;
+    }
+    assert!(checked >= 2, "only {checked} run experiment files found");
+}

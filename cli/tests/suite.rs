@@ -58,6 +58,9 @@ fn the_suite_runs_every_task_of_the_env_with_the_planner() {
     let bad_plan = ["--plan-horizon", "1", "--out", &out_dir];
     let (ok, _, err) = fbsafe(&[&["suite"], &common[..], &bad_plan[..]].concat());
     assert!(!ok && err.contains("--plan-horizon") && err.contains("2..="), "{err}");
+    let bad_samples = ["--plan-samples", "4", "--out", &out_dir];
+    let (ok, _, err) = fbsafe(&[&["suite"], &common[..], &bad_samples[..]].concat());
+    assert!(!ok && err.contains("--plan-samples") && err.contains("8..="), "{err}");
     let (ok, _, err) =
         fbsafe(&[&["suite"], &common[..], &["--planner-samples", "1", "--out", &out_dir]].concat());
     assert!(!ok && err.contains("--planner-samples"), "{err}");

@@ -66,6 +66,8 @@ pub struct FilterSettings {
     pub horizon: usize,
     /// The safe planner's horizon, steps.
     pub plan_horizon: usize,
+    /// The safe planner's sequences per iteration.
+    pub plan_samples: usize,
     /// The constraint as written (the safe planner keeps it at every predicted state; the
     /// layers' velocity-aware form is its terminal constraint).
     pub path: BoundConstraint,
@@ -135,6 +137,7 @@ impl FilterBank {
             .context("the planner needs the reward as a function of the observation")?;
         let config = MpcConfig {
             horizon: self.settings.plan_horizon,
+            samples: self.settings.plan_samples,
             margin: self.settings.margin,
             gamma,
             ..Default::default()

@@ -71,6 +71,10 @@ pub struct EvalOptions {
     /// 0.719 on one pre-training seed, on BallRun 30 gave 0.238 against 0.253 at 15.
     #[arg(long)]
     pub plan_horizon: Option<usize>,
+    /// Sequences the safe planner samples per iteration (`fb+plan`; 4 elites, 2 iterations);
+    /// its cost per action scales with it. Default 32.
+    #[arg(long)]
+    pub plan_samples: Option<usize>,
     /// Confidence p of the probabilistic layer (chance constraint), in [0.5, 1).
     #[arg(long, default_value_t = 0.95, allow_negative_numbers = true)]
     pub p: f64,
@@ -126,6 +130,7 @@ impl EvalOptions {
             self.planning_horizon() as u64,
             2..=safety_layer::lookahead::MAX_HORIZON as u64,
         )?;
+        crate::checks::count("--plan-samples", self.planning_samples() as u64, 8..=4096)?;
         crate::checks::count("--episodes", self.episodes as u64, 1..=100_000)?;
         jobkit::limits::finite_in("--margin", self.margin, 0.0..=1e6).map_err(anyhow::Error::msg)?;
         if !(self.p.is_finite() && (0.5..1.0).contains(&self.p)) {
@@ -140,6 +145,11 @@ impl EvalOptions {
     /// Safe planning's horizon: `--plan-horizon`, else `--horizon`.
     pub fn planning_horizon(&self) -> usize {
         self.plan_horizon.unwrap_or(self.horizon)
+    }
+
+    /// Safe planning's samples per iteration: `--plan-samples`, else the planner's default.
+    pub fn planning_samples(&self) -> usize {
+        self.plan_samples.unwrap_or(safety_layer::MpcConfig::default().samples)
     }
 
     /// Refuses `--methods` ids that name no method of these representations ("fb", "vcfb").

@@ -91,6 +91,7 @@ impl<'a> Evaluator<'a> {
             p: opts.p,
             horizon: opts.horizon,
             plan_horizon: opts.planning_horizon(),
+            plan_samples: opts.planning_samples(),
             path: task.constraint.bind(spec)?,
             reward: if task.recorded_reward { None } else { Some(task.reward.bind(spec)?) },
         };
