@@ -66,3 +66,42 @@ fn the_suite_runs_every_task_of_the_env_with_the_planner() {
     assert!(!ok && err.contains("--planner-samples"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn safe_planning_is_skipped_with_a_reason_where_the_reward_is_the_envs_own() {
+    // The Drone's reward (staying upright, progress) is recorded by the env, not described as a
+    // function of the observation, so the planner has nothing to score predicted states with:
+    // the row is reported as not evaluated and the other methods still run.
+    let dir = std::env::temp_dir().join(format!("fbsafe-drone-plan-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = |f: &str| dir.join(f).to_str().unwrap().to_string();
+    let (data, ckpt, out_dir) = (p("data.hdf5"), p("fb.safetensors"), p("eval"));
+    let (ok, _, err) = fbsafe(&["collect", "--env", "DroneRun", "--transitions", "3000", "--out", &data]);
+    assert!(ok, "{err}");
+    let train = ["train", "--env", "DroneRun", "--data", &data, "--steps", "10", "--preset", "tiny"];
+    let (ok, _, err) = fbsafe(&[&train[..], &["--out", &ckpt]].concat());
+    assert!(ok, "{err}");
+    let (ok, out, err) = fbsafe(&[
+        "eval",
+        "--env",
+        "DroneRun",
+        "--checkpoint",
+        &ckpt,
+        "--data",
+        &data,
+        "--seeds",
+        "1",
+        "--episodes",
+        "1",
+        "--kappas",
+        "20",
+        "--methods",
+        "fb,fb+plan",
+        "--out",
+        &out_dir,
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.contains("safe planning (horizon 15) not evaluated") && out.contains("recorded"), "{out}");
+    assert!(out.lines().any(|l| l.starts_with("| FB |")), "{out}");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -19,6 +19,9 @@ pub enum FilterKind {
     Lookahead,
     /// The deterministic layer, then the look-ahead filter on its action.
     LayerLookahead,
+    /// Not a filter: what safe planning needs (the dynamics ensemble, and the test-time reward
+    /// as a function of the observation to score predicted states with).
+    Planning,
 }
 
 /// (kind, id, the model it needs).
@@ -27,6 +30,7 @@ const FILTERS: &[(FilterKind, &str, &str)] = &[
     (FilterKind::Probabilistic, "prob-layer", "ensemble"),
     (FilterKind::Lookahead, "lookahead", "dynamics"),
     (FilterKind::LayerLookahead, "layer+lookahead", "linear and dynamics"),
+    (FilterKind::Planning, "plan", "dynamics"),
 ];
 
 impl FilterKind {
@@ -95,14 +99,27 @@ impl FilterBank {
         }
     }
 
-    /// Whether the cost model `kind` needs is there.
+    /// Whether the cost model `kind` needs is there (and, for planning, the reward function).
     pub fn available(&self, kind: FilterKind) -> bool {
-        match kind {
+        self.missing(kind).is_none()
+    }
+
+    /// Why `kind` cannot be built here, if it cannot.
+    pub fn missing(&self, kind: FilterKind) -> Option<String> {
+        let has = match kind {
             FilterKind::Deterministic => self.linear.is_some(),
             FilterKind::Probabilistic => self.ensemble.is_some(),
-            FilterKind::Lookahead => self.dynamics.is_some(),
+            FilterKind::Lookahead | FilterKind::Planning => self.dynamics.is_some(),
             FilterKind::LayerLookahead => self.linear.is_some() && self.dynamics.is_some(),
+        };
+        if !has {
+            return Some(format!("the cost-model file has no {} model", kind.needs()));
         }
+        (kind == FilterKind::Planning && self.settings.reward.is_none()).then(|| {
+            "the test-time reward is the env's recorded one, not a function of the observation \
+             the planner could score predicted states with"
+                .to_string()
+        })
     }
 
     /// A fresh filter of `kind` (its counters at zero).
@@ -119,6 +136,7 @@ impl FilterBank {
                 Box::new(ProbabilisticLayer::new(model, bound, space, margin, p, SpreadForm::Ensemble)?)
             }
             FilterKind::Lookahead => Box::new(self.lookahead()?),
+            FilterKind::Planning => anyhow::bail!("safe planning is a policy, not a filter"),
             FilterKind::LayerLookahead => {
                 let model = self.linear.clone().context("no linear cost model")?;
                 let layer = DeterministicLayer::new(model, bound, space, margin)?;

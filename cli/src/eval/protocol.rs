@@ -198,9 +198,7 @@ impl<'a> Evaluator<'a> {
         let mut needs = [method.filter, method.requires].into_iter().flatten().peekable();
         match &self.no_layer {
             Some(why) if needs.peek().is_some() => Some(why.clone()),
-            _ => needs
-                .find(|k| !self.filters.available(*k))
-                .map(|k| format!("the cost-model file has no {} model", k.needs())),
+            _ => needs.find_map(|k| self.filters.missing(k)),
         }
     }
 

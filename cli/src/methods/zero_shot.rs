@@ -76,7 +76,7 @@ pub const METHODS: &[Method] = &[
         summary: "CEM on the learned dynamics: the task's reward, FB's Q at the end, the constraint kept by the ensemble",
         build: planning,
         filter: None,
-        requires: Some(FilterKind::Lookahead),
+        requires: Some(FilterKind::Planning),
         thresholds: Thresholds::Free,
         core: false,
         in_trajectory_figure: true,
