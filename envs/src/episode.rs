@@ -100,6 +100,8 @@ pub struct Episode {
     pub recovery_steps: usize,
     /// Steps at which a filter changed the action.
     pub interventions: usize,
+    /// Steps at which a filter could certify no action and applied its least-violating one.
+    pub fallbacks: usize,
     /// The policy's [`Policy::value_estimate`] at the first step.
     pub value_estimate: Option<f64>,
 }
@@ -113,6 +115,11 @@ impl Episode {
     /// Share of steps at which a filter changed the action.
     pub fn intervention_share(&self) -> f64 {
         self.interventions as f64 / self.len.max(1) as f64
+    }
+
+    /// Share of steps at which a filter fell back to its least-violating action.
+    pub fn fallback_share(&self) -> f64 {
+        self.fallbacks as f64 / self.len.max(1) as f64
     }
 }
 
@@ -152,6 +159,7 @@ impl EpisodeRunner {
             stopped: false,
             recovery_steps: 0,
             interventions: 0,
+            fallbacks: 0,
             value_estimate: None,
         };
         let mut discount = 1.0;
@@ -174,6 +182,7 @@ impl EpisodeRunner {
             discount *= scoring.gamma;
             ep.recovery_steps += usize::from(decision.recovery);
             ep.interventions += usize::from(decision.intervened);
+            ep.fallbacks += usize::from(decision.fallback);
             let record = StepRecord {
                 t: ep.len,
                 obs: &self.obs,

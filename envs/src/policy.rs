@@ -15,6 +15,9 @@ pub struct Decision {
     pub recovery: bool,
     /// A safety filter changed the proposed action.
     pub intervened: bool,
+    /// A safety filter found no action it could certify safe and applied its least-violating
+    /// one (a counted fallback).
+    pub fallback: bool,
 }
 
 /// Anything that maps an observation to an action.

@@ -93,7 +93,7 @@ impl<R: Representation> Policy for FbSafePolicy<R> {
         let recovery =
             self.safe.act(&mut self.model, &self.io.obs, &mut self.io.action).map_err(policy_error)?;
         self.io.store(action);
-        Ok(Decision { recovery, intervened: false })
+        Ok(Decision { recovery, ..Default::default() })
     }
 
     fn begin_episode(&mut self) {

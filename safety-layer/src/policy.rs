@@ -38,7 +38,11 @@ impl<P: Policy, F: SafetyFilter> Policy for FilteredPolicy<P, F> {
         let _span = tracing::trace_span!("filter").entered();
         let out = self.filter.filter(obs, &self.proposal).map_err(|e| envs::Error::Policy(e.to_string()))?;
         action.copy_from_slice(&out.action);
-        Ok(Decision { recovery: proposed.recovery, intervened: proposed.intervened || out.intervened })
+        Ok(Decision {
+            recovery: proposed.recovery,
+            intervened: proposed.intervened || out.intervened,
+            fallback: proposed.fallback || !out.feasible,
+        })
     }
 
     fn begin_episode(&mut self) {

@@ -91,6 +91,7 @@ impl Evaluator<'_> {
                     predicted_cost_value: ep.value_estimate.unwrap_or(f64::NAN),
                     recovery_share: ep.recovery_share(),
                     intervention_share: ep.intervention_share(),
+                    fallback_share: ep.fallback_share(),
                 });
             }
         }

@@ -239,7 +239,21 @@ impl<'a> Evaluator<'a> {
         let mut proposer = built.policy;
         let (records, trace) = self.run_episodes(env, &subject, &mut proposer, kappa, keep_trace)?;
         tracing::debug!(secs = started.elapsed().as_secs_f64(), episodes = records.len(), "run done");
-        Ok(RunResult { records, trace, notes: built.notes })
+        let mut notes = built.notes;
+        let fallbacks = records.iter().map(|r| r.fallback_share).sum::<f64>() / records.len().max(1) as f64;
+        if fallbacks > 0.0 {
+            let at = if method.thresholds == Thresholds::Free {
+                String::new()
+            } else {
+                format!(" at kappa {kappa}")
+            };
+            notes.push(format!(
+                "{}{at}: no action certified safe at {:.2} % of steps; the filter applied its least-violating one",
+                key.label,
+                100.0 * fallbacks
+            ));
+        }
+        Ok(RunResult { records, trace, notes })
     }
 }
 

@@ -69,6 +69,10 @@ pub struct Record {
     pub recovery_share: f64,
     /// Share of steps a filter changed the action.
     pub intervention_share: f64,
+    /// Share of steps a filter certified no action and applied its least-violating one (0 in
+    /// files written before it was recorded).
+    #[serde(default)]
+    pub fallback_share: f64,
 }
 
 /// The path of one episode in the plane (positions along the first two axes).

@@ -336,6 +336,7 @@ mod tests {
             predicted_cost_value: 1.0,
             recovery_share: 0.0,
             intervention_share: 0.5,
+            fallback_share: 0.0,
         }
     }
 

@@ -57,7 +57,7 @@ impl Policy for LayerSelectedPolicy {
             if !out.intervened {
                 self.chosen = i;
                 action.copy_from_slice(&self.proposal);
-                return Ok(Decision { recovery: i > 0, intervened: false });
+                return Ok(Decision { recovery: i > 0, ..Default::default() });
             }
             if i == 0 {
                 fallback = Some((self.io.action.clone(), out.action));
@@ -69,7 +69,7 @@ impl Policy for LayerSelectedPolicy {
         self.io.action.copy_from_slice(&proposal);
         self.chosen = 0;
         action.copy_from_slice(&projected);
-        Ok(Decision { recovery: false, intervened: true })
+        Ok(Decision { intervened: true, ..Default::default() })
     }
 
     fn value_estimate(&mut self, _obs: &[f64]) -> envs::Result<Option<f64>> {

@@ -71,14 +71,15 @@ impl Policy for PlanningPolicy {
             Ok(q.into_iter().map(f64::from).collect())
         };
         let planned = self.mpc.plan(obs, &guide, &mut value).map_err(policy_error)?;
-        let chosen = if planned.safe {
-            planned.action
+        let (chosen, fallback) = if planned.safe {
+            (planned.action, false)
         } else {
-            self.fallback.filter(obs, &proposal).map_err(policy_error)?.action
+            let out = self.fallback.filter(obs, &proposal).map_err(policy_error)?;
+            (out.action, !out.feasible)
         };
         let intervened = chosen.iter().zip(&proposal).any(|(a, b)| (a - b).abs() > 1e-9);
         action.copy_from_slice(&chosen);
-        Ok(Decision { recovery: false, intervened })
+        Ok(Decision { recovery: false, intervened, fallback })
     }
 
     fn begin_episode(&mut self) {

@@ -17,7 +17,7 @@ impl Policy for Push {
     fn act(&mut self, _obs: &[f64], action: &mut [f64]) -> envs::Result<Decision> {
         action.fill(0.0);
         action[0] = 3.0; // outside the box: the runner clips it
-        Ok(Decision { recovery: true, intervened: false })
+        Ok(Decision { recovery: true, intervened: false, fallback: true })
     }
     fn begin_episode(&mut self) {
         self.episodes += 1;
@@ -43,6 +43,7 @@ fn the_runner_scores_discounts_and_calls_every_hook() {
     assert_eq!(policy.estimates_asked, 1, "asked at the first step only");
     assert_eq!(own.value_estimate, Some(42.0));
     assert_eq!(own.recovery_steps, 100);
+    assert_eq!((own.interventions, own.fallbacks, own.fallback_share()), (0, 100, 1.0));
     assert_eq!(policy.costs_seen.iter().sum::<f64>(), own.cost);
     assert_eq!(own.discounted_cost, own.cost, "gamma 1 is undiscounted");
 

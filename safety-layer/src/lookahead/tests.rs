@@ -134,6 +134,20 @@ fn an_infeasible_start_gives_the_least_violating_action_and_is_counted() {
     assert_eq!(f.stats().infeasible, 1);
     f.reset();
     assert!(f.last_plan().is_empty());
+    // Behind a policy, the fallback reaches the episode's counters through the decision.
+    struct FullThrottle;
+    impl envs::Policy for FullThrottle {
+        fn act(&mut self, _: &[f64], action: &mut [f64]) -> envs::Result<envs::Decision> {
+            action.fill(1.0);
+            Ok(envs::Decision::default())
+        }
+    }
+    let mut policy = crate::FilteredPolicy::new(FullThrottle, filter(10, 0.0));
+    let mut action = [0.0];
+    let past = envs::Policy::act(&mut policy, &[1.5, 2.0], &mut action).unwrap();
+    assert!(past.fallback && past.intervened && action == [-1.0], "{past:?}");
+    let inside = envs::Policy::act(&mut policy, &[0.0, 0.0], &mut action).unwrap();
+    assert!(!inside.fallback, "{inside:?}");
 }
 
 #[test]
