@@ -162,3 +162,16 @@ fn online_reference_trains_scores_and_writes_its_curve() {
     let (ok, _, err) = fbsafe(&["online", "--cost-limit", "0", "--out", d]);
     assert!(!ok && err.contains("--cost-limit 0"), "{err}");
 }
+
+#[test]
+fn the_online_bench_summarises_its_seeds_and_refuses_bad_ones() {
+    let args =
+        ["bench", "online", "--algorithm", "ppo-lag", "--epochs", "1", "--seeds", "2", "--threads", "1"];
+    let (ok, stdout, err) = fbsafe(&args);
+    assert!(ok, "{err}");
+    assert!(stdout.contains("seed 1;") && stdout.contains("final epoch over 2 seed(s)"), "{stdout}");
+    for (flag, value) in [("--seeds", "0"), ("--seeds", "21"), ("--env", "Nope")] {
+        let (ok, _, err) = fbsafe(&["bench", "online", flag, value]);
+        assert!(!ok && err.contains(flag), "{flag} {value}: {err}");
+    }
+}

@@ -1,5 +1,10 @@
 //! A training step allocates nothing after warm-up: forward, backward, Adam, Polyak, on an MLP
 //! an ensemble and a transformer block, counted by a wrapping global allocator.
+//!
+//! Built without libtest (`harness = false`): the counter sees every thread of the process, and
+//! libtest's main thread allocates its channel context the first time it waits for a result,
+//! which under load can fall inside a counted step (seen on CI: 4 allocations of 96 bytes, none
+//! of them ours). Here the only threads are this one and `nn`'s helper.
 #![allow(unsafe_code)] // a GlobalAlloc wrapper is the only way to count allocations
 
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -28,13 +33,12 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-#[test]
-fn training_steps_allocate_nothing_after_warm_up() {
+fn main() {
     // Small (nothing splits), then large enough on two threads that products, elementwise
-    // passes and Adam run as halves on the helper thread: one test, so no other test's
-    // allocations are counted.
+    // passes and Adam run as halves on the helper thread.
     steps_allocate_nothing(64, 64, 1);
     steps_allocate_nothing(512, 256, 2);
+    println!("training steps allocate nothing after warm-up: ok");
 }
 
 fn steps_allocate_nothing(batch: usize, hidden: usize, threads: usize) {

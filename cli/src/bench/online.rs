@@ -28,78 +28,144 @@ pub struct OnlineBenchArgs {
     /// The fixed cost limit.
     #[arg(long, default_value_t = 30.0)]
     cost_limit: f64,
+    /// Training seeds, each run by both sides (FSRL with `--seed`); the summary gives the final
+    /// epoch's mean and range over seeds.
+    #[arg(long, default_value_t = 1)]
+    seeds: u64,
     /// Threads (both sides).
     #[arg(long, default_value_t = crate::checks::cores())]
     threads: usize,
 }
 
+/// One seed's final epoch.
+struct Final {
+    reward: f64,
+    cost: f64,
+}
+
+/// Mean, smallest and largest of `values`.
+fn spread(values: &[f64]) -> (f64, f64, f64) {
+    let mean = values.iter().sum::<f64>() / values.len() as f64;
+    let low = values.iter().copied().fold(f64::INFINITY, f64::min);
+    let high = values.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    (mean, low, high)
+}
+
+/// `mean [low, high]` of one column of the finals.
+fn describe(finals: &[Final], pick: fn(&Final) -> f64) -> String {
+    let (mean, low, high) = spread(&finals.iter().map(pick).collect::<Vec<_>>());
+    format!("{mean:.2} [{low:.2}, {high:.2}]")
+}
+
+/// Whether our seeds' mean of a column lies inside FSRL's seeds' range.
+fn within(ours: &[Final], peer: &[Final], pick: fn(&Final) -> f64) -> &'static str {
+    let (mean, _, _) = spread(&ours.iter().map(pick).collect::<Vec<_>>());
+    let (_, low, high) = spread(&peer.iter().map(pick).collect::<Vec<_>>());
+    if (low..=high).contains(&mean) {
+        "within"
+    } else {
+        "outside"
+    }
+}
+
 pub(super) fn bench_online(args: &OnlineBenchArgs) -> anyhow::Result<()> {
     let algorithm = Algorithm::parse(&args.algorithm).context("--algorithm")?;
     crate::checks::count("--epochs", args.epochs as u64, 1..=1000)?;
+    crate::checks::count("--seeds", args.seeds, 1..=20)?;
     let threads = crate::checks::threads(args.threads)?;
-    let cfg = TrainConfig {
+    let base = TrainConfig {
         epochs: args.epochs,
         schedule: CostSchedule::Fixed(args.cost_limit),
         pid: (0.05, 0.005, 0.1),
         ..TrainConfig::fixed(algorithm, args.cost_limit)
     };
-    cfg.check().map_err(anyhow::Error::msg)?;
-    nn::set_threads(threads);
-    let env = args.env.clone();
-    let ours = onpolicy::train(
-        &|| envs::make(&env),
-        &cfg,
-        onpolicy::Hooks { episodes: None, epoch: &mut |_| true },
-    )?
-    .curve;
-    nn::set_threads(1);
-    let peer: Option<Vec<serde_json::Value>> = match &args.python {
-        Some(py) => {
-            let flags = super::peer::flags(&[
-                ("env", format!("Safety{}-v0", args.env)),
-                ("algo", algorithm.name().to_string()),
-                ("epochs", args.epochs.to_string()),
-                ("cost-limit", args.cost_limit.to_string()),
-                ("threads", threads.to_string()),
-            ]);
-            let text = super::peer::stdout(py, &super::peer::script("peers/fsrl_peer.py"), &flags)?;
-            Some(
-                text.lines()
-                    .filter(|l| l.starts_with('{'))
-                    .map(serde_json::from_str)
-                    .collect::<Result<_, _>>()?,
-            )
-        }
-        None => None,
-    };
-    println!(
-        "{} on {} at cost limit {}, {threads} thread(s); mean training-episode reward / cost per epoch",
-        algorithm.name(),
-        args.env,
-        args.cost_limit
-    );
-    println!("{:>6} {:>12} {:>12} {:>10} {:>10}", "epoch", "ours R", "FSRL R", "ours C", "FSRL C");
+    base.check().map_err(anyhow::Error::msg)?;
+    envs::make(&args.env).with_context(|| format!("--env {}", args.env))?;
     let field = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap_or(f64::NAN);
-    for (i, r) in ours.iter().enumerate() {
-        let p = peer.as_ref().and_then(|p| p.get(i));
-        let (pr, pc) = p.map_or((f64::NAN, f64::NAN), |p| (field(p, "reward"), field(p, "cost")));
-        println!("{:>6} {:>12.1} {:>12.1} {:>10.2} {:>10.2}", r.epoch, r.train_reward, pr, r.train_cost, pc);
+    let (mut ours_final, mut peer_final) = (Vec::new(), Vec::new());
+    let (mut secs, mut env_secs, mut steps) = (0.0, 0.0, 0.0);
+    let (mut psecs, mut pcollect, mut psteps) = (0.0, 0.0, 0.0);
+    for seed in 0..args.seeds {
+        nn::set_threads(threads);
+        let env = args.env.clone();
+        let cfg = TrainConfig { seed: base.seed + seed, ..base.clone() };
+        let ours = onpolicy::train(
+            &|| envs::make(&env),
+            &cfg,
+            onpolicy::Hooks { episodes: None, epoch: &mut |_| true },
+        )?
+        .curve;
+        nn::set_threads(1);
+        let peer: Option<Vec<serde_json::Value>> = match &args.python {
+            Some(py) => {
+                let flags = super::peer::flags(&[
+                    ("env", format!("Safety{}-v0", args.env)),
+                    ("algo", algorithm.name().to_string()),
+                    ("epochs", args.epochs.to_string()),
+                    ("cost-limit", args.cost_limit.to_string()),
+                    ("threads", threads.to_string()),
+                    ("seed", seed.to_string()),
+                ]);
+                let text = super::peer::stdout(py, &super::peer::script("peers/fsrl_peer.py"), &flags)?;
+                Some(
+                    text.lines()
+                        .filter(|l| l.starts_with('{'))
+                        .map(serde_json::from_str)
+                        .collect::<Result<_, _>>()?,
+                )
+            }
+            None => None,
+        };
+        println!(
+            "{} on {} at cost limit {}, {threads} thread(s), seed {seed}; mean training-episode reward / cost per epoch",
+            algorithm.name(),
+            args.env,
+            args.cost_limit
+        );
+        println!("{:>6} {:>12} {:>12} {:>10} {:>10}", "epoch", "ours R", "FSRL R", "ours C", "FSRL C");
+        for (i, r) in ours.iter().enumerate() {
+            let p = peer.as_ref().and_then(|p| p.get(i));
+            let (pr, pc) = p.map_or((f64::NAN, f64::NAN), |p| (field(p, "reward"), field(p, "cost")));
+            println!(
+                "{:>6} {:>12.1} {:>12.1} {:>10.2} {:>10.2}",
+                r.epoch, r.train_reward, pr, r.train_cost, pc
+            );
+        }
+        if let Some(last) = ours.last() {
+            ours_final.push(Final { reward: last.train_reward, cost: last.train_cost });
+            steps += last.env_steps as f64;
+        }
+        secs += ours.iter().map(|r: &EpochRecord| r.secs).sum::<f64>();
+        env_secs += ours.iter().map(|r: &EpochRecord| r.env_secs).sum::<f64>();
+        if let Some(p) = &peer {
+            psecs += p.iter().map(|v| field(v, "secs")).sum::<f64>();
+            pcollect += p.iter().map(|v| field(v, "collect_secs")).sum::<f64>();
+            if let Some(last) = p.last() {
+                psteps += field(last, "env_steps");
+                peer_final.push(Final { reward: field(last, "reward"), cost: field(last, "cost") });
+            }
+        }
     }
-    let per_m = |secs: f64, steps: f64| secs / steps * 1e6;
-    let (secs, env_secs): (f64, f64) = ours
-        .iter()
-        .map(|r: &EpochRecord| (r.secs, r.env_secs))
-        .fold((0.0, 0.0), |a, b| (a.0 + b.0, a.1 + b.1));
-    let steps = ours.last().map_or(1, |r| r.env_steps) as f64;
+    let per_m = |secs: f64, steps: f64| secs / steps.max(1.0) * 1e6;
+    println!(
+        "final epoch over {} seed(s), mean [smallest, largest]: ours reward {}, cost {}",
+        args.seeds,
+        describe(&ours_final, |f| f.reward),
+        describe(&ours_final, |f| f.cost)
+    );
     println!(
         "ours: {:.0} s per million env steps ({:.1} % in env steps)",
         per_m(secs, steps),
         100.0 * env_secs / secs
     );
-    if let Some(p) = &peer {
-        let psecs: f64 = p.iter().map(|v| field(v, "secs")).sum();
-        let pcollect: f64 = p.iter().map(|v| field(v, "collect_secs")).sum();
-        let psteps = p.last().map_or(1.0, |v| field(v, "env_steps"));
+    if !peer_final.is_empty() {
+        println!(
+            "FSRL reward {}, cost {}; our mean reward is {} FSRL's seed range, our mean cost {} it",
+            describe(&peer_final, |f| f.reward),
+            describe(&peer_final, |f| f.cost),
+            within(&ours_final, &peer_final, |f| f.reward),
+            within(&ours_final, &peer_final, |f| f.cost)
+        );
         println!(
             "FSRL: {:.0} s per million env steps ({:.1} % collecting, real simulator); ours is {:.2}x faster overall, {:.2}x on the updates alone",
             per_m(psecs, psteps),

@@ -64,6 +64,26 @@ fn body_points(rotation: &Matrix3<f64>, normal: &Vector3<f64>, mut visit: impl F
     }
 }
 
+/// How far below the lowest point's height the quick test in [`lowest_point`] still sends a
+/// state to the full contact computation (m): far above the rounding of either computation, so
+/// the shortcut never skips a point that the full computation finds below the plane.
+const CLEARANCE_SLACK: f64 = 1e-6;
+
+/// Height of the drone's lowest collision point above the plane: the box's lowest corner and each
+/// rotor rim's lowest point, from the rotation's last row alone. Equal, up to rounding, to the
+/// smallest `p.z + r.z` over [`body_points`] with the normal `z`; most sub-steps of a drone on
+/// the ground have no point below the plane, and this is what lets them skip the rotation matrix
+/// and the twelve points.
+fn lowest_point(s: &DroneState) -> f64 {
+    let (x, y, z, w) = (s.q.i, s.q.j, s.q.k, s.q.w);
+    let row = [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)];
+    let corner = row[0].abs() * BOX_HALF[0] + row[1].abs() * BOX_HALF[1] + row[2].abs() * BOX_HALF[2];
+    let rim = DISC_RADIUS * (1.0 - row[2] * row[2]).max(0.0).sqrt() + DISC_HALF_THICKNESS * row[2].abs();
+    let rotor =
+        ROTORS.iter().map(|r| row[0] * r[0] + row[1] * r[1] + row[2] * r[2]).fold(f64::INFINITY, f64::min);
+    s.p.z + (-corner).min(rotor - rim)
+}
+
 /// Pushes the drone out of the ground (and the walls, when `walls`) with impulses: non-
 /// penetration with an ERP bias, Coulomb friction, no restitution; returns the links that touched
 /// the ground.
@@ -80,10 +100,14 @@ pub(super) fn resolve(
     if s.p.z > REACH && !near_wall {
         return contacts;
     }
+    let on_ground = !walls || (s.p.x.abs() <= CIRCLE_GROUND_HALF && s.p.y.abs() <= CIRCLE_GROUND_HALF);
+    let ground = s.p.z <= REACH && on_ground && lowest_point(s) < CLEARANCE_SLACK;
+    if !ground && !near_wall {
+        return contacts;
+    }
     let rotation = s.q.to_rotation_matrix().into_inner();
     points.clear();
-    let on_ground = !walls || (s.p.x.abs() <= CIRCLE_GROUND_HALF && s.p.y.abs() <= CIRCLE_GROUND_HALF);
-    if s.p.z <= REACH && on_ground {
+    if ground {
         body_points(&rotation, &Vector3::z(), |r, link| {
             let depth = -(s.p.z + r.z);
             if depth > 0.0 {
@@ -181,6 +205,25 @@ mod tests {
         let mut s = flying_at(Vector3::new(11.61, 0.0, 1.0), Vector3::new(2.0, 0.0, 0.0));
         resolve(&params, &inv, &mut s, 1.0 / 60.0, false, &mut Vec::new());
         assert_eq!(s.v.x, 2.0);
+    }
+
+    #[test]
+    fn the_quick_height_is_the_lowest_of_the_points() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        for _ in 0..2000 {
+            let axis = Vector3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            );
+            let q = UnitQuaternion::from_scaled_axis(axis * rng.random_range(0.0..3.2));
+            let s = DroneState { q, ..flying_at(Vector3::new(0.0, 0.0, 0.3), Vector3::zeros()) };
+            let rotation = q.to_rotation_matrix().into_inner();
+            let mut lowest = f64::INFINITY;
+            body_points(&rotation, &Vector3::z(), |r, _| lowest = lowest.min(s.p.z + r.z));
+            assert!((lowest_point(&s) - lowest).abs() < 1e-12, "{q:?}: {} vs {lowest}", lowest_point(&s));
+        }
     }
 
     #[test]
