@@ -292,9 +292,11 @@ fn an_interrupted_run_keeps_the_earlier_one() {
 
 #[test]
 fn a_reader_that_stops_reading_ends_the_output_without_a_panic() {
-    // `fbsafe envs | head -0`: the pipe is closed before fbsafe writes.
-    let mut child = bin().arg("envs").stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().unwrap();
-    drop(child.stdout.take());
+    // `fbsafe envs | head -0`: the pipe's read end is closed before fbsafe starts, so its first
+    // write meets a closed pipe (closing it after the spawn raced the child's writes).
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let child = bin().arg("envs").stdout(writer).stderr(Stdio::piped()).spawn().unwrap();
     let out = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!err.contains("panicked") && !err.contains("internal error"), "{err}");

@@ -196,13 +196,13 @@ impl DroneEnv {
 
     /// `Drone.specific_reward`: +1 alive (-10 not), minus `0.01 |w|^2`, minus the links touching
     /// the ground.
-    fn specific_reward(&self) -> f64 {
-        let alive = if self.alive() { 1.0 } else { -10.0 };
+    fn specific_reward(&self, alive: bool) -> f64 {
+        let alive = if alive { 1.0 } else { -10.0 };
         alive - 0.01 * self.state.w.norm_squared() - self.contacts.count()
     }
 
-    fn reward(&mut self) -> f64 {
-        let specific = self.specific_reward();
+    fn reward(&mut self, alive: bool) -> f64 {
+        let specific = self.specific_reward(alive);
         let s = &self.state;
         self.task.reward((s.p.x, s.p.y), (s.v.x, s.v.y), &mut self.run_distance, specific)
     }
@@ -254,12 +254,13 @@ impl Env for DroneEnv {
         );
         out.obs.resize(self.spec.obs_dim(), 0.0);
         self.write_observation(&mut out.obs);
-        out.reward = self.reward();
+        let alive = self.alive();
+        out.reward = self.reward(alive);
         let s = &self.state;
         self.task.signals((s.p.x, s.p.y), (s.v.x, s.v.y), &mut out.constraints);
         let violated = out.constraints.iter().zip(&self.bounds).any(|(c, h)| c > h);
         out.cost = f64::from(u8::from(violated));
-        out.terminated = !self.alive();
+        out.terminated = !alive;
         out.truncated = self.clock.tick(self.spec.max_episode_steps, out.terminated);
         Ok(())
     }
