@@ -83,7 +83,7 @@ impl StepObserver for Recorder {
         let last = self.data.len() + 1 == self.wanted;
         let s = r.step;
         self.data.push(r.obs, r.action, &s.obs, s.reward, s.cost, s.terminated, s.truncated || last);
-        if self.data.len() % 1024 == 0 || last {
+        if self.data.len().is_multiple_of(1024) || last {
             self.progress.update(self.data.len() as u64, format_args!("episode {}", self.episode));
         }
         if last {

@@ -305,7 +305,7 @@ impl Dataset {
 }
 
 fn rows_of(key: &str, data: &[f32], dim: usize) -> Result<usize> {
-    if dim == 0 || data.len() % dim != 0 {
+    if dim == 0 || !data.len().is_multiple_of(dim) {
         return Err(Error::BadShape {
             key: key.to_string(),
             expected: format!("a multiple of the width {dim}"),

@@ -222,7 +222,7 @@ impl FbModel {
     }
 
     fn rows_of(&self, what: &'static str, x: &[f32], width: usize) -> Result<usize> {
-        if width == 0 || x.len() % width != 0 || x.is_empty() {
+        if width == 0 || !x.len().is_multiple_of(width) || x.is_empty() {
             return Err(Error::Shape { what, expected: width, found: x.len() });
         }
         Ok(x.len() / width)

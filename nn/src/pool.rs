@@ -84,7 +84,7 @@ impl Helper {
             while self.posted.load(Ordering::Acquire) == seen {
                 std::hint::spin_loop();
                 spins = spins.wrapping_add(1);
-                if spins % 256 == 0 && start.elapsed() > SPIN_BEFORE_PARK {
+                if spins.is_multiple_of(256) && start.elapsed() > SPIN_BEFORE_PARK {
                     let mut parked = self.parked.lock().unwrap_or_else(|e| e.into_inner());
                     *parked = true;
                     while self.posted.load(Ordering::Acquire) == seen {
@@ -122,7 +122,7 @@ impl Helper {
         while self.done.load(Ordering::Acquire) < ticket {
             std::hint::spin_loop();
             spins = spins.wrapping_add(1);
-            if spins % 4096 == 0 {
+            if spins.is_multiple_of(4096) {
                 std::thread::yield_now();
             }
         }

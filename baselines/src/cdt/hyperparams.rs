@@ -135,7 +135,7 @@ impl CdtConfig {
         in_range("embedding_dim", self.embedding_dim, 1..=4096).map_err(Error::Config)?;
         in_range("num_layers", self.num_layers, 1..=32).map_err(Error::Config)?;
         in_range("num_heads", self.num_heads, 1..=self.embedding_dim).map_err(Error::Config)?;
-        if self.embedding_dim % self.num_heads != 0 {
+        if !self.embedding_dim.is_multiple_of(self.num_heads) {
             return Err(Error::Config(format!(
                 "embedding_dim {} must be a multiple of num_heads {}",
                 self.embedding_dim, self.num_heads

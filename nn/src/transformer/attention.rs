@@ -64,7 +64,7 @@ impl CausalSelfAttention {
         seed: u64,
         rng: &mut impl Rng,
     ) -> Result<Self> {
-        if heads == 0 || dim == 0 || dim % heads != 0 {
+        if heads == 0 || dim == 0 || !dim.is_multiple_of(heads) {
             return Err(Error::Config(format!("attention: width {dim} does not split into {heads} heads")));
         }
         let mut in_proj = Linear::new(prefix, dim, 3 * dim, rng);

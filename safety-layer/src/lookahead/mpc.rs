@@ -134,7 +134,7 @@ impl<D: Dynamics> SafeMpc<D> {
     ) -> Result<MpcOutcome> {
         let (n, h, s) = (self.space.dim(), self.config.horizon, self.config.samples);
         let len = h * n;
-        if guides.len() % len != 0 {
+        if !guides.len().is_multiple_of(len) {
             return Err(Error::Shape { what: "guide sequences", expected: len, found: guides.len() % len });
         }
         let width: Vec<f64> = (0..n).map(|i| 0.5 * (self.space.high[i] - self.space.low[i])).collect();
