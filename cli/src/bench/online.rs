@@ -37,6 +37,12 @@ pub struct OnlineBenchArgs {
     threads: usize,
 }
 
+/// How long FSRL may take for one seed: 30 minutes, or 2 minutes per epoch where that is more
+/// (an epoch took 13.6-20 s on the 2-core machine).
+fn peer_time_limit(epochs: usize) -> std::time::Duration {
+    std::time::Duration::from_secs((120 * epochs as u64).max(1800))
+}
+
 /// One seed's final epoch.
 struct Final {
     reward: f64,
@@ -106,7 +112,12 @@ pub(super) fn bench_online(args: &OnlineBenchArgs) -> anyhow::Result<()> {
                     ("threads", threads.to_string()),
                     ("seed", seed.to_string()),
                 ]);
-                let text = super::peer::stdout(py, &super::peer::script("peers/fsrl_peer.py"), &flags)?;
+                let text = super::peer::stdout_within(
+                    py,
+                    &super::peer::script("peers/fsrl_peer.py"),
+                    &flags,
+                    peer_time_limit(args.epochs),
+                )?;
                 Some(
                     text.lines()
                         .filter(|l| l.starts_with('{'))
@@ -175,4 +186,26 @@ pub(super) fn bench_online(args: &OnlineBenchArgs) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_summary_compares_our_mean_with_the_peers_range() {
+        let f = |reward, cost| Final { reward, cost };
+        let ours = [f(10.0, 1.0), f(14.0, 3.0)];
+        let peer = [f(11.0, 2.5), f(13.0, 4.0)];
+        assert_eq!(spread(&[10.0, 14.0, 12.0]), (12.0, 10.0, 14.0));
+        assert_eq!(within(&ours, &peer, |x| x.reward), "within");
+        assert_eq!(within(&ours, &peer, |x| x.cost), "outside");
+        assert_eq!(describe(&ours, |x| x.reward), "12.00 [10.00, 14.00]");
+    }
+
+    #[test]
+    fn the_peers_time_limit_grows_with_the_epochs() {
+        assert_eq!(peer_time_limit(10).as_secs(), 1800);
+        assert_eq!(peer_time_limit(100).as_secs(), 12_000);
+    }
 }

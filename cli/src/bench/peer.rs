@@ -16,11 +16,21 @@ pub fn script(relative: &str) -> String {
 
 /// Runs `python script args...` and returns its stdout.
 pub fn stdout(python: &Path, script: &str, args: &[String]) -> anyhow::Result<String> {
+    stdout_within(python, script, args, TIMEOUT)
+}
+
+/// [`stdout`] with its own time limit, for peers whose work grows with a flag (FSRL's epochs).
+pub fn stdout_within(
+    python: &Path,
+    script: &str,
+    args: &[String],
+    limit: Duration,
+) -> anyhow::Result<String> {
     let out = jobkit::process::output_with_timeout(
         std::process::Command::new(python).arg(script).args(args),
-        TIMEOUT,
+        limit,
     )
-    .with_context(|| format!("running {script}"))?;
+    .with_context(|| format!("running {script} (time limit {} s)", limit.as_secs()))?;
     if !out.status.success() {
         bail!("{script} failed ({}): {}", out.status, String::from_utf8_lossy(&out.stderr).trim());
     }
