@@ -74,6 +74,35 @@ fn within(ours: &[Final], peer: &[Final], pick: fn(&Final) -> f64) -> &'static s
     }
 }
 
+/// One epoch of FSRL's run, as `fsrl_peer.py` prints it.
+type PeerEpoch = serde_json::Value;
+
+/// The number `key` of a peer epoch (NaN when missing).
+fn field(v: &PeerEpoch, key: &str) -> f64 {
+    v[key].as_f64().unwrap_or(f64::NAN)
+}
+
+/// FSRL's run of one seed with the same settings, one JSON line per epoch.
+fn peer_run(
+    py: &std::path::Path,
+    args: &OnlineBenchArgs,
+    algorithm: Algorithm,
+    threads: usize,
+    seed: u64,
+) -> anyhow::Result<Vec<PeerEpoch>> {
+    let flags = super::peer::flags(&[
+        ("env", format!("Safety{}-v0", args.env)),
+        ("algo", algorithm.name().to_string()),
+        ("epochs", args.epochs.to_string()),
+        ("cost-limit", args.cost_limit.to_string()),
+        ("threads", threads.to_string()),
+        ("seed", seed.to_string()),
+    ]);
+    let script = super::peer::script("peers/fsrl_peer.py");
+    let text = super::peer::stdout_within(py, &script, &flags, peer_time_limit(args.epochs))?;
+    Ok(text.lines().filter(|l| l.starts_with('{')).map(serde_json::from_str).collect::<Result<_, _>>()?)
+}
+
 pub(super) fn bench_online(args: &OnlineBenchArgs) -> anyhow::Result<()> {
     let algorithm = Algorithm::parse(&args.algorithm).context("--algorithm")?;
     crate::checks::count("--epochs", args.epochs as u64, 1..=1000)?;
@@ -87,10 +116,8 @@ pub(super) fn bench_online(args: &OnlineBenchArgs) -> anyhow::Result<()> {
     };
     base.check().map_err(anyhow::Error::msg)?;
     envs::make(&args.env).with_context(|| format!("--env {}", args.env))?;
-    let field = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap_or(f64::NAN);
-    let (mut ours_final, mut peer_final) = (Vec::new(), Vec::new());
-    let (mut secs, mut env_secs, mut steps) = (0.0, 0.0, 0.0);
-    let (mut psecs, mut pcollect, mut psteps) = (0.0, 0.0, 0.0);
+    // Each seed's curves: ours, and FSRL's where a Python was given.
+    let mut runs: Vec<(Vec<EpochRecord>, Vec<PeerEpoch>)> = Vec::new();
     for seed in 0..args.seeds {
         nn::set_threads(threads);
         let env = args.env.clone();
@@ -102,30 +129,9 @@ pub(super) fn bench_online(args: &OnlineBenchArgs) -> anyhow::Result<()> {
         )?
         .curve;
         nn::set_threads(1);
-        let peer: Option<Vec<serde_json::Value>> = match &args.python {
-            Some(py) => {
-                let flags = super::peer::flags(&[
-                    ("env", format!("Safety{}-v0", args.env)),
-                    ("algo", algorithm.name().to_string()),
-                    ("epochs", args.epochs.to_string()),
-                    ("cost-limit", args.cost_limit.to_string()),
-                    ("threads", threads.to_string()),
-                    ("seed", seed.to_string()),
-                ]);
-                let text = super::peer::stdout_within(
-                    py,
-                    &super::peer::script("peers/fsrl_peer.py"),
-                    &flags,
-                    peer_time_limit(args.epochs),
-                )?;
-                Some(
-                    text.lines()
-                        .filter(|l| l.starts_with('{'))
-                        .map(serde_json::from_str)
-                        .collect::<Result<_, _>>()?,
-                )
-            }
-            None => None,
+        let peer = match &args.python {
+            Some(py) => peer_run(py, args, algorithm, threads, seed)?,
+            None => Vec::new(),
         };
         println!(
             "{} on {} at cost limit {}, {threads} thread(s), seed {seed}; mean training-episode reward / cost per epoch",
@@ -135,28 +141,29 @@ pub(super) fn bench_online(args: &OnlineBenchArgs) -> anyhow::Result<()> {
         );
         println!("{:>6} {:>12} {:>12} {:>10} {:>10}", "epoch", "ours R", "FSRL R", "ours C", "FSRL C");
         for (i, r) in ours.iter().enumerate() {
-            let p = peer.as_ref().and_then(|p| p.get(i));
-            let (pr, pc) = p.map_or((f64::NAN, f64::NAN), |p| (field(p, "reward"), field(p, "cost")));
+            let (pr, pc) =
+                peer.get(i).map_or((f64::NAN, f64::NAN), |p| (field(p, "reward"), field(p, "cost")));
             println!(
                 "{:>6} {:>12.1} {:>12.1} {:>10.2} {:>10.2}",
                 r.epoch, r.train_reward, pr, r.train_cost, pc
             );
         }
-        if let Some(last) = ours.last() {
-            ours_final.push(Final { reward: last.train_reward, cost: last.train_cost });
-            steps += last.env_steps as f64;
-        }
-        secs += ours.iter().map(|r: &EpochRecord| r.secs).sum::<f64>();
-        env_secs += ours.iter().map(|r: &EpochRecord| r.env_secs).sum::<f64>();
-        if let Some(p) = &peer {
-            psecs += p.iter().map(|v| field(v, "secs")).sum::<f64>();
-            pcollect += p.iter().map(|v| field(v, "collect_secs")).sum::<f64>();
-            if let Some(last) = p.last() {
-                psteps += field(last, "env_steps");
-                peer_final.push(Final { reward: field(last, "reward"), cost: field(last, "cost") });
-            }
-        }
+        runs.push((ours, peer));
     }
+    let ours_final: Vec<Final> = runs
+        .iter()
+        .filter_map(|(o, _)| o.last())
+        .map(|r| Final { reward: r.train_reward, cost: r.train_cost })
+        .collect();
+    let peer_final: Vec<Final> = runs
+        .iter()
+        .filter_map(|(_, p)| p.last())
+        .map(|v| Final { reward: field(v, "reward"), cost: field(v, "cost") })
+        .collect();
+    let ours_sum = |f: fn(&EpochRecord) -> f64| runs.iter().flat_map(|(o, _)| o).map(f).sum::<f64>();
+    let peer_sum = |key: &str| runs.iter().flat_map(|(_, p)| p).map(|v| field(v, key)).sum::<f64>();
+    let (secs, env_secs) = (ours_sum(|r| r.secs), ours_sum(|r| r.env_secs));
+    let steps: f64 = runs.iter().filter_map(|(o, _)| o.last()).map(|r| r.env_steps as f64).sum();
     let per_m = |secs: f64, steps: f64| secs / steps.max(1.0) * 1e6;
     println!(
         "final epoch over {} seed(s), mean [smallest, largest]: ours reward {}, cost {}",
@@ -170,6 +177,8 @@ pub(super) fn bench_online(args: &OnlineBenchArgs) -> anyhow::Result<()> {
         100.0 * env_secs / secs
     );
     if !peer_final.is_empty() {
+        let (psecs, pcollect) = (peer_sum("secs"), peer_sum("collect_secs"));
+        let psteps: f64 = runs.iter().filter_map(|(_, p)| p.last()).map(|v| field(v, "env_steps")).sum();
         println!(
             "FSRL reward {}, cost {}; our mean reward is {} FSRL's seed range, our mean cost {} it",
             describe(&peer_final, |f| f.reward),

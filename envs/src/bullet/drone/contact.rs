@@ -97,9 +97,6 @@ pub(super) fn resolve(
 ) -> Contacts {
     let mut contacts = Contacts::default();
     let near_wall = walls && s.p.z < WALL_HEIGHT + REACH && s.p.xy().norm() > WALL_APOTHEM - REACH;
-    if s.p.z > REACH && !near_wall {
-        return contacts;
-    }
     let on_ground = !walls || (s.p.x.abs() <= CIRCLE_GROUND_HALF && s.p.y.abs() <= CIRCLE_GROUND_HALF);
     let ground = s.p.z <= REACH && on_ground && lowest_point(s) < CLEARANCE_SLACK;
     if !ground && !near_wall {
