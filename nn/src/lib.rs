@@ -15,6 +15,8 @@
 //!   pre-LayerNorm [`TransformerBlock`] with its GELU MLP, named as PyTorch names them;
 //!   [`special`]: the vectorised `exp`, `erf` and exact GELU they use.
 //! - [`Ensemble`]: K identical MLPs in one call, on one shared input or one input per member.
+//! - [`FrozenMlp`]: a trained linear / ReLU / tanh [`Mlp`] copied for inference on a few rows
+//!   (transposed, padded weights; no packing), as a model-predictive filter calls it.
 //! - [`loss`]: MSE and mean log-sum-exp with their gradients; [`matmul`]: the three row-major
 //!   products (`A B`, `A B^T`, `A^T B`) every layer and the FB loss use.
 //! - [`optim`]: Adam and AdamW in place with PyTorch's defaults written out (AdamW can exempt
@@ -86,6 +88,7 @@ pub mod activation;
 mod checkpoint;
 mod ensemble;
 mod error;
+mod frozen;
 pub mod init;
 mod layers;
 pub mod loss;
@@ -102,6 +105,7 @@ pub mod transformer;
 pub use checkpoint::{Checkpoint, ModuleRef};
 pub use ensemble::Ensemble;
 pub use error::{Error, Result};
+pub use frozen::FrozenMlp;
 pub use layers::{Layer, LayerNorm, Linear};
 pub use matmul::{set_threads, threads};
 pub use mlp::{Mlp, MlpBuilder};

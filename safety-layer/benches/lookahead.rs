@@ -93,9 +93,10 @@ fn benches(c: &mut Criterion) {
     if !times.is_empty() {
         let at = |q: f64| times[((times.len() - 1) as f64 * q) as usize];
         eprintln!(
-            "look-ahead calls over BallRun episodes: median {:?}, p90 {:?}, max {:?} ({} calls)",
+            "look-ahead calls over BallRun episodes: median {:?}, p90 {:?}, p99 {:?}, max {:?} ({} calls)",
             at(0.5),
             at(0.9),
+            at(0.99),
             at(1.0),
             times.len()
         );

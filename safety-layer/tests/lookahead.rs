@@ -1,6 +1,6 @@
 //! The look-ahead filter on a dynamics ensemble learned from reward-free data: the fit, the file
-//! round trip, and closed-loop safety on Ball1D and BallRun where the proposal drives at the
-//! constraint.
+//! round trip, the few-row path against the general one, and closed-loop safety on Ball1D and
+//! BallRun where the proposal drives at the constraint.
 
 use datasets::{collect, CollectConfig, Dataset};
 use envs::Env;
@@ -67,6 +67,11 @@ fn ballrun_flat_out_into_the_wall_stays_safe_and_the_file_round_trips() {
         model.step(m, &obs, &[0.3, -0.7], 1, &mut a).unwrap();
         back.step(m, &obs, &[0.3, -0.7], 1, &mut b).unwrap();
         assert_eq!(a, b);
+        // The filter's few-row path (the frozen networks) agrees with it up to rounding.
+        back.step_few(m, &obs, &[0.3, -0.7], 1, &mut b).unwrap();
+        for (x, y) in a.iter().zip(&b) {
+            assert!((x - y).abs() <= 1e-5 * (1.0 + x.abs()), "{x} against {y}");
+        }
     }
     // Flat out at 45 degrees towards the wall |y| <= 2, past the speed limit.
     let path_constraint = spec.cost.bind(&spec).unwrap();

@@ -4,7 +4,7 @@
 
 use datasets::Dataset;
 use nn::optim::Adam;
-use nn::{Mlp, Module};
+use nn::{FrozenMlp, Mlp, Module};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -31,6 +31,20 @@ pub trait Dynamics: Send {
         rows: usize,
         next: &mut [f64],
     ) -> Result<()>;
+
+    /// [`Dynamics::step`] as the look-ahead filter calls it, a few rows at a time: a model may
+    /// answer from a copy made for that, equal up to rounding (the learned ensemble's
+    /// [`FrozenMlp`]s); by default the same as `step`.
+    fn step_few(
+        &mut self,
+        member: usize,
+        obs: &[f64],
+        actions: &[f64],
+        rows: usize,
+        next: &mut [f64],
+    ) -> Result<()> {
+        self.step(member, obs, actions, rows, next)
+    }
 }
 
 /// Settings of [`DynamicsEnsemble::fit`].
@@ -113,6 +127,8 @@ pub(crate) struct Member {
     pub(crate) obs_dim: usize,
     pub(crate) act_dim: usize,
     input: Vec<f32>,
+    /// The network frozen for prediction, made at the first prediction after training.
+    frozen: Option<FrozenMlp>,
 }
 
 pub(crate) fn dynamics_net(input: usize, hidden: usize, output: usize, seed: u64) -> Mlp {
@@ -134,7 +150,7 @@ impl Member {
         net: Mlp,
     ) -> Self {
         let obs_dim = scale.len();
-        Member { net, keep, mean, std, scale, hidden, obs_dim, act_dim, input: Vec::new() }
+        Member { net, keep, mean, std, scale, hidden, obs_dim, act_dim, input: Vec::new(), frozen: None }
     }
 
     fn push_input(&mut self, obs: impl Fn(usize) -> f64, action: impl Iterator<Item = f64>) {
@@ -187,6 +203,7 @@ impl Member {
             }
         }
         self.net = best_net;
+        self.frozen = None;
         Ok(epochs)
     }
 
@@ -215,16 +232,37 @@ impl Member {
         Ok(total / (rows.len().max(1) * d) as f64)
     }
 
-    fn predict(&mut self, obs: &[f64], actions: &[f64], rows: usize, next: &mut [f64]) -> Result<()> {
+    /// `s'` for each row, from the network or (with `frozen`) its frozen copy.
+    fn predict(
+        &mut self,
+        obs: &[f64],
+        actions: &[f64],
+        rows: usize,
+        next: &mut [f64],
+        frozen: bool,
+    ) -> Result<()> {
         let (d, n) = (self.obs_dim, self.act_dim);
         self.input.clear();
         for r in 0..rows {
             let s = &obs[r * d..(r + 1) * d];
             self.push_input(|j| s[j], actions[r * n..(r + 1) * n].iter().copied());
         }
-        let out = self.net.forward(&self.input, rows)?;
-        for (i, v) in next[..rows * d].iter_mut().enumerate() {
-            *v = obs[i] + f64::from(self.scale[i % d]) * f64::from(out[i]);
+        // The frozen copy: a row's prediction is the same whatever the other rows of the
+        // batch, and a few rows cost a fraction of the general product's packing.
+        let out = if frozen {
+            let copy = match &mut self.frozen {
+                Some(f) => f,
+                slot => slot.insert(FrozenMlp::new(&self.net)?),
+            };
+            copy.forward(&self.input, rows)?
+        } else {
+            self.net.forward(&self.input, rows)?
+        };
+        let states = obs[..rows * d].chunks_exact(d);
+        for ((next, obs), out) in next[..rows * d].chunks_exact_mut(d).zip(states).zip(out.chunks_exact(d)) {
+            for (((v, &o), &scale), &delta) in next.iter_mut().zip(obs).zip(&self.scale).zip(out) {
+                *v = o + f64::from(scale) * f64::from(delta);
+            }
         }
         Ok(())
     }
@@ -345,6 +383,31 @@ impl Dynamics for DynamicsEnsemble {
         rows: usize,
         next: &mut [f64],
     ) -> Result<()> {
+        self.member_for(member, obs, actions, rows, next)?.predict(obs, actions, rows, next, false)
+    }
+
+    fn step_few(
+        &mut self,
+        member: usize,
+        obs: &[f64],
+        actions: &[f64],
+        rows: usize,
+        next: &mut [f64],
+    ) -> Result<()> {
+        self.member_for(member, obs, actions, rows, next)?.predict(obs, actions, rows, next, true)
+    }
+}
+
+impl DynamicsEnsemble {
+    /// Member `member`, after checking the batch's lengths.
+    fn member_for(
+        &mut self,
+        member: usize,
+        obs: &[f64],
+        actions: &[f64],
+        rows: usize,
+        next: &[f64],
+    ) -> Result<&mut Member> {
         let (d, n) = (self.obs_dim(), self.act_dim());
         if obs.len() < rows * d || actions.len() < rows * n || next.len() < rows * d {
             return Err(Error::Shape {
@@ -354,11 +417,10 @@ impl Dynamics for DynamicsEnsemble {
             });
         }
         let count = self.members.len();
-        let m = self.members.get_mut(member).ok_or(Error::Shape {
+        self.members.get_mut(member).ok_or(Error::Shape {
             what: "dynamics member",
             expected: count,
             found: member,
-        })?;
-        m.predict(obs, actions, rows, next)
+        })
     }
 }

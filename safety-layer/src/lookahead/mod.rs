@@ -42,13 +42,15 @@ pub struct LookaheadConfig {
     pub horizon: usize,
     /// Distance kept from every bound, in the constraint signals' units.
     pub margin: f64,
-    /// Bisection steps between the proposal and a backup's first action.
+    /// Bisection steps between the proposal and a backup's first action, and of each
+    /// component's polish towards the proposal (6: within 1/64 of the gap; on BallRun's own
+    /// task 4 / 6 / 8 steps gave 0.3095 / 0.3107 / 0.3110, the layer 0.3101).
     pub bisections: usize,
 }
 
 impl Default for LookaheadConfig {
     fn default() -> Self {
-        LookaheadConfig { horizon: 15, margin: 0.1, bisections: 4 }
+        LookaheadConfig { horizon: 15, margin: 0.1, bisections: 6 }
     }
 }
 
@@ -224,7 +226,8 @@ fn rollout<D: Dynamics>(
     let (d, n) = (dynamics.obs_dim(), dynamics.act_dim());
     buf.worst.clear();
     buf.worst.resize(count, f64::NEG_INFINITY);
-    buf.signals.resize(path.num_signals().max(terminal.num_signals()), 0.0);
+    let (path_signals, terminal_signals) = (path.num_signals(), terminal.num_signals());
+    buf.signals.resize(path_signals.max(terminal_signals), 0.0);
     let mut alive: Vec<usize> = Vec::with_capacity(count);
     for m in 0..dynamics.members() {
         alive.clear();
@@ -242,7 +245,7 @@ fn rollout<D: Dynamics>(
                 let at = &plans[(j * h + t) * n..(j * h + t + 1) * n];
                 buf.actions[r * n..(r + 1) * n].copy_from_slice(at);
             }
-            dynamics.step(m, &buf.states, &buf.actions, rows, &mut buf.next)?;
+            dynamics.step_few(m, &buf.states, &buf.actions, rows, &mut buf.next)?;
             let mut kept = 0;
             for r in 0..rows {
                 let j = alive[r];
@@ -251,9 +254,9 @@ fn rollout<D: Dynamics>(
                     action: &buf.actions[r * n..(r + 1) * n],
                     next_obs: &buf.next[r * d..(r + 1) * d],
                 };
-                let mut worst = margin_of(path, &tr, &mut buf.signals);
+                let mut worst = margin_of(path, &tr, &mut buf.signals[..path_signals]);
                 if t + 1 == h {
-                    worst = worst.max(margin_of(terminal, &tr, &mut buf.signals));
+                    worst = worst.max(margin_of(terminal, &tr, &mut buf.signals[..terminal_signals]));
                 }
                 // A model that diverges is no evidence of safety.
                 let worst = if worst.is_finite() { worst } else { f64::INFINITY };
@@ -273,11 +276,10 @@ fn rollout<D: Dynamics>(
     Ok(())
 }
 
-fn margin_of(c: &BoundConstraint, t: &Transition, signals: &mut Vec<f64>) -> f64 {
-    let k = c.num_signals();
-    signals.resize(k, 0.0);
-    c.signals_into(t, &mut signals[..k]);
-    c.margin_from_signals(&signals[..k])
+/// The margin of `c` on `t`, its leaf signals written into `signals` (`c`'s count of them).
+fn margin_of(c: &BoundConstraint, t: &Transition, signals: &mut [f64]) -> f64 {
+    c.signals_into(t, signals);
+    c.margin_from_signals(signals)
 }
 
 impl<D: Dynamics> SafetyFilter for LookaheadFilter<D> {

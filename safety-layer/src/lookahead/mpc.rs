@@ -203,7 +203,8 @@ impl<D: Dynamics> SafeMpc<D> {
         let (d, n, h) = (self.dynamics.obs_dim(), self.space.dim(), self.config.horizon);
         let members = self.dynamics.members();
         let mut out = Scored { worst: vec![f64::NEG_INFINITY; count], value: vec![0.0; count] };
-        let mut signals = Vec::new();
+        let (path_signals, terminal_signals) = (self.path.num_signals(), self.terminal.num_signals());
+        let mut signals = vec![0.0; path_signals.max(terminal_signals)];
         let (mut states, mut next, mut actions) = (Vec::new(), vec![0.0; count * d], vec![0.0; count * n]);
         let (mut final_mean, mut last_discount) = (vec![0.0; count * d], 1.0);
         for m in 0..members {
@@ -221,9 +222,9 @@ impl<D: Dynamics> SafeMpc<D> {
                         action: &actions[j * n..(j + 1) * n],
                         next_obs: &next[j * d..(j + 1) * d],
                     };
-                    let mut worst = margin_of(&self.path, &tr, &mut signals);
+                    let mut worst = margin_of(&self.path, &tr, &mut signals[..path_signals]);
                     if t + 1 == h {
-                        worst = worst.max(margin_of(&self.terminal, &tr, &mut signals));
+                        worst = worst.max(margin_of(&self.terminal, &tr, &mut signals[..terminal_signals]));
                     }
                     let r = self.reward.eval(&tr);
                     let ok = worst.is_finite() && r.is_finite();
