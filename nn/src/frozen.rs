@@ -17,6 +17,9 @@ use crate::error::{Error, Result};
 use crate::layers::Layer;
 use crate::Mlp;
 
+/// Padded output columns up to which a layer's sums are split in two (see [`Affine`]).
+const NARROW: usize = 2 * LANES;
+
 /// Columns of every padded weight row: the widest vector (16 single-precision lanes).
 pub const LANES: usize = 16;
 
@@ -157,8 +160,9 @@ impl WithSimd for Affine<'_> {
         let vectors = self.bias.len() / S::F32_LANES;
         // A narrow layer (the output) has too few vectors to hide the multiply-add latency on
         // one row: its sums are split in two over the even and odd inputs, on every path, so
-        // a row's result never depends on how many rows come with it.
-        if vectors <= 2 {
+        // a row's result never depends on how many rows come with it. Narrow is counted in
+        // columns, not vectors, so the choice (and the result) is the same at every width.
+        if self.bias.len() <= NARROW {
             self.rows_by::<S, 2, 1, 1>(simd, vectors);
         } else {
             self.rows_by::<S, 1, 2, 8>(simd, vectors);
