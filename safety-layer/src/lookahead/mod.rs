@@ -13,6 +13,7 @@
 
 mod dynamics;
 mod linear;
+mod member;
 mod mpc;
 mod plans;
 mod search;

@@ -3,7 +3,8 @@
 
 use nn::Checkpoint;
 
-use super::dynamics::{dynamics_net, DynamicsEnsemble, Member};
+use super::dynamics::DynamicsEnsemble;
+use super::member::{dynamics_net, Member};
 use crate::error::{Error, Result};
 
 impl DynamicsEnsemble {
