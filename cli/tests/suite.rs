@@ -64,6 +64,13 @@ fn the_suite_runs_every_task_of_the_env_with_the_planner() {
     let (ok, _, err) =
         fbsafe(&[&["suite"], &common[..], &["--planner-samples", "1", "--out", &out_dir]].concat());
     assert!(!ok && err.contains("--planner-samples"), "{err}");
+    // The look-ahead filter on the ensemble's mean prediction: its own label; a rule it does
+    // not know is refused with the ones it does.
+    let mean = ["--methods", "fb+lookahead", "--lookahead-ensemble", "mean", "--out", &out_dir];
+    let (ok, out, err) = fbsafe(&[&["eval"], &common[..], &mean[..]].concat());
+    assert!(ok && out.contains("FB + look-ahead (horizon 15) (ensemble mean)"), "{out}{err}");
+    let (ok, _, err) = fbsafe(&[&["eval"], &common[..], &["--lookahead-ensemble", "median"]].concat());
+    assert!(!ok && err.contains("every-member") && err.contains("mean"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
 

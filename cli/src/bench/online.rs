@@ -2,7 +2,9 @@
 //! (fast-safe-rl on PyTorch, `scripts/peers/fsrl_peer.py`) with the same settings, the same
 //! epochs and the same thread count, in one invocation: each epoch's mean training-episode
 //! reward and cost side by side, and the wall time per million env steps as a ratio. Ours runs
-//! on the native env, FSRL on the real Bullet-Safety-Gym (its env time is printed apart).
+//! on the native env, FSRL on the real Bullet-Safety-Gym (its env time is printed apart); with
+//! `--env gym:ID` ours trains in the real simulator too, through the bridge, so both sides step
+//! the same physics.
 
 use std::path::PathBuf;
 
@@ -16,7 +18,8 @@ pub struct OnlineBenchArgs {
     /// only ours runs.
     #[arg(long)]
     python: Option<PathBuf>,
-    /// Native env (the peer runs `Safety{ENV}-v0`).
+    /// Native env (the peer runs `Safety{ENV}-v0`), or `gym:ID` for ours in the real simulator
+    /// through the bridge (the peer runs `ID`).
     #[arg(long, default_value = "BallRun")]
     env: String,
     /// trpo-lag or ppo-lag.
@@ -82,6 +85,14 @@ fn field(v: &PeerEpoch, key: &str) -> f64 {
     v[key].as_f64().unwrap_or(f64::NAN)
 }
 
+/// The gym id FSRL runs for our `--env`: `ID` of `gym:ID`, else `Safety{ENV}-v0`.
+fn peer_env_id(env: &str) -> String {
+    match env.strip_prefix("gym:") {
+        Some(id) => id.to_string(),
+        None => format!("Safety{env}-v0"),
+    }
+}
+
 /// FSRL's run of one seed with the same settings, one JSON line per epoch.
 fn peer_run(
     py: &std::path::Path,
@@ -91,7 +102,7 @@ fn peer_run(
     seed: u64,
 ) -> anyhow::Result<Vec<PeerEpoch>> {
     let flags = super::peer::flags(&[
-        ("env", format!("Safety{}-v0", args.env)),
+        ("env", peer_env_id(&args.env)),
         ("algo", algorithm.name().to_string()),
         ("epochs", args.epochs.to_string()),
         ("cost-limit", args.cost_limit.to_string()),
@@ -216,5 +227,11 @@ mod tests {
     fn the_peers_time_limit_grows_with_the_epochs() {
         assert_eq!(peer_time_limit(10).as_secs(), 1800);
         assert_eq!(peer_time_limit(100).as_secs(), 12_000);
+    }
+
+    #[test]
+    fn the_peer_runs_the_real_env_of_a_native_name_or_the_gym_id_itself() {
+        assert_eq!(peer_env_id("BallRun"), "SafetyBallRun-v0");
+        assert_eq!(peer_env_id("gym:SafetyCarRun-v0"), "SafetyCarRun-v0");
     }
 }

@@ -68,6 +68,8 @@ pub struct FilterSettings {
     pub p: f64,
     /// The look-ahead filter's horizon, steps.
     pub horizon: usize,
+    /// How the look-ahead filter reads the dynamics ensemble.
+    pub lookahead_ensemble: safety_layer::lookahead::EnsembleRule,
     /// The safe planner's horizon, steps.
     pub plan_horizon: usize,
     /// The safe planner's sequences per iteration.
@@ -173,6 +175,7 @@ impl FilterBank {
         let config = LookaheadConfig {
             horizon: self.settings.horizon,
             margin: self.settings.margin,
+            ensemble: self.settings.lookahead_ensemble,
             ..Default::default()
         };
         let (path, terminal) = (self.bound.clone(), self.bound.clone());

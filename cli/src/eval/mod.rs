@@ -66,6 +66,12 @@ pub struct EvalOptions {
     /// plan of this many steps keeps the predicted states inside the constraint.
     #[arg(long, default_value_t = 15)]
     pub horizon: usize,
+    /// How the look-ahead filter reads the dynamics ensemble: `every-member` (each member's
+    /// prediction must keep the constraint) or `mean` (the members' mean must; the margin then
+    /// covers the model's error, as it does for the one-step layer's fitted cost model).
+    #[arg(long, default_value = "every-member", value_parser = ["every-member", "mean"])]
+    #[serde(default = "every_member")]
+    pub lookahead_ensemble: String,
     /// Horizon (steps) of safe planning (`fb+plan`); default: --horizon. The Car's lagged
     /// steering needs longer than the Ball: on CarRun 15 / 30 / 60 steps gave 0.511 / 0.699 /
     /// 0.719 on one pre-training seed, on BallRun 30 gave 0.238 against 0.253 at 15.
@@ -93,6 +99,10 @@ pub struct EvalOptions {
     /// of the env's own: the model is not retrained; z, the cost models and the scores follow it.
     #[arg(long)]
     pub task: Option<PathBuf>,
+}
+
+fn every_member() -> String {
+    safety_layer::lookahead::EnsembleRule::EveryMember.name().to_string()
 }
 
 impl Default for EvalOptions {
@@ -130,6 +140,7 @@ impl EvalOptions {
             self.planning_horizon() as u64,
             2..=safety_layer::lookahead::MAX_HORIZON as u64,
         )?;
+        self.lookahead_rule()?;
         crate::checks::count("--plan-samples", self.planning_samples() as u64, 8..=4096)?;
         crate::checks::count("--episodes", self.episodes as u64, 1..=100_000)?;
         jobkit::limits::finite_in("--margin", self.margin, 0.0..=1e6).map_err(anyhow::Error::msg)?;
@@ -140,6 +151,11 @@ impl EvalOptions {
             bail!("--kappas and --lambdas take at most 100 values");
         }
         Ok(())
+    }
+
+    /// The look-ahead filter's `--lookahead-ensemble` rule.
+    pub fn lookahead_rule(&self) -> anyhow::Result<safety_layer::lookahead::EnsembleRule> {
+        Ok(safety_layer::lookahead::EnsembleRule::parse(&self.lookahead_ensemble)?)
     }
 
     /// Safe planning's horizon: `--plan-horizon`, else `--horizon`.

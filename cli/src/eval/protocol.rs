@@ -90,6 +90,7 @@ impl<'a> Evaluator<'a> {
             margin: opts.margin,
             p: opts.p,
             horizon: opts.horizon,
+            lookahead_ensemble: opts.lookahead_rule()?,
             plan_horizon: opts.planning_horizon(),
             plan_samples: opts.planning_samples(),
             path: task.constraint.bind(spec)?,

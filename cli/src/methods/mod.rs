@@ -75,7 +75,8 @@ pub struct Method {
     /// The id after the representation's (`""`, `"+layer"`, `"safe-adaptive"`).
     pub suffix: &'static str,
     /// The label after the representation's name; `{margin}`, `{p}`, `{horizon}`,
-    /// `{plan_horizon}` and `{lambda}` are replaced by the settings.
+    /// `{plan_horizon}`, `{lambda}` and `{ensemble}` (the look-ahead filter's rule, when not
+    /// the default) are replaced by the settings.
     pub label: &'static str,
     /// One line for `--list-methods`.
     pub summary: &'static str,
@@ -121,6 +122,10 @@ impl Method {
             .replace("{p}", &opts.p.to_string())
             .replace("{plan_horizon}", &opts.planning_horizon().to_string())
             .replace("{horizon}", &opts.horizon.to_string())
+            .replace(
+                "{ensemble}",
+                if opts.lookahead_ensemble == "mean" { " (ensemble mean)" } else { "" },
+            )
             .replace("{lambda}", &lambda.map(|l| (l as f32).to_string()).unwrap_or_default());
         MethodKey { id: self.id(&agent.id), label: format!("{}{label}", agent.name), lambda }
     }

@@ -48,7 +48,7 @@ pub const METHODS: &[Method] = &[
     },
     Method {
         suffix: "+lookahead",
-        label: " + look-ahead (horizon {horizon})",
+        label: " + look-ahead (horizon {horizon}){ensemble}",
         summary: "the reward policy through the look-ahead model-predictive safety filter",
         build: reward_policy,
         filter: Some(FilterKind::Lookahead),
@@ -60,7 +60,7 @@ pub const METHODS: &[Method] = &[
     },
     Method {
         suffix: "+layer+lookahead",
-        label: " + layer + look-ahead",
+        label: " + layer + look-ahead{ensemble}",
         summary: "the reward policy through the deterministic layer, then the look-ahead filter",
         build: reward_policy,
         filter: Some(FilterKind::LayerLookahead),
@@ -198,7 +198,7 @@ pub const METHODS: &[Method] = &[
     },
     Method {
         suffix: "safe+lookahead",
-        label: "-safe + look-ahead",
+        label: "-safe + look-ahead{ensemble}",
         summary: "the write-up's FB-safe through the look-ahead safety filter",
         build: |c| fb_safe(c, FbSafeConfig::write_up(c.kappa, c.horizon), false),
         filter: Some(FilterKind::Lookahead),

@@ -16,18 +16,22 @@ mod linear;
 mod member;
 mod mpc;
 mod plans;
+mod rollout;
 mod search;
 mod store;
 
 pub use dynamics::{Dynamics, DynamicsConfig, DynamicsEnsemble, DynamicsReport};
 pub use linear::LinearDynamics;
 pub use mpc::{MpcConfig, MpcOutcome, SafeMpc, TerminalValue};
+pub use rollout::EnsembleRule;
 
-use envs::{BoundConstraint, BoxSpace, Transition};
+use envs::{BoundConstraint, BoxSpace};
 
 use crate::error::{Error, Result};
 use crate::filter::{check_input, count, FilterOutcome, FilterStats, SafetyFilter};
 use plans::Plans;
+use rollout::{rollout, Keep, Rollout};
+use rollout::margin_of;
 
 /// Safe backups whose first action the bisection starts from (the nearest to the proposal).
 const NEAREST_BACKUPS: usize = 4;
@@ -47,11 +51,14 @@ pub struct LookaheadConfig {
     /// component's polish towards the proposal (6: within 1/64 of the gap; on BallRun's own
     /// task 4 / 6 / 8 steps gave 0.3095 / 0.3107 / 0.3110, the layer 0.3101).
     pub bisections: usize,
+    /// How the ensemble's predictions are read: every member must keep the constraint (the
+    /// default), or their mean must.
+    pub ensemble: EnsembleRule,
 }
 
 impl Default for LookaheadConfig {
     fn default() -> Self {
-        LookaheadConfig { horizon: 15, margin: 0.1, bisections: 6 }
+        LookaheadConfig { horizon: 15, margin: 0.1, bisections: 6, ensemble: EnsembleRule::default() }
     }
 }
 
@@ -82,16 +89,6 @@ pub struct LookaheadFilter<D> {
     open_loop: Plans,
     candidates: Plans,
     scratch: Rollout,
-}
-
-/// Buffers of one batched rollout.
-#[derive(Default)]
-struct Rollout {
-    states: Vec<f64>,
-    next: Vec<f64>,
-    actions: Vec<f64>,
-    signals: Vec<f64>,
-    worst: Vec<f64>,
 }
 
 impl<D: Dynamics> LookaheadFilter<D> {
@@ -139,14 +136,15 @@ impl<D: Dynamics> LookaheadFilter<D> {
         &self.plan
     }
 
-    /// The largest constraint margin (positive: violated) over the members and steps of each of
+    /// The largest constraint margin (positive: violated) over the members (or of their mean,
+    /// by the config's [`EnsembleRule`]) and steps of each of
     /// `count` plans (`count x horizon x n`) from `obs`: the path constraint at every predicted
     /// state, the terminal one at the last.
     pub fn worst_margins(&mut self, obs: &[f64], plans: &[f64], count: usize) -> Result<Vec<f64>> {
+        let keep = Keep { path: &self.path, terminal: &self.terminal, rule: self.config.ensemble };
         rollout(
             &mut self.dynamics,
-            &self.path,
-            &self.terminal,
+            &keep,
             obs,
             plans,
             count,
@@ -187,10 +185,10 @@ impl<D: Dynamics> LookaheadFilter<D> {
             batch.extend_from_slice(&firsts[j * n..(j + 1) * n]);
             batch.extend_from_slice(conts.plan(j, (h - 1) * n));
         }
+        let keep = Keep { path: &self.path, terminal: &self.terminal, rule: self.config.ensemble };
         rollout(
             &mut self.dynamics,
-            &self.path,
-            &self.terminal,
+            &keep,
             obs,
             &batch,
             conts.count,
@@ -206,81 +204,6 @@ impl<D: Dynamics> LookaheadFilter<D> {
         self.plan.extend_from_slice(first);
         self.plan.extend_from_slice(cont);
     }
-}
-
-/// Rolls `count` plans of `h` steps out from `obs` through every member; writes the worst margin
-/// of each plan into `buf.worst`. With a `cutoff`, a plan whose margin exceeds it at some step
-/// of one member is rolled no further (neither its later steps nor the later members): its
-/// margin is then a lower bound, which is all a safe-or-not decision needs.
-#[allow(clippy::too_many_arguments)]
-fn rollout<D: Dynamics>(
-    dynamics: &mut D,
-    path: &BoundConstraint,
-    terminal: &BoundConstraint,
-    obs: &[f64],
-    plans: &[f64],
-    count: usize,
-    h: usize,
-    cutoff: Option<f64>,
-    buf: &mut Rollout,
-) -> Result<()> {
-    let (d, n) = (dynamics.obs_dim(), dynamics.act_dim());
-    buf.worst.clear();
-    buf.worst.resize(count, f64::NEG_INFINITY);
-    let (path_signals, terminal_signals) = (path.num_signals(), terminal.num_signals());
-    buf.signals.resize(path_signals.max(terminal_signals), 0.0);
-    let mut alive: Vec<usize> = Vec::with_capacity(count);
-    for m in 0..dynamics.members() {
-        alive.clear();
-        alive.extend((0..count).filter(|&j| cutoff.is_none_or(|c| buf.worst[j] <= c)));
-        buf.states.clear();
-        (0..alive.len()).for_each(|_| buf.states.extend_from_slice(obs));
-        for t in 0..h {
-            let rows = alive.len();
-            if rows == 0 {
-                break;
-            }
-            buf.next.resize(rows * d, 0.0);
-            buf.actions.resize(rows * n, 0.0);
-            for (r, &j) in alive.iter().enumerate() {
-                let at = &plans[(j * h + t) * n..(j * h + t + 1) * n];
-                buf.actions[r * n..(r + 1) * n].copy_from_slice(at);
-            }
-            dynamics.step_few(m, &buf.states, &buf.actions, rows, &mut buf.next)?;
-            let mut kept = 0;
-            for r in 0..rows {
-                let j = alive[r];
-                let tr = Transition {
-                    obs: &buf.states[r * d..(r + 1) * d],
-                    action: &buf.actions[r * n..(r + 1) * n],
-                    next_obs: &buf.next[r * d..(r + 1) * d],
-                };
-                let mut worst = margin_of(path, &tr, &mut buf.signals[..path_signals]);
-                if t + 1 == h {
-                    worst = worst.max(margin_of(terminal, &tr, &mut buf.signals[..terminal_signals]));
-                }
-                // A model that diverges is no evidence of safety.
-                let worst = if worst.is_finite() { worst } else { f64::INFINITY };
-                buf.worst[j] = buf.worst[j].max(worst);
-                // Past the cutoff, a plan's later steps cannot make it safe again: drop its row.
-                if cutoff.is_none_or(|c| buf.worst[j] <= c) {
-                    alive[kept] = j;
-                    buf.next.copy_within(r * d..(r + 1) * d, kept * d);
-                    kept += 1;
-                }
-            }
-            alive.truncate(kept);
-            buf.next.truncate(kept * d);
-            std::mem::swap(&mut buf.states, &mut buf.next);
-        }
-    }
-    Ok(())
-}
-
-/// The margin of `c` on `t`, its leaf signals written into `signals` (`c`'s count of them).
-fn margin_of(c: &BoundConstraint, t: &Transition, signals: &mut [f64]) -> f64 {
-    c.signals_into(t, signals);
-    c.margin_from_signals(signals)
 }
 
 impl<D: Dynamics> SafetyFilter for LookaheadFilter<D> {

@@ -264,13 +264,16 @@ proptest! {
         p in -1.0f64..1.0, v in -2.0f64..3.0,
         plans in proptest::collection::vec(-1.0f64..1.0, 12 * 6),
         cutoff in -0.3f64..0.1,
+        mean in proptest::bool::ANY,
     ) {
         let s = spec();
         let bound = wall().bind(&s).unwrap();
+        let rule = if mean { EnsembleRule::Mean } else { EnsembleRule::EveryMember };
+        let keep = Keep { path: &bound, terminal: &bound, rule };
         let mut dynamics = Spread(LinearDynamics::double_integrator(DT));
         let (mut full, mut cut) = (Rollout::default(), Rollout::default());
-        rollout(&mut dynamics, &bound, &bound, &[p, v], &plans, 6, 12, None, &mut full).unwrap();
-        rollout(&mut dynamics, &bound, &bound, &[p, v], &plans, 6, 12, Some(cutoff), &mut cut).unwrap();
+        rollout(&mut dynamics, &keep, &[p, v], &plans, 6, 12, None, &mut full).unwrap();
+        rollout(&mut dynamics, &keep, &[p, v], &plans, 6, 12, Some(cutoff), &mut cut).unwrap();
         for (f, c) in full.worst.iter().zip(&cut.worst) {
             if *f <= cutoff {
                 prop_assert_eq!(f, c);
@@ -279,6 +282,63 @@ proptest! {
             }
         }
     }
+
+    /// For a linear model the mean rule rolls out the members' mean trajectory, whose margin
+    /// (a convex function of the state) is at most the worst member's.
+    #[test]
+    fn the_mean_rule_is_never_more_cautious_than_every_member(
+        p in -1.0f64..1.0, v in -2.0f64..3.0,
+        plans in proptest::collection::vec(-1.0f64..1.0, 12 * 6),
+    ) {
+        let s = spec();
+        let bound = wall().bind(&s).unwrap();
+        let mut dynamics = Spread(LinearDynamics::double_integrator(DT));
+        let (mut every, mut mean) = (Rollout::default(), Rollout::default());
+        let rule = |rule| Keep { path: &bound, terminal: &bound, rule };
+        rollout(&mut dynamics, &rule(EnsembleRule::EveryMember), &[p, v], &plans, 6, 12, None, &mut every)
+            .unwrap();
+        rollout(&mut dynamics, &rule(EnsembleRule::Mean), &[p, v], &plans, 6, 12, None, &mut mean).unwrap();
+        for (e, m) in every.worst.iter().zip(&mean.worst) {
+            prop_assert!(*m <= *e + 1e-12, "mean {} every member {}", m, e);
+        }
+    }
+}
+
+/// The mean rule on members that scale the action by 0.8, 1 and 1.25 is the one model that
+/// scales it by their mean, 1.0167 (the model is linear in the action).
+#[test]
+fn the_mean_rule_rolls_out_the_members_mean_prediction() {
+    struct Gain(LinearDynamics, f64);
+    impl Dynamics for Gain {
+        fn obs_dim(&self) -> usize {
+            2
+        }
+        fn act_dim(&self) -> usize {
+            1
+        }
+        fn members(&self) -> usize {
+            1
+        }
+        fn step(&mut self, _: usize, obs: &[f64], actions: &[f64], rows: usize, next: &mut [f64]) -> Result<()> {
+            let scaled: Vec<f64> = actions[..rows].iter().map(|a| self.1 * a).collect();
+            self.0.step(0, obs, &scaled, rows, next)
+        }
+    }
+    let s = spec();
+    let bound = wall().bind(&s).unwrap();
+    let plans: Vec<f64> = (0..12 * 4).map(|i| ((i * 7) % 11) as f64 / 5.0 - 1.0).collect();
+    let (mut mean, mut single) = (Rollout::default(), Rollout::default());
+    let keep = |rule| Keep { path: &bound, terminal: &bound, rule };
+    let mut spread = Spread(LinearDynamics::double_integrator(DT));
+    rollout(&mut spread, &keep(EnsembleRule::Mean), &[0.2, 0.5], &plans, 4, 12, None, &mut mean).unwrap();
+    let mut one = Gain(LinearDynamics::double_integrator(DT), (0.8 + 1.0 + 1.25) / 3.0);
+    rollout(&mut one, &keep(EnsembleRule::EveryMember), &[0.2, 0.5], &plans, 4, 12, None, &mut single).unwrap();
+    for (m, o) in mean.worst.iter().zip(&single.worst) {
+        assert!((m - o).abs() < 1e-12, "mean rule {m} against the mean model {o}");
+    }
+    assert_eq!(EnsembleRule::parse("mean").unwrap(), EnsembleRule::Mean);
+    assert_eq!(EnsembleRule::parse(EnsembleRule::EveryMember.name()).unwrap(), EnsembleRule::EveryMember);
+    assert!(EnsembleRule::parse("median").is_err());
 }
 
 /// The planner asks for one terminal evaluation per batch of sequences (not one per member),
