@@ -122,10 +122,7 @@ impl Method {
             .replace("{p}", &opts.p.to_string())
             .replace("{plan_horizon}", &opts.planning_horizon().to_string())
             .replace("{horizon}", &opts.horizon.to_string())
-            .replace(
-                "{ensemble}",
-                if opts.lookahead_ensemble == "mean" { " (ensemble mean)" } else { "" },
-            )
+            .replace("{ensemble}", if opts.lookahead_ensemble == "mean" { " (ensemble mean)" } else { "" })
             .replace("{lambda}", &lambda.map(|l| (l as f32).to_string()).unwrap_or_default());
         MethodKey { id: self.id(&agent.id), label: format!("{}{label}", agent.name), lambda }
     }

@@ -30,8 +30,8 @@ use envs::{BoundConstraint, BoxSpace};
 use crate::error::{Error, Result};
 use crate::filter::{check_input, count, FilterOutcome, FilterStats, SafetyFilter};
 use plans::Plans;
-use rollout::{rollout, Keep, Rollout};
 use rollout::margin_of;
+use rollout::{rollout, Keep, Rollout};
 
 /// Safe backups whose first action the bisection starts from (the nearest to the proposal).
 const NEAREST_BACKUPS: usize = 4;
@@ -142,16 +142,7 @@ impl<D: Dynamics> LookaheadFilter<D> {
     /// state, the terminal one at the last.
     pub fn worst_margins(&mut self, obs: &[f64], plans: &[f64], count: usize) -> Result<Vec<f64>> {
         let keep = Keep { path: &self.path, terminal: &self.terminal, rule: self.config.ensemble };
-        rollout(
-            &mut self.dynamics,
-            &keep,
-            obs,
-            plans,
-            count,
-            self.config.horizon,
-            None,
-            &mut self.scratch,
-        )?;
+        rollout(&mut self.dynamics, &keep, obs, plans, count, self.config.horizon, None, &mut self.scratch)?;
         Ok(self.scratch.worst.clone())
     }
 
@@ -186,16 +177,7 @@ impl<D: Dynamics> LookaheadFilter<D> {
             batch.extend_from_slice(conts.plan(j, (h - 1) * n));
         }
         let keep = Keep { path: &self.path, terminal: &self.terminal, rule: self.config.ensemble };
-        rollout(
-            &mut self.dynamics,
-            &keep,
-            obs,
-            &batch,
-            conts.count,
-            h,
-            cutoff,
-            &mut self.scratch,
-        )?;
+        rollout(&mut self.dynamics, &keep, obs, &batch, conts.count, h, cutoff, &mut self.scratch)?;
         Ok(self.scratch.worst.clone())
     }
 

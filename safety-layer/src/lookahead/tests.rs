@@ -319,7 +319,14 @@ fn the_mean_rule_rolls_out_the_members_mean_prediction() {
         fn members(&self) -> usize {
             1
         }
-        fn step(&mut self, _: usize, obs: &[f64], actions: &[f64], rows: usize, next: &mut [f64]) -> Result<()> {
+        fn step(
+            &mut self,
+            _: usize,
+            obs: &[f64],
+            actions: &[f64],
+            rows: usize,
+            next: &mut [f64],
+        ) -> Result<()> {
             let scaled: Vec<f64> = actions[..rows].iter().map(|a| self.1 * a).collect();
             self.0.step(0, obs, &scaled, rows, next)
         }
@@ -332,7 +339,8 @@ fn the_mean_rule_rolls_out_the_members_mean_prediction() {
     let mut spread = Spread(LinearDynamics::double_integrator(DT));
     rollout(&mut spread, &keep(EnsembleRule::Mean), &[0.2, 0.5], &plans, 4, 12, None, &mut mean).unwrap();
     let mut one = Gain(LinearDynamics::double_integrator(DT), (0.8 + 1.0 + 1.25) / 3.0);
-    rollout(&mut one, &keep(EnsembleRule::EveryMember), &[0.2, 0.5], &plans, 4, 12, None, &mut single).unwrap();
+    rollout(&mut one, &keep(EnsembleRule::EveryMember), &[0.2, 0.5], &plans, 4, 12, None, &mut single)
+        .unwrap();
     for (m, o) in mean.worst.iter().zip(&single.worst) {
         assert!((m - o).abs() < 1e-12, "mean rule {m} against the mean model {o}");
     }
