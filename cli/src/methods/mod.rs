@@ -17,6 +17,7 @@ use std::fmt::Write as _;
 use anyhow::bail;
 use envs::Policy;
 use fb_core::TaskVector;
+use safety_layer::lookahead::EnsembleRule;
 
 use crate::eval::{Agent, CalibrationRows, EvalOptions, FilterBank, FilterKind};
 pub use baselines::{Prepared, TrainContext, TrainedMethod, BASELINES};
@@ -122,7 +123,10 @@ impl Method {
             .replace("{p}", &opts.p.to_string())
             .replace("{plan_horizon}", &opts.planning_horizon().to_string())
             .replace("{horizon}", &opts.horizon.to_string())
-            .replace("{ensemble}", if opts.lookahead_ensemble == "mean" { " (ensemble mean)" } else { "" })
+            .replace(
+                "{ensemble}",
+                if opts.lookahead_ensemble == EnsembleRule::Mean.name() { " (ensemble mean)" } else { "" },
+            )
             .replace("{lambda}", &lambda.map(|l| (l as f32).to_string()).unwrap_or_default());
         MethodKey { id: self.id(&agent.id), label: format!("{}{label}", agent.name), lambda }
     }
