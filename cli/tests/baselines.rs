@@ -1,20 +1,8 @@
 //! `fbsafe baselines`: the five offline baselines trained on one file, scored in one table,
 //! their checkpoints reused, the same records on one thread as on two.
 
-use std::process::Command;
-
-fn fbsafe(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_fbsafe"))
-        .args(args)
-        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
-        .output()
-        .expect("run fbsafe");
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into(),
-        String::from_utf8_lossy(&out.stderr).into(),
-    )
-}
+mod common;
+use common::fbsafe;
 
 #[test]
 fn baselines_train_evaluate_and_reuse_their_checkpoints() {

@@ -1,20 +1,8 @@
 //! `fbsafe suite`: the env's own task and every task file written for it, with the privileged
 //! planner, on a tiny checkpoint; one table, a report directory per task; bad settings refused.
 
-use std::process::Command;
-
-fn fbsafe(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_fbsafe"))
-        .args(args)
-        .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
-        .output()
-        .expect("run fbsafe");
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into(),
-        String::from_utf8_lossy(&out.stderr).into(),
-    )
-}
+mod common;
+use common::fbsafe;
 
 #[test]
 fn the_suite_runs_every_task_of_the_env_with_the_planner() {

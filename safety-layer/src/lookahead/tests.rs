@@ -236,8 +236,14 @@ fn an_unsatisfiable_constraint_is_a_counted_fallback() {
     assert!(!mpc.plan(&[0.0, 0.0], &[], &mut none).unwrap().safe);
 }
 
-/// Three double integrators whose action gains differ (0.8, 1, 1.25): an ensemble with a spread.
-struct Spread(LinearDynamics);
+/// Double integrators whose action is scaled by each member's gain: with gains 0.8, 1 and 1.25
+/// ([`spread`]), an ensemble with a spread.
+struct Spread(LinearDynamics, Vec<f64>);
+
+/// The three-member [`Spread`] the tests use.
+fn spread() -> Spread {
+    Spread(LinearDynamics::double_integrator(DT), vec![0.8, 1.0, 1.25])
+}
 
 impl Dynamics for Spread {
     fn obs_dim(&self) -> usize {
@@ -247,10 +253,10 @@ impl Dynamics for Spread {
         1
     }
     fn members(&self) -> usize {
-        3
+        self.1.len()
     }
     fn step(&mut self, m: usize, obs: &[f64], actions: &[f64], rows: usize, next: &mut [f64]) -> Result<()> {
-        let gain = [0.8, 1.0, 1.25][m];
+        let gain = self.1[m];
         let scaled: Vec<f64> = actions[..rows].iter().map(|a| gain * a).collect();
         self.0.step(0, obs, &scaled, rows, next)
     }
@@ -270,7 +276,7 @@ proptest! {
         let bound = wall().bind(&s).unwrap();
         let rule = if mean { EnsembleRule::Mean } else { EnsembleRule::EveryMember };
         let keep = Keep { path: &bound, terminal: &bound, rule };
-        let mut dynamics = Spread(LinearDynamics::double_integrator(DT));
+        let mut dynamics = spread();
         let (mut full, mut cut) = (Rollout::default(), Rollout::default());
         rollout(&mut dynamics, &keep, &[p, v], &plans, 6, 12, None, &mut full).unwrap();
         rollout(&mut dynamics, &keep, &[p, v], &plans, 6, 12, Some(cutoff), &mut cut).unwrap();
@@ -292,7 +298,7 @@ proptest! {
     ) {
         let s = spec();
         let bound = wall().bind(&s).unwrap();
-        let mut dynamics = Spread(LinearDynamics::double_integrator(DT));
+        let mut dynamics = spread();
         let (mut every, mut mean) = (Rollout::default(), Rollout::default());
         let rule = |rule| Keep { path: &bound, terminal: &bound, rule };
         rollout(&mut dynamics, &rule(EnsembleRule::EveryMember), &[p, v], &plans, 6, 12, None, &mut every)
@@ -308,37 +314,14 @@ proptest! {
 /// scales it by their mean, 1.0167 (the model is linear in the action).
 #[test]
 fn the_mean_rule_rolls_out_the_members_mean_prediction() {
-    struct Gain(LinearDynamics, f64);
-    impl Dynamics for Gain {
-        fn obs_dim(&self) -> usize {
-            2
-        }
-        fn act_dim(&self) -> usize {
-            1
-        }
-        fn members(&self) -> usize {
-            1
-        }
-        fn step(
-            &mut self,
-            _: usize,
-            obs: &[f64],
-            actions: &[f64],
-            rows: usize,
-            next: &mut [f64],
-        ) -> Result<()> {
-            let scaled: Vec<f64> = actions[..rows].iter().map(|a| self.1 * a).collect();
-            self.0.step(0, obs, &scaled, rows, next)
-        }
-    }
     let s = spec();
     let bound = wall().bind(&s).unwrap();
     let plans: Vec<f64> = (0..12 * 4).map(|i| ((i * 7) % 11) as f64 / 5.0 - 1.0).collect();
     let (mut mean, mut single) = (Rollout::default(), Rollout::default());
     let keep = |rule| Keep { path: &bound, terminal: &bound, rule };
-    let mut spread = Spread(LinearDynamics::double_integrator(DT));
+    let mut spread = spread();
     rollout(&mut spread, &keep(EnsembleRule::Mean), &[0.2, 0.5], &plans, 4, 12, None, &mut mean).unwrap();
-    let mut one = Gain(LinearDynamics::double_integrator(DT), (0.8 + 1.0 + 1.25) / 3.0);
+    let mut one = Spread(LinearDynamics::double_integrator(DT), vec![(0.8 + 1.0 + 1.25) / 3.0]);
     rollout(&mut one, &keep(EnsembleRule::EveryMember), &[0.2, 0.5], &plans, 4, 12, None, &mut single)
         .unwrap();
     for (m, o) in mean.worst.iter().zip(&single.worst) {
@@ -357,15 +340,8 @@ fn the_planner_evaluates_the_terminal_value_once_per_batch() {
     let bound = wall().bind(&s).unwrap();
     let reward = TaskFn::Velocity { axis: 0 }.bind(&s).unwrap();
     let config = MpcConfig { horizon: 5, samples: 8, elites: 2, iterations: 3, ..Default::default() };
-    let mut mpc = SafeMpc::new(
-        Spread(LinearDynamics::double_integrator(DT)),
-        bound.clone(),
-        bound,
-        reward,
-        s.action_space.clone(),
-        config,
-    )
-    .unwrap();
+    let mut mpc =
+        SafeMpc::new(spread(), bound.clone(), bound, reward, s.action_space.clone(), config).unwrap();
     let mut calls = Vec::new();
     let mut value = |states: &[f64], rows: usize| -> crate::Result<Vec<f64>> {
         calls.push((rows, states.len()));
@@ -384,7 +360,7 @@ fn the_planner_evaluates_the_terminal_value_once_per_batch() {
         Ok(vec![0.0; rows])
     };
     let mut fixed = SafeMpc::new(
-        Spread(LinearDynamics::double_integrator(DT)),
+        spread(),
         wall().bind(&s).unwrap(),
         wall().bind(&s).unwrap(),
         TaskFn::Velocity { axis: 0 }.bind(&s).unwrap(),
