@@ -98,6 +98,49 @@ fn dsrl_collection_writes_the_file_its_figures_and_a_reusable_cache() {
 }
 
 #[test]
+fn merged_caches_join_the_buffer_before_the_filters() {
+    let dir = temp("merge");
+    let tiny = |seed: &str, cache: &str, extra: &[&str]| {
+        let out = dir.join(format!("{cache}.hdf5"));
+        let mut args =
+            vec!["collect", "--env", "BallRun", "--behaviour", "dsrl", "--seed", seed, "--threads", "1"];
+        args.extend(TINY);
+        let (cache, out) = (dir.join(cache), out.to_str().unwrap().to_string());
+        let cache = cache.to_str().unwrap().to_string();
+        args.extend(["--cache", &cache, "--out", &out]);
+        args.extend(extra);
+        let result = fbsafe(&args);
+        (result, datasets::load(&out).ok())
+    };
+    let ((ok, _, err), first) = tiny("1", "first", &[]);
+    assert!(ok, "{err}");
+    let first = first.unwrap().episodes().len();
+    let ((ok, _, err), alone) = tiny("2", "second", &[]);
+    assert!(ok, "{err}");
+    let alone = alone.unwrap().episodes().len();
+    let first_dir = dir.join("first");
+    let first_s = first_dir.to_str().unwrap();
+    let ((ok, stdout, err), both) = tiny("2", "second", &["--merge-caches", first_s]);
+    assert!(ok, "{err}");
+    assert!(stdout.contains("reusing the training run") && stdout.contains("merged: "), "{stdout}");
+    assert!(stdout.contains("(3 epochs, the ramp 5 -> 60, seed 1)"), "{stdout}");
+    assert_eq!(both.unwrap().episodes().len(), first + alone, "the cost cut keeps every tiny episode");
+    // A cache named twice, a missing one, or another env's: refused before any training.
+    let missing = dir.join("none");
+    let cases = [
+        (vec!["--merge-caches", first_s, "--merge-caches", first_s], "named twice"),
+        (vec!["--merge-caches", missing.to_str().unwrap()], "no cache there"),
+    ];
+    for (extra, expect) in cases {
+        let ((ok, _, err), _) = tiny("3", "third", &extra);
+        assert!(!ok && err.contains(expect), "{extra:?}: {err}");
+        assert!(!dir.join("third").exists(), "{extra:?} trained before refusing");
+    }
+    let ((ok, _, err), _) = tiny("1", "first", &["--merge-caches", first_s]);
+    assert!(!ok && err.contains("named twice"), "{err}");
+}
+
+#[test]
 fn bad_dsrl_inputs_are_refused_naming_the_value() {
     let dir = temp("bad");
     let out = dir.join("x.hdf5");

@@ -6,6 +6,8 @@
 //! The training run's buffer and curve are cached so that filters can be changed without
 //! training again.
 
+mod cache;
+
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -14,6 +16,8 @@ use datasets::filter::{density_filter, grid_filter, EpisodePoint, PlaneGrid, Tra
 use datasets::Dataset;
 use onpolicy::{Algorithm, CostSchedule, EpochRecord, TrainConfig};
 use serde::{Deserialize, Serialize};
+
+use cache::{CacheKey, CacheMeta, Merged};
 
 /// DSRL's per-task constants: the maximum episode cost of the file (the cost cut), the number
 /// of trajectories of the published file, and the trajectory buffer's size
@@ -75,24 +79,11 @@ pub struct DsrlArgs {
     /// Cache of the training run (buffer and curve); reused when it matches, written otherwise.
     #[arg(long)]
     pub(crate) cache: Option<PathBuf>,
-}
-
-/// What identifies a cached training run.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-struct CacheKey {
-    env: String,
-    version: String,
-    config: TrainConfig,
-    buffer: usize,
-    sweep: usize,
-}
-
-#[derive(Debug, Serialize, Deserialize)]
-struct CacheMeta {
-    key: CacheKey,
-    curve: Vec<EpochRecord>,
-    offered: usize,
-    secs: f64,
+    /// Caches of other training runs of the same env (their --cache directories, any settings)
+    /// whose buffers join this run's before the filters: e.g. a limit sweep's high-reward
+    /// episodes beside the ramp's cautious ones (not DSRL's recipe).
+    #[arg(long, value_delimiter = ',')]
+    pub(crate) merge_caches: Vec<PathBuf>,
 }
 
 /// The training configuration the flags ask for, checked.
@@ -184,48 +175,6 @@ fn train_runs(
     Ok(curve)
 }
 
-fn load_cache(dir: &Path, key: &CacheKey) -> anyhow::Result<Option<(Vec<Dataset>, CacheMeta)>> {
-    let meta_path = dir.join("run.json");
-    if !meta_path.exists() {
-        return Ok(None);
-    }
-    let meta: CacheMeta = serde_json::from_str(&std::fs::read_to_string(&meta_path)?)
-        .with_context(|| format!("{}: not a training cache of this version", meta_path.display()))?;
-    if meta.key.env != key.env {
-        bail!(
-            "--cache {}: a run of {} , not of {}; name another cache",
-            dir.display(),
-            meta.key.env,
-            key.env
-        );
-    }
-    if meta.key.version != key.version {
-        bail!(
-            "--cache {}: written by fbsafe {}, this is {}; delete it or name another",
-            dir.display(),
-            meta.key.version,
-            key.version
-        );
-    }
-    if meta.key != *key {
-        bail!(
-            "--cache {}: trained with other settings ({}); delete it or name another",
-            dir.display(),
-            serde_json::to_string(&meta.key.config)?
-        );
-    }
-    let all = datasets::load(dir.join("buffer.hdf5"))?;
-    let episodes = all.episodes().into_iter().map(|r| all.rows(r)).collect();
-    Ok(Some((episodes, meta)))
-}
-
-fn save_cache(dir: &Path, episodes: &[Dataset], meta: &CacheMeta) -> anyhow::Result<()> {
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    datasets::save(&Dataset::concat(episodes)?, dir.join("buffer.hdf5"))?;
-    jobkit::atomic::write_bytes(&dir.join("run.json"), serde_json::to_string_pretty(meta)?.as_bytes())?;
-    Ok(())
-}
-
 /// The DSRL recipe end to end (see the module docs).
 pub fn run(args: &crate::collect::CollectArgs, a: &DsrlArgs) -> anyhow::Result<()> {
     let env_name = args.env.as_str();
@@ -256,12 +205,14 @@ pub fn run(args: &crate::collect::CollectArgs, a: &DsrlArgs) -> anyhow::Result<(
         buffer,
         sweep: a.limit_sweep,
     };
+    let mut merged_episodes = Vec::new();
+    let merged = cache::merge(&a.merge_caches, a.cache.as_deref(), &key, &mut merged_episodes)?;
     let started = Instant::now();
     let cached = match &a.cache {
-        Some(dir) => load_cache(dir, &key)?,
+        Some(dir) => cache::load(dir, &key)?,
         None => None,
     };
-    let (episodes, meta) = match cached {
+    let (mut episodes, meta) = match cached {
         Some(hit) => {
             println!("reusing the training run cached in {}", a.cache.as_ref().expect("cache dir").display());
             hit
@@ -273,11 +224,13 @@ pub fn run(args: &crate::collect::CollectArgs, a: &DsrlArgs) -> anyhow::Result<(
             let (episodes, _) = buf.into_episodes();
             let meta = CacheMeta { key: key.clone(), curve, offered, secs: started.elapsed().as_secs_f64() };
             if let Some(dir) = &a.cache {
-                save_cache(dir, &episodes, &meta)?;
+                cache::save(dir, &episodes, &meta)?;
             }
             (episodes, meta)
         }
     };
+    let own = episodes.len();
+    episodes.append(&mut merged_episodes);
     let points: Vec<EpisodePoint> = episodes
         .iter()
         .map(|e| EpisodePoint {
@@ -314,7 +267,8 @@ pub fn run(args: &crate::collect::CollectArgs, a: &DsrlArgs) -> anyhow::Result<(
     }
     datasets::save(&data, &args.out).with_context(|| format!("writing {}", args.out.display()))?;
     write_figures(&args.out, env_name, &points, &kept, &meta.curve)?;
-    report(env_name, &points, &kept, &meta, published, dsrl_len, data.len(), &args.out);
+    let sources = Sources { meta: &meta, own, merged: &merged };
+    report(env_name, &points, &kept, &sources, published, dsrl_len, data.len(), &args.out);
     Ok(())
 }
 
@@ -346,12 +300,20 @@ fn write_figures(
     Ok(())
 }
 
+/// Where the episodes came from: this run (its cache meta and the episodes its buffer held)
+/// and the merged caches.
+struct Sources<'a> {
+    meta: &'a CacheMeta,
+    own: usize,
+    merged: &'a [Merged],
+}
+
 #[allow(clippy::too_many_arguments)]
 fn report(
     env: &str,
     points: &[EpisodePoint],
     kept: &[usize],
-    meta: &CacheMeta,
+    sources: &Sources,
     published: Option<usize>,
     dsrl_len: usize,
     total: usize,
@@ -363,6 +325,7 @@ fn report(
     let share = |f: &dyn Fn(f64) -> bool| {
         100.0 * kept_pts.iter().filter(|p| f(p.cost)).count() as f64 / kept_pts.len() as f64
     };
+    let meta = sources.meta;
     let steps = meta.curve.last().map_or(0, |r| r.env_steps);
     let env_secs: f64 = meta.curve.iter().map(|r| r.env_secs).sum();
     let train_secs: f64 = meta.curve.iter().map(|r| r.secs).sum();
@@ -371,7 +334,21 @@ fn report(
         kept.len(),
         out.display()
     );
-    println!("  training: {steps} env steps in {train_secs:.0} s ({:.0} steps/s; {:.1} % of it in env steps), {} episodes offered to the buffer, {} held", steps as f64 / train_secs.max(1e-9), 100.0 * env_secs / train_secs.max(1e-9), meta.offered, points.len());
+    println!("  training: {steps} env steps in {train_secs:.0} s ({:.0} steps/s; {:.1} % of it in env steps), {} episodes offered to the buffer, {} held", steps as f64 / train_secs.max(1e-9), 100.0 * env_secs / train_secs.max(1e-9), meta.offered, sources.own);
+    for m in sources.merged {
+        let limits = match m.config.schedule {
+            CostSchedule::Fixed(v) if m.sweep > 0 => format!("{} runs at the fixed limit {v}", m.sweep),
+            CostSchedule::Fixed(v) => format!("a fixed limit {v}"),
+            CostSchedule::Linear { start, end, .. } if m.sweep > 0 => {
+                format!("a sweep of {} fixed limits from {start} to {end}", m.sweep)
+            }
+            CostSchedule::Linear { start, end, .. } => format!("the ramp {start} -> {end}"),
+        };
+        println!(
+            "  merged: {} episodes held by {} ({} epochs, {limits}, seed {})",
+            m.episodes, m.dir, m.config.epochs, m.config.seed
+        );
+    }
     if let Some((_, r_max)) = crate::eval::published::reference_range(env) {
         println!(
             "  best episode return {best:.1} = {:.1} % of DSRL's R_max {r_max:.1}",
