@@ -28,8 +28,9 @@ pub(super) struct CacheMeta {
     pub(super) secs: f64,
 }
 
-/// A cache's episodes and meta (`flag` names the option in errors), checked to be of `env` and of this fbsafe version (the
-/// training settings are not compared: see [`load`] for that).
+/// A cache's episodes and meta, checked to be of `env` and of this fbsafe version (the
+/// training settings are not compared: see [`load`] for that); `flag` names the option in
+/// errors.
 fn read(
     flag: &str,
     dir: &Path,

@@ -4,7 +4,7 @@
 //! episodes then pass DSRL's grid filter (`process_dataset.py`: 60 x 50 cells, a cap per cell,
 //! the task's maximum episode cost) and, optionally, the density filter of `pre_process_data`.
 //! The training run's buffer and curve are cached so that filters can be changed without
-//! training again.
+//! training again, and other runs' caches can be merged into the file (`--merge-caches`).
 
 mod cache;
 
