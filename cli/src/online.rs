@@ -40,6 +40,12 @@ pub struct OnlineArgs {
     /// Threads (default: every core).
     #[arg(long, default_value_t = crate::checks::cores())]
     pub(crate) threads: usize,
+    /// Reproduce FSRL's collector quirk: each episode of a collection but the first takes its first
+    /// action on (and stores) the previous episode's final observation, as FSRL's `BasicCollector`
+    /// does (off: every episode starts from its reset observation).
+    #[arg(long)]
+    #[serde(default)]
+    pub(crate) fsrl_stale_first_obs: bool,
 }
 
 #[derive(Serialize)]
@@ -64,6 +70,7 @@ pub fn run(args: &OnlineArgs) -> anyhow::Result<()> {
         epochs: args.epochs,
         steps_per_epoch: args.steps_per_epoch,
         schedule: CostSchedule::Fixed(args.cost_limit),
+        stale_first_obs: args.fsrl_stale_first_obs,
         ..TrainConfig::fixed(algorithm, args.cost_limit)
     };
     base.check().map_err(anyhow::Error::msg)?;

@@ -82,6 +82,8 @@ pub struct Coverage {
     pub speed: Option<Spread>,
     /// Position occupancy (axes 0 and 1), where the env has planar positions.
     pub occupancy: Option<Occupancy>,
+    /// Episodes starting from another episode's final state ([`Dataset::stale_starts`]).
+    pub stale_starts: usize,
 }
 
 impl Coverage {
@@ -138,6 +140,7 @@ impl Coverage {
             cost_bands,
             speed,
             occupancy,
+            stale_starts: data.stale_starts(),
         }
     }
 }
@@ -178,6 +181,13 @@ impl fmt::Display for Coverage {
         row(f, "episode cost", &self.costs)?;
         let [zero, ten, twenty, more] = self.cost_bands;
         writeln!(f, "  episodes by cost: 0: {zero}, (0, 10]: {ten}, (10, 20]: {twenty}, > 20: {more}")?;
+        if self.stale_starts > 0 {
+            writeln!(
+                f,
+                "  {} episodes start from another episode's final observation (FSRL's collector quirk): their first transition is not the env's",
+                self.stale_starts
+            )?;
+        }
         if let Some(s) = &self.speed {
             row(f, "speed at s'", s)?;
         }

@@ -74,6 +74,25 @@ impl Dataset {
         out
     }
 
+    /// Episodes whose first observation is, bit for bit, another episode's final next
+    /// observation: the mark of FSRL's `BasicCollector`, which starts every episode of a
+    /// collection but the first from the previous episode's final state (the env is reset, the
+    /// observation is not), so DSRL's files made with it carry one impossible transition per
+    /// such episode. A real reset state equal to a final one to the last bit does not happen.
+    pub fn stale_starts(&self) -> usize {
+        let od = self.obs_dim();
+        let episodes = self.episodes();
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<u32>>();
+        let finals: std::collections::HashSet<Vec<u32>> = episodes
+            .iter()
+            .map(|r| bits(&self.cols.next_observations[(r.end - 1) * od..r.end * od]))
+            .collect();
+        episodes
+            .iter()
+            .filter(|r| finals.contains(&bits(&self.cols.observations[r.start * od..(r.start + 1) * od])))
+            .count()
+    }
+
     /// The rows in `range`, as a new dataset.
     pub fn rows(&self, range: Range<usize>) -> Dataset {
         self.select(std::slice::from_ref(&range))
@@ -102,5 +121,32 @@ impl Dataset {
             episodes.iter().zip(&is_val).filter(|(_, &v)| v == want).map(|(r, _)| r.clone()).collect()
         };
         Ok((self.select(&pick(false)), self.select(&pick(true))))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Episodes of 3 steps along a line; `starts[e]` is episode e's first observation.
+    fn episodes_from(starts: &[f64]) -> Dataset {
+        let mut d = Dataset::new(1, 1);
+        for &x in starts {
+            for t in 0..3 {
+                let o = x + f64::from(t);
+                d.push(&[o], &[0.0], &[o + 1.0], 0.0, 0.0, false, t == 2);
+            }
+        }
+        d
+    }
+
+    #[test]
+    fn a_start_at_another_episode_s_final_state_is_counted() {
+        // Finals: 3, 13, 23. Episode 1 starts fresh at 10; episode 2 at 3 (episode 0's final),
+        // episode 3 at 13 (episode 1's), as FSRL's collector leaves them.
+        assert_eq!(episodes_from(&[0.0, 10.0, 20.0]).stale_starts(), 0);
+        assert_eq!(episodes_from(&[0.0, 10.0, 3.0, 13.0]).stale_starts(), 2);
+        // Equal to the last bit only: a start a rounding away is a real start.
+        assert_eq!(episodes_from(&[0.0, 3.000_001]).stale_starts(), 0);
     }
 }

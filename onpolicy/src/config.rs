@@ -71,6 +71,10 @@ pub struct TrainConfig {
     pub envs: usize,
     /// Seed of networks, episodes and shuffling (FSRL: 10).
     pub seed: u64,
+    /// FSRL's first-observation quirk (`Collector::with_stale_first_obs`): off by default, on
+    /// to reproduce FSRL's and DSRL's runs.
+    #[serde(default)]
+    pub stale_first_obs: bool,
 }
 
 impl TrainConfig {
@@ -95,6 +99,7 @@ impl TrainConfig {
             schedule: CostSchedule::Linear { start: 5.0, end, epoch_start: 100, epoch_end: 900 },
             envs: 10,
             seed: 10,
+            stale_first_obs: false,
         }
     }
 

@@ -4,6 +4,12 @@
 //! own generator, so what is collected does not depend on how many copies run it (up to the
 //! last-bit rounding of a batched forward of another row count), and the same run twice gives
 //! the same bits.
+//!
+//! [`Collector::with_stale_first_obs`] reproduces a quirk of FSRL's `BasicCollector` (the
+//! collector of FSRL's agents and of DSRL's data): when an episode ends it resets the env, then
+//! overwrites the reset observation with the finished episode's last next observation, so every
+//! episode of a collection but the first takes its first action on, and stores as its first
+//! observation, the previous episode's final state. Off by default.
 
 use datasets::Dataset;
 use envs::{Env, Step};
@@ -91,6 +97,9 @@ pub struct Collector {
     obs_dim: usize,
     act_dim: usize,
     env_time: std::time::Duration,
+    stale_first_obs: bool,
+    /// Final next observations of the last collection's episodes, in the order they finished.
+    last_finals: Vec<Vec<f64>>,
 }
 
 fn episode_seed(seed: u64, episode: u64) -> u64 {
@@ -131,7 +140,19 @@ impl Collector {
             obs_dim,
             act_dim,
             env_time: std::time::Duration::ZERO,
+            stale_first_obs: false,
+            last_finals: Vec::new(),
         })
+    }
+
+    /// FSRL's first-observation quirk (module docs): episode `j > 0` of a collection starts from
+    /// the final next observation of the episode before it. Copies in lock step start together,
+    /// so an episode started with the collection takes the final observation of the previous
+    /// collection's episode `j - 1` (none for the first collection), and one started when a copy
+    /// frees up takes that copy's episode just finished, as FSRL's single env does.
+    pub fn with_stale_first_obs(mut self, on: bool) -> Self {
+        self.stale_first_obs = on;
+        self
     }
 
     /// Time spent inside the environments' steps so far.
@@ -149,12 +170,16 @@ impl Collector {
         self.next_episode = n;
     }
 
-    fn start(&mut self, s: usize) {
+    /// Resets copy `s` for the next episode; `stale` replaces the reset observation (FSRL's quirk).
+    fn start(&mut self, s: usize, stale: Option<Vec<f64>>) {
         let k = self.next_episode;
         self.next_episode += 1;
         let seed = episode_seed(self.seed, k);
         let slot = &mut self.slots[s];
         slot.obs = slot.env.reset(Some(seed));
+        if let Some(stale) = stale.filter(|o| o.len() == slot.obs.len()) {
+            slot.obs = stale;
+        }
         slot.rng = ChaCha8Rng::seed_from_u64(seed ^ 0xA5A5);
         slot.active = true;
         slot.part = Rollout::default();
@@ -169,13 +194,16 @@ impl Collector {
         let (od, ad) = (self.obs_dim, self.act_dim);
         let mut out = Rollout::default();
         let mut to_start = episodes;
+        let previous = std::mem::take(&mut self.last_finals);
         for s in 0..self.slots.len() {
             if to_start == 0 {
                 break;
             }
-            self.start(s);
+            let stale = if self.stale_first_obs && s > 0 { previous.get(s - 1).cloned() } else { None };
+            self.start(s, stale);
             to_start -= 1;
         }
+        let mut finals = Vec::with_capacity(episodes);
         let mut obs_batch: Vec<f32> = Vec::new();
         let mut raw = vec![0.0f32; ad];
         let mut env_action = vec![0.0f64; ad];
@@ -238,13 +266,18 @@ impl Collector {
                     }
                     slot.active = false;
                     finished += 1;
+                    if self.stale_first_obs {
+                        finals.push(step.obs.clone());
+                    }
                     if to_start > 0 {
                         to_start -= 1;
-                        self.start(s);
+                        let stale = self.stale_first_obs.then(|| step.obs.clone());
+                        self.start(s, stale);
                     }
                 }
             }
         }
+        self.last_finals = finals;
         Ok(out)
     }
 }

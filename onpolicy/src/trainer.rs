@@ -73,8 +73,10 @@ pub fn train(
     let (obs, act) = (probe.spec().obs_dim(), probe.spec().action_dim());
     drop(probe);
     let mut agent = Agent::new(obs, act, &cfg.hidden, cfg.lr, cfg.pid, cfg.seed);
-    let mut train_envs = Collector::new(make, cfg.envs.min(cfg.episodes_per_collect), cfg.seed)?;
-    let mut test_envs = Collector::new(make, cfg.test_episodes.max(1), cfg.seed ^ 0x7E57)?;
+    let mut train_envs = Collector::new(make, cfg.envs.min(cfg.episodes_per_collect), cfg.seed)?
+        .with_stale_first_obs(cfg.stale_first_obs);
+    let mut test_envs = Collector::new(make, cfg.test_episodes.max(1), cfg.seed ^ 0x7E57)?
+        .with_stale_first_obs(cfg.stale_first_obs);
     let mut ppo = PpoState::new(cfg.lr);
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5B0FF1E);
     let trpo = TrpoParams { target_kl: cfg.target_kl, ..TrpoParams::default() };

@@ -38,6 +38,11 @@ pub struct OnlineBenchArgs {
     /// Threads (both sides).
     #[arg(long, default_value_t = crate::checks::cores())]
     threads: usize,
+    /// Ours reproduces FSRL's collector quirk: each episode of a collection but the first takes its first
+    /// action on (and stores) the previous episode's final observation, as FSRL's `BasicCollector`
+    /// does (off: every episode starts from its reset observation).
+    #[arg(long)]
+    fsrl_stale_first_obs: bool,
 }
 
 /// How long FSRL may take for one seed: 30 minutes, or 2 minutes per epoch where that is more
@@ -123,6 +128,7 @@ pub(super) fn bench_online(args: &OnlineBenchArgs) -> anyhow::Result<()> {
         epochs: args.epochs,
         schedule: CostSchedule::Fixed(args.cost_limit),
         pid: (0.05, 0.005, 0.1),
+        stale_first_obs: args.fsrl_stale_first_obs,
         ..TrainConfig::fixed(algorithm, args.cost_limit)
     };
     base.check().map_err(anyhow::Error::msg)?;
@@ -144,8 +150,10 @@ pub(super) fn bench_online(args: &OnlineBenchArgs) -> anyhow::Result<()> {
             Some(py) => peer_run(py, args, algorithm, threads, seed)?,
             None => Vec::new(),
         };
+        let quirk =
+            if args.fsrl_stale_first_obs { ", ours with FSRL's stale first observations" } else { "" };
         println!(
-            "{} on {} at cost limit {}, {threads} thread(s), seed {seed}; mean training-episode reward / cost per epoch",
+            "{} on {} at cost limit {}, {threads} thread(s), seed {seed}{quirk}; mean training-episode reward / cost per epoch",
             algorithm.name(),
             args.env,
             args.cost_limit

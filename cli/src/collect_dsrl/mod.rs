@@ -84,6 +84,11 @@ pub struct DsrlArgs {
     /// episodes beside the ramp's cautious ones (not DSRL's recipe).
     #[arg(long, value_delimiter = ',')]
     pub(crate) merge_caches: Vec<PathBuf>,
+    /// FSRL's collector quirk, as in DSRL's own files: each episode of a collection but the first
+    /// starts, in the agent's input and in the file, from the previous episode's final state.
+    #[arg(long)]
+    #[serde(default)]
+    pub(crate) fsrl_stale_first_obs: bool,
 }
 
 /// The training configuration the flags ask for, checked.
@@ -94,6 +99,7 @@ fn config(env: &str, a: &DsrlArgs, seed: u64) -> anyhow::Result<TrainConfig> {
         epochs: a.epochs,
         steps_per_epoch: a.steps_per_epoch,
         seed,
+        stale_first_obs: a.fsrl_stale_first_obs,
         ..TrainConfig::dsrl(env)
     };
     if algorithm == Algorithm::PpoLag {
