@@ -10,6 +10,12 @@ buffer) with FSRL's own policy, networks, initialisation and collector, as DSRL'
     python scripts/peers/fsrl_peer.py --env SafetyBallRun-v0 --algo trpo-lag --epochs 10 \
         --cost-limit 10 --seed 0
 
+`--reset-obs fixed` mends FSRL's collector quirk (after an episode ends, `BasicCollector.collect`
+resets the env and then overwrites the reset observation with the finished episode's last next
+observation, so the next episode's first action is taken on a stale state): the reset
+observation is written to `obs_next` too, so the line that copies it over keeps it. The default,
+`fsrl`, runs FSRL as published.
+
 needs torch, tianshou 0.5.0, fast-safe-rl 0.1.0, bullet-safety-gym, gymnasium 0.28.1.
 """
 
@@ -38,6 +44,14 @@ from tianshou.utils.net.continuous import ActorProb, Critic
 from torch.distributions import Independent, Normal
 
 
+class ResetObsCollector(BasicCollector):
+    """FSRL's collector with every episode starting from its reset observation."""
+
+    def reset_env(self, gym_reset_kwargs=None):
+        super().reset_env(gym_reset_kwargs)
+        self.data.obs_next = self.data.obs
+
+
 def main():
     p = argparse.ArgumentParser()
     p.add_argument("--env", default="SafetyBallRun-v0")
@@ -47,6 +61,7 @@ def main():
     p.add_argument("--cost-limit", type=float, default=10.0)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--reset-obs", default="fsrl", choices=["fsrl", "fixed"])
     a = p.parse_args()
     torch.manual_seed(a.seed)
     np.random.seed(a.seed)
@@ -79,7 +94,8 @@ def main():
         policy = PPOLagrangian(actor, critics, optim, dist, target_kl=0.02, vf_coef=0.25, max_grad_norm=0.5,
                                gae_lambda=0.95, eps_clip=0.2, advantage_normalization=True, **common)
         episodes, batch = 20, 256
-    collector = BasicCollector(policy, env, ReplayBuffer(100000))
+    make_collector = ResetObsCollector if a.reset_obs == "fixed" else BasicCollector
+    collector = make_collector(policy, env, ReplayBuffer(100000))
     steps = 0
     for epoch in range(1, a.epochs + 1):
         t0 = time.time()
