@@ -97,6 +97,45 @@ fn dsrl_collection_writes_the_file_its_figures_and_a_reusable_cache() {
     }
 }
 
+/// `--fsrl-stale-first-obs`: the file carries FSRL's collector quirk, and a command loading it
+/// says so; without the flag no episode starts stale.
+#[test]
+fn the_fsrl_quirk_reaches_the_file_and_loading_it_warns() {
+    let dir = temp("quirk");
+    let count = |stale: bool| {
+        let out = dir.join(format!("ballrun-{stale}.hdf5"));
+        let mut args =
+            vec!["collect", "--env", "BallRun", "--behaviour", "dsrl", "--out", out.to_str().unwrap()];
+        args.extend(TINY);
+        // Hold every episode, so the episodes the stale ones start from are in the file too.
+        args.extend(["--buffer", "100"]);
+        if stale {
+            args.push("--fsrl-stale-first-obs");
+        }
+        let (ok, _, err) = fbsafe(&args);
+        assert!(ok, "{err}");
+        (datasets::load(&out).unwrap().stale_starts(), out)
+    };
+    let (none, _) = count(false);
+    let (some, file) = count(true);
+    assert_eq!(none, 0);
+    assert!(some > 0, "no stale start in the file");
+    let costs = dir.join("costs.safetensors");
+    let (ok, _, err) = fbsafe(&[
+        "fit-cost",
+        "--env",
+        "BallRun",
+        "--data",
+        file.to_str().unwrap(),
+        "--members",
+        "2",
+        "--out",
+        costs.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(err.contains(&format!("{some} of")) && err.contains("FSRL's collector quirk"), "{err}");
+}
+
 #[test]
 fn merged_caches_join_the_buffer_before_the_filters() {
     let dir = temp("merge");

@@ -78,10 +78,19 @@ pub fn load(path: impl AsRef<Path>) -> Result<Dataset> {
     }
 }
 
-/// Loads a dataset and checks its widths against an environment.
+/// Loads a dataset and checks its widths against an environment; warns (a `tracing` warning)
+/// when episodes start from another episode's final observation ([`Dataset::stale_starts`]).
 pub fn load_for(path: impl AsRef<Path>, spec: &envs::EnvSpec) -> Result<Dataset> {
-    let data = load(path)?;
+    let data = load(&path)?;
     data.check_env(spec)?;
+    let stale = data.stale_starts();
+    if stale > 0 {
+        tracing::warn!(
+            "{}: {stale} of {} episodes start from another episode's final observation (FSRL's collector quirk, as in DSRL's files): each one's first transition is not the env's",
+            path.as_ref().display(),
+            data.episodes().len()
+        );
+    }
     Ok(data)
 }
 
