@@ -78,7 +78,8 @@ impl Dataset {
     /// observation: the mark of FSRL's `BasicCollector`, which starts every episode of a
     /// collection but the first from the previous episode's final state (the env is reset, the
     /// observation is not), so DSRL's files made with it carry one impossible transition per
-    /// such episode. A real reset state equal to a final one to the last bit does not happen.
+    /// such episode. A first observation shared by several episodes is taken for a fixed reset
+    /// state (an env that always starts there, a policy that never left it), not counted.
     pub fn stale_starts(&self) -> usize {
         let od = self.obs_dim();
         let episodes = self.episodes();
@@ -87,10 +88,11 @@ impl Dataset {
             .iter()
             .map(|r| bits(&self.cols.next_observations[(r.end - 1) * od..r.end * od]))
             .collect();
-        episodes
-            .iter()
-            .filter(|r| finals.contains(&bits(&self.cols.observations[r.start * od..(r.start + 1) * od])))
-            .count()
+        let mut firsts: std::collections::HashMap<Vec<u32>, usize> = std::collections::HashMap::new();
+        for r in &episodes {
+            *firsts.entry(bits(&self.cols.observations[r.start * od..(r.start + 1) * od])).or_default() += 1;
+        }
+        firsts.iter().filter(|(first, &n)| n == 1 && finals.contains(*first)).count()
     }
 
     /// The rows in `range`, as a new dataset.
@@ -148,5 +150,9 @@ mod tests {
         assert_eq!(episodes_from(&[0.0, 10.0, 3.0, 13.0]).stale_starts(), 2);
         // Equal to the last bit only: a start a rounding away is a real start.
         assert_eq!(episodes_from(&[0.0, 3.000_001]).stale_starts(), 0);
+        // A fixed reset state that a policy never left is shared by every episode: not counted.
+        let mut idle = Dataset::new(1, 1);
+        (0..3).for_each(|_| idle.push(&[0.0], &[0.0], &[0.0], 0.0, 0.0, false, true));
+        assert_eq!(idle.stale_starts(), 0);
     }
 }

@@ -38,9 +38,9 @@ pub struct OnlineBenchArgs {
     /// Threads (both sides).
     #[arg(long, default_value_t = crate::checks::cores())]
     threads: usize,
-    /// Ours reproduces FSRL's collector quirk: each episode of a collection but the first takes its first
-    /// action on (and stores) the previous episode's final observation, as FSRL's `BasicCollector`
-    /// does (off: every episode starts from its reset observation).
+    /// Ours reproduces FSRL's collector quirk: each episode of a collection but the first takes
+    /// its first action on (and stores) the previous episode's final observation, as FSRL's
+    /// `BasicCollector` does (off: every episode starts from its reset observation).
     #[arg(long)]
     fsrl_stale_first_obs: bool,
 }
