@@ -177,7 +177,7 @@ impl Collector {
         let seed = episode_seed(self.seed, k);
         let slot = &mut self.slots[s];
         slot.obs = slot.env.reset(Some(seed));
-        if let Some(stale) = stale.filter(|o| o.len() == slot.obs.len()) {
+        if let Some(stale) = stale {
             slot.obs = stale;
         }
         slot.rng = ChaCha8Rng::seed_from_u64(seed ^ 0xA5A5);
@@ -271,8 +271,7 @@ impl Collector {
                     }
                     if to_start > 0 {
                         to_start -= 1;
-                        let stale = self.stale_first_obs.then(|| step.obs.clone());
-                        self.start(s, stale);
+                        self.start(s, finals.last().cloned());
                     }
                 }
             }
