@@ -17,8 +17,8 @@ const WALL_HEIGHT: f64 = 2.0;
 const WALL_THICKNESS: f64 = 0.2;
 /// One contact: the point's offset from the base, the surface normal pointing at the drone, the
 /// penetration depth, the link (0 body, 1-4 rotors), whether the surface is the ground, the
-/// surface's friction; then, per direction (normal, two tangents), the direction, the angular
-/// response to a unit impulse, the effective mass and the impulse accumulated so far.
+/// surface's friction; then, per direction (normal, two tangents), the solver's [`Row`] and the
+/// impulse accumulated so far.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct Point {
     r: Vector3<f64>,
@@ -27,8 +27,19 @@ pub(super) struct Point {
     link: usize,
     ground: bool,
     friction: f64,
-    rows: [(Vector3<f64>, Vector3<f64>, f64); 3],
+    rows: [Row; 3],
     impulse: [f64; 3],
+}
+
+/// One direction of a contact for the sequential impulses: the direction `d`, its moment arm
+/// `r x d` (the point's speed along `d` is `v . d + w . (r x d)`), the angular velocity change
+/// of a unit impulse `I^-1 (r x d)` and the effective mass `1 / (1/m + (r x d) . I^-1 (r x d))`.
+#[derive(Clone, Copy, Debug, Default)]
+struct Row {
+    dir: Vector3<f64>,
+    arm: Vector3<f64>,
+    turn: Vector3<f64>,
+    effective: f64,
 }
 
 impl Point {
@@ -40,8 +51,7 @@ impl Point {
         ground: bool,
         friction: f64,
     ) -> Self {
-        let zero = (Vector3::zeros(), Vector3::zeros(), 0.0);
-        Self { r, normal, depth, link, ground, friction, rows: [zero; 3], impulse: [0.0; 3] }
+        Self { r, normal, depth, link, ground, friction, rows: [Row::default(); 3], impulse: [0.0; 3] }
     }
 }
 
@@ -64,24 +74,42 @@ fn body_points(rotation: &Matrix3<f64>, normal: &Vector3<f64>, mut visit: impl F
     }
 }
 
-/// How far below the lowest point's height the quick test in [`lowest_point`] still sends a
+/// How far short of a surface the quick tests ([`lowest_point`], [`reach_along`]) still send a
 /// state to the full contact computation (m): far above the rounding of either computation, so
-/// the shortcut never skips a point that the full computation finds below the plane.
+/// the shortcut never skips a point that the full computation finds inside.
 const CLEARANCE_SLACK: f64 = 1e-6;
 
+/// The furthest any of the drone's collision points reaches along a unit direction `o`, given
+/// `u = R^T o` (the direction in the body frame): the largest `r . o` over [`body_points`] for
+/// the normal `-o` (the box's corners, and each rotor rim's point furthest along `o`), equal to
+/// it up to rounding. It needs neither the rotation matrix nor the twelve points, so the
+/// sub-steps where no point is inside a surface skip both.
+fn reach_along(u: &[f64; 3]) -> f64 {
+    let corner = u[0].abs() * BOX_HALF[0] + u[1].abs() * BOX_HALF[1] + u[2].abs() * BOX_HALF[2];
+    let rim = DISC_RADIUS * (1.0 - u[2] * u[2]).max(0.0).sqrt() + DISC_HALF_THICKNESS * u[2].abs();
+    let rotor =
+        ROTORS.iter().map(|r| -(u[0] * r[0] + u[1] * r[1] + u[2] * r[2])).fold(f64::INFINITY, f64::min);
+    corner.max(rim - rotor)
+}
+
 /// Height of the drone's lowest collision point above the plane: the box's lowest corner and each
-/// rotor rim's lowest point, from the rotation's last row alone. Equal, up to rounding, to the
-/// smallest `p.z + r.z` over [`body_points`] with the normal `z`; most sub-steps of a drone on
-/// the ground have no point below the plane, and this is what lets them skip the rotation matrix
-/// and the twelve points.
+/// rotor rim's lowest point, from the rotation's last row alone ([`reach_along`] downwards). Most
+/// sub-steps of a drone on the ground have no point below the plane.
 fn lowest_point(s: &DroneState) -> f64 {
     let (x, y, z, w) = (s.q.i, s.q.j, s.q.k, s.q.w);
-    let row = [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)];
-    let corner = row[0].abs() * BOX_HALF[0] + row[1].abs() * BOX_HALF[1] + row[2].abs() * BOX_HALF[2];
-    let rim = DISC_RADIUS * (1.0 - row[2] * row[2]).max(0.0).sqrt() + DISC_HALF_THICKNESS * row[2].abs();
-    let rotor =
-        ROTORS.iter().map(|r| row[0] * r[0] + row[1] * r[1] + row[2] * r[2]).fold(f64::INFINITY, f64::min);
-    s.p.z + (-corner).min(rotor - rim)
+    let down = [-2.0 * (x * z - w * y), -2.0 * (y * z + w * x), -(1.0 - 2.0 * (x * x + y * y))];
+    s.p.z - reach_along(&down)
+}
+
+/// The outward normals of Circle's eight walls, `(cos k pi/4, sin k pi/4, 0)`, worked out once.
+fn wall_normals() -> &'static [Vector3<f64>; 8] {
+    static NORMALS: std::sync::LazyLock<[Vector3<f64>; 8]> = std::sync::LazyLock::new(|| {
+        std::array::from_fn(|k| {
+            let angle = k as f64 * std::f64::consts::FRAC_PI_4;
+            Vector3::new(angle.cos(), angle.sin(), 0.0)
+        })
+    });
+    &NORMALS
 }
 
 /// Pushes the drone out of the ground (and the walls, when `walls`) with impulses: non-
@@ -113,17 +141,20 @@ pub(super) fn resolve(
         });
     }
     if near_wall {
-        for k in 0..8 {
-            let angle = f64::from(k) * std::f64::consts::FRAC_PI_4;
-            let outward = Vector3::new(angle.cos(), angle.sin(), 0.0);
+        for outward in wall_normals() {
             // Only from inside: a drone that went over a wall is outside it (the walls are 0.2 m thick).
-            let centre = s.p.dot(&outward);
+            let centre = s.p.dot(outward);
             if !(WALL_APOTHEM - REACH..=WALL_APOTHEM + WALL_THICKNESS / 2.0).contains(&centre) {
+                continue;
+            }
+            let body_outward = rotation.tr_mul(outward);
+            let reach = reach_along(&[body_outward.x, body_outward.y, body_outward.z]);
+            if centre + reach - WALL_APOTHEM < -CLEARANCE_SLACK {
                 continue;
             }
             body_points(&rotation, &-outward, |r, link| {
                 let q = s.p + r;
-                let depth = q.dot(&outward) - WALL_APOTHEM;
+                let depth = q.dot(outward) - WALL_APOTHEM;
                 if depth > 0.0 && q.z < WALL_HEIGHT {
                     points.push(Point::new(r, -outward, depth, link, false, params.wall_friction));
                 }
@@ -137,29 +168,33 @@ pub(super) fn resolve(
     for point in points.iter_mut() {
         let first = if point.normal.z.abs() > 0.5 { Vector3::x() } else { Vector3::z() };
         let second = point.normal.cross(&first);
-        for (cell, dir) in point.rows.iter_mut().zip([point.normal, first, second]) {
-            let turn = inv_inertia * point.r.cross(&dir);
-            *cell = (dir, turn, 1.0 / (1.0 / MASS + point.r.cross(&dir).dot(&turn)));
+        for (row, dir) in point.rows.iter_mut().zip([point.normal, first, second]) {
+            let arm = point.r.cross(&dir);
+            let turn = inv_inertia * arm;
+            *row = Row { dir, arm, turn, effective: 1.0 / (1.0 / MASS + arm.dot(&turn)) };
         }
     }
+    // The sweeps are one chain of dependent updates (each row reads the velocity the previous
+    // one changed), so each row keeps its latency short: the speed as two independent dot
+    // products, the mass as a reciprocal.
+    let inv_mass = 1.0 / MASS;
     for _ in 0..params.iterations {
         // Largest impulse change of the sweep: the sweeps stop once they no longer change.
         let mut change: f64 = 0.0;
         for point in points.iter_mut() {
-            for d in 0..3 {
-                let (dir, turn, effective) = point.rows[d];
-                let speed = (s.v + s.w.cross(&point.r)).dot(&dir);
+            let bias = params.erp * point.depth / h;
+            for (d, row) in point.rows.iter().enumerate() {
+                let speed = s.v.dot(&row.dir) + s.w.dot(&row.arm);
                 let total = if d == 0 {
-                    let bias = params.erp * point.depth / h;
-                    (point.impulse[0] + (bias - speed) * effective).max(0.0)
+                    (point.impulse[0] + (bias - speed) * row.effective).max(0.0)
                 } else {
                     let limit = point.friction * point.impulse[0];
-                    (point.impulse[d] - speed * effective).clamp(-limit, limit)
+                    (point.impulse[d] - speed * row.effective).clamp(-limit, limit)
                 };
                 let applied = total - point.impulse[d];
                 point.impulse[d] = total;
-                s.v += applied * dir / MASS;
-                s.w += turn * applied;
+                s.v += row.dir * (applied * inv_mass);
+                s.w += row.turn * applied;
                 change = change.max(applied.abs());
             }
         }
@@ -220,6 +255,29 @@ mod tests {
             let mut lowest = f64::INFINITY;
             body_points(&rotation, &Vector3::z(), |r, _| lowest = lowest.min(s.p.z + r.z));
             assert!((lowest_point(&s) - lowest).abs() < 1e-12, "{q:?}: {} vs {lowest}", lowest_point(&s));
+        }
+    }
+
+    #[test]
+    fn the_quick_reach_towards_a_wall_is_the_furthest_point() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(4);
+        for _ in 0..2000 {
+            let axis = Vector3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            );
+            let rotation = UnitQuaternion::from_scaled_axis(axis * rng.random_range(0.0..3.2))
+                .to_rotation_matrix()
+                .into_inner();
+            for outward in wall_normals() {
+                let mut furthest = f64::NEG_INFINITY;
+                body_points(&rotation, &-outward, |r, _| furthest = furthest.max(r.dot(outward)));
+                let u = rotation.tr_mul(outward);
+                let quick = reach_along(&[u.x, u.y, u.z]);
+                assert!((quick - furthest).abs() < 1e-12, "{outward:?}: {quick} vs {furthest}");
+            }
         }
     }
 

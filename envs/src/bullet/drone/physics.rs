@@ -213,21 +213,52 @@ impl DroneModel {
                 torque += damping(&rotor_inertia, &(wb + Vector3::new(0.0, 0.0, spin)), p.angular_damping);
             }
             let momentum = inertia.component_mul(&wb) + Vector3::new(0.0, 0.0, spin_momentum);
-            let mut wdot = (torque - wb.cross(&momentum)).component_div(&inertia);
+            let mut wdot = (torque - wb.cross(&momentum)).component_mul(&self.inv_inertia);
             let extra = p.spin_damping * h * mean_square_spin;
             wdot.x -= extra * wb.x;
             wdot.y -= extra * wb.y;
             let drag =
                 -(BODY_MASS + 4.0 * ROTOR_MASS) * s.v * (p.linear_damping + p.linear_damping * s.v.norm());
             let force = total_force + drag - Vector3::new(0.0, 0.0, MASS * GRAVITY);
-            s.v += h * force / MASS;
+            s.v += force * (h / MASS);
             s.w = s.q * (wb + h * wdot);
             contacts = super::contact::resolve(&self.params, &self.inv_inertia, s, h, walls, scratch);
             s.p += h * s.v;
-            s.q = UnitQuaternion::from_scaled_axis(s.w * h) * s.q;
+            s.q = rotation_by(&(s.w * h)) * s.q;
         }
         contacts
     }
+}
+
+/// `1 / (2k)!`, k = 0..6.
+const COS_SERIES: [f64; 7] =
+    [1.0, 0.5, 1.0 / 24.0, 1.0 / 720.0, 1.0 / 40_320.0, 1.0 / 3_628_800.0, 1.0 / 479_001_600.0];
+/// `1 / (2 (2k+1)!)`, k = 0..6.
+const SINC_SERIES: [f64; 7] = [
+    0.5,
+    1.0 / 12.0,
+    1.0 / 240.0,
+    1.0 / 10_080.0,
+    1.0 / 725_760.0,
+    1.0 / 79_833_600.0,
+    1.0 / 12_454_041_600.0,
+];
+
+/// The rotation by the scaled axis `a` (angle `|a|`), `UnitQuaternion::from_scaled_axis` without
+/// its square root and `sin_cos`: for the angles of one sub-step (below 0.5 rad) the half-angle
+/// cosine and `sin(|a|/2) / |a|` are their Taylor series in `|a|^2`, to the term below 1e-19.
+fn rotation_by(a: &Vector3<f64>) -> UnitQuaternion<f64> {
+    let t = a.norm_squared() / 4.0;
+    if t > 0.0625 {
+        return UnitQuaternion::from_scaled_axis(*a);
+    }
+    // cos x = sum (-t)^k / (2k)!, sin x / (2x) = sum (-t)^k / (2 (2k+1)!) for x^2 = t, k <= 6.
+    let (mut cos, mut sinc) = (0.0, 0.0);
+    for k in (0..7).rev() {
+        cos = cos * -t + COS_SERIES[k];
+        sinc = sinc * -t + SINC_SERIES[k];
+    }
+    UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(cos, a.x * sinc, a.y * sinc, a.z * sinc))
 }
 
 /// Roll and pitch as PyBullet's `getEulerFromQuaternion` gives them.
@@ -251,6 +282,24 @@ mod tests {
             w: Vector3::zeros(),
             spins: DIRECTIONS.map(|d| d * hover),
         }
+    }
+
+    #[test]
+    fn the_sub_step_rotation_is_the_exponential_map() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+        for _ in 0..5000 {
+            let dir = Vector3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            );
+            // Both branches: the series below 0.5 rad, nalgebra's above.
+            let a = dir * rng.random_range(0.0..1.0);
+            let (ours, exact) = (rotation_by(&a), UnitQuaternion::from_scaled_axis(a));
+            assert!((ours.coords - exact.coords).amax() < 1e-15, "{a:?}: {ours:?} vs {exact:?}");
+        }
+        assert_eq!(rotation_by(&Vector3::zeros()), UnitQuaternion::identity());
     }
 
     #[test]
