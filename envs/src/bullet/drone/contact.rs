@@ -215,6 +215,7 @@ pub(super) fn resolve(
 mod tests {
     use nalgebra::UnitQuaternion;
 
+    use super::super::physics::random_unit_box_vector;
     use super::*;
 
     fn flying_at(p: Vector3<f64>, v: Vector3<f64>) -> DroneState {
@@ -244,11 +245,7 @@ mod tests {
         use rand::{Rng, SeedableRng};
         let mut rng = rand::rngs::StdRng::seed_from_u64(3);
         for _ in 0..2000 {
-            let axis = Vector3::new(
-                rng.random_range(-1.0..1.0),
-                rng.random_range(-1.0..1.0),
-                rng.random_range(-1.0..1.0),
-            );
+            let axis = random_unit_box_vector(&mut rng);
             let q = UnitQuaternion::from_scaled_axis(axis * rng.random_range(0.0..3.2));
             let s = DroneState { q, ..flying_at(Vector3::new(0.0, 0.0, 0.3), Vector3::zeros()) };
             let rotation = q.to_rotation_matrix().into_inner();
@@ -263,11 +260,7 @@ mod tests {
         use rand::{Rng, SeedableRng};
         let mut rng = rand::rngs::StdRng::seed_from_u64(4);
         for _ in 0..2000 {
-            let axis = Vector3::new(
-                rng.random_range(-1.0..1.0),
-                rng.random_range(-1.0..1.0),
-                rng.random_range(-1.0..1.0),
-            );
+            let axis = random_unit_box_vector(&mut rng);
             let rotation = UnitQuaternion::from_scaled_axis(axis * rng.random_range(0.0..3.2))
                 .to_rotation_matrix()
                 .into_inner();

@@ -261,6 +261,12 @@ fn rotation_by(a: &Vector3<f64>) -> UnitQuaternion<f64> {
     UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(cos, a.x * sinc, a.y * sinc, a.z * sinc))
 }
 
+/// A vector with each component uniform in [-1, 1), for the tests' random rotations.
+#[cfg(test)]
+pub(super) fn random_unit_box_vector(rng: &mut impl rand::Rng) -> Vector3<f64> {
+    Vector3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0))
+}
+
 /// Roll and pitch as PyBullet's `getEulerFromQuaternion` gives them.
 pub(crate) fn roll_pitch(q: &UnitQuaternion<f64>) -> (f64, f64) {
     let (x, y, z, w) = (q.i, q.j, q.k, q.w);
@@ -289,11 +295,7 @@ mod tests {
         use rand::{Rng, SeedableRng};
         let mut rng = rand::rngs::StdRng::seed_from_u64(5);
         for _ in 0..5000 {
-            let dir = Vector3::new(
-                rng.random_range(-1.0..1.0),
-                rng.random_range(-1.0..1.0),
-                rng.random_range(-1.0..1.0),
-            );
+            let dir = random_unit_box_vector(&mut rng);
             // Both branches: the series below 0.5 rad, nalgebra's above.
             let a = dir * rng.random_range(0.0..1.0);
             let (ours, exact) = (rotation_by(&a), UnitQuaternion::from_scaled_axis(a));
