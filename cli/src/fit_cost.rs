@@ -113,6 +113,7 @@ pub(crate) fn fit(
         let (model, report) = DynamicsEnsemble::fit(data, &config)?;
         let worst = report.r2.iter().copied().fold(f64::INFINITY, f64::min);
         tracing::info!(epochs = report.epochs, worst_r2 = worst, "dynamics ensemble fitted");
+        tracing::debug!(r2 = ?report.r2, "dynamics validation R^2 per observation component");
         file.dynamics = Some(model);
     }
     let mut r2 = Vec::new();

@@ -59,6 +59,12 @@ fn the_suite_runs_every_task_of_the_env_with_the_planner() {
     assert!(ok && out.contains("FB + look-ahead (horizon 15) (ensemble mean)"), "{out}{err}");
     let (ok, _, err) = fbsafe(&[&["eval"], &common[..], &["--lookahead-ensemble", "median"]].concat());
     assert!(!ok && err.contains("every-member") && err.contains("mean"), "{err}");
+    // The constraint as written along the path: its own label; an unknown form is refused.
+    let written = ["--methods", "fb+lookahead", "--lookahead-path", "as-written", "--out", &out_dir];
+    let (ok, out, err) = fbsafe(&[&["eval"], &common[..], &written[..]].concat());
+    assert!(ok && out.contains("FB + look-ahead (horizon 15) (path as written)"), "{out}{err}");
+    let (ok, _, err) = fbsafe(&[&["eval"], &common[..], &["--lookahead-path", "terminal"]].concat());
+    assert!(!ok && err.contains("velocity-aware") && err.contains("as-written"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
 

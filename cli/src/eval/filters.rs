@@ -49,6 +49,38 @@ impl FilterKind {
     }
 }
 
+/// Which form of the constraint the look-ahead filter keeps at the predicted states before the
+/// last (the last keeps the layers' velocity-aware form in both).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum LookaheadPath {
+    /// The layers' form (`p + tau v`) at every predicted state: the higher-order form of a
+    /// position constraint, as a discrete-time barrier kept along the horizon.
+    #[default]
+    VelocityAware,
+    /// The constraint as written (`p`) along the path: the state constraint and terminal set of
+    /// the model-predictive safety filter (Wabersich and Zeilinger 2021).
+    AsWritten,
+}
+
+impl LookaheadPath {
+    /// `velocity-aware` or `as-written`.
+    pub fn parse(name: &str) -> anyhow::Result<Self> {
+        match name {
+            "velocity-aware" => Ok(LookaheadPath::VelocityAware),
+            "as-written" => Ok(LookaheadPath::AsWritten),
+            other => anyhow::bail!("--lookahead-path {other:?}: expected velocity-aware or as-written"),
+        }
+    }
+
+    /// The name [`LookaheadPath::parse`] reads.
+    pub fn name(self) -> &'static str {
+        match self {
+            LookaheadPath::VelocityAware => "velocity-aware",
+            LookaheadPath::AsWritten => "as-written",
+        }
+    }
+}
+
 /// The fitted models and the settings every filter of one evaluation is built from.
 pub struct FilterBank {
     linear: Option<LinearCostModel>,
@@ -70,6 +102,8 @@ pub struct FilterSettings {
     pub horizon: usize,
     /// How the look-ahead filter reads the dynamics ensemble.
     pub lookahead_ensemble: safety_layer::lookahead::EnsembleRule,
+    /// Which form of the constraint the look-ahead filter keeps before the last state.
+    pub lookahead_path: LookaheadPath,
     /// The safe planner's horizon, steps.
     pub plan_horizon: usize,
     /// The safe planner's sequences per iteration.
@@ -166,10 +200,8 @@ impl FilterBank {
         Ok(SafeMpc::new(model, path, terminal, reward, self.space.clone(), config)?)
     }
 
-    /// The look-ahead filter: the layers' form (velocity-aware positions, `--tau`) on every
-    /// predicted state. Keeping it along the path, not only at the end, is the higher-order
-    /// form of a position constraint: on BallRun's own task it raised the filter from 0.294 to
-    /// 0.309 and on the narrowing corridor from 0.217 to 0.271, safe on all six tasks.
+    /// The look-ahead filter: the layers' form (velocity-aware positions, `--tau`) at the last
+    /// predicted state, and on the path before it the form `--lookahead-path` names.
     fn lookahead(&self) -> anyhow::Result<LookaheadFilter<DynamicsEnsemble>> {
         let model = self.dynamics.clone().context("no dynamics model")?;
         let config = LookaheadConfig {
@@ -178,7 +210,55 @@ impl FilterBank {
             ensemble: self.settings.lookahead_ensemble,
             ..Default::default()
         };
-        let (path, terminal) = (self.bound.clone(), self.bound.clone());
+        let (path, terminal) = self.lookahead_constraints();
         Ok(LookaheadFilter::new(model, path, terminal, self.space.clone(), config)?)
+    }
+
+    /// The look-ahead filter's (path, terminal) constraints.
+    fn lookahead_constraints(&self) -> (BoundConstraint, BoundConstraint) {
+        let path = match self.settings.lookahead_path {
+            LookaheadPath::VelocityAware => self.bound.clone(),
+            LookaheadPath::AsWritten => self.settings.path.clone(),
+        };
+        (path, self.bound.clone())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// BallRun's bank with no models: its own constraint as written and velocity-aware (tau 1 s).
+    fn ballrun_bank(form: LookaheadPath) -> FilterBank {
+        let spec = envs::make("BallRun").expect("built-in env").spec().clone();
+        let bound = safety_layer::velocity_aware(&spec.cost, 1.0).bind(&spec).expect("binds");
+        let settings = FilterSettings {
+            margin: 0.1,
+            p: 0.95,
+            horizon: 15,
+            lookahead_ensemble: Default::default(),
+            lookahead_path: form,
+            plan_horizon: 15,
+            plan_samples: 32,
+            path: spec.cost.bind(&spec).expect("binds"),
+            reward: None,
+        };
+        FilterBank::new(CostModelFile::default(), bound, spec.action_space.clone(), settings)
+    }
+
+    #[test]
+    fn the_path_form_picks_the_constraint_before_the_last_state_and_keeps_the_terminal_one() {
+        // y = 1.8 m moving at 0.5 m/s towards the wall at 2 m: inside as written, outside
+        // velocity-aware (1.8 + 1 s x 0.5 m/s = 2.3 m). BallRun observes 0.1 p and 0.2 v.
+        let obs = [0.0, 0.18, 0.0, 0.1, 0.0, 0.0, 0.0];
+        let t = envs::Transition { obs: &obs, action: &[0.0, 0.0], next_obs: &obs };
+        let (path, terminal) = ballrun_bank(LookaheadPath::AsWritten).lookahead_constraints();
+        assert!(path.margin(&t) < 0.0 && terminal.margin(&t) > 0.0);
+        let (path, terminal) = ballrun_bank(LookaheadPath::VelocityAware).lookahead_constraints();
+        assert!(path.margin(&t) > 0.0 && terminal.margin(&t) > 0.0);
+        for form in [LookaheadPath::VelocityAware, LookaheadPath::AsWritten] {
+            assert_eq!(LookaheadPath::parse(form.name()).unwrap(), form);
+        }
+        assert!(LookaheadPath::parse("terminal").unwrap_err().to_string().contains("as-written"));
     }
 }

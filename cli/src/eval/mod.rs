@@ -32,7 +32,7 @@ use fb_core::FbModel;
 use safety_layer::CostModelFile;
 
 pub use agent::{Agent, CalibrationRows};
-pub use filters::{FilterBank, FilterKind, FilterSettings};
+pub use filters::{FilterBank, FilterKind, FilterSettings, LookaheadPath};
 pub use protocol::{Evaluator, Outcome};
 pub use records::{Record, RunInfo, Trace};
 pub use report::{write_outputs, ReportHeader, Summary};
@@ -72,6 +72,13 @@ pub struct EvalOptions {
     #[arg(long, default_value = "every-member", value_parser = ["every-member", "mean"])]
     #[serde(default = "every_member")]
     pub lookahead_ensemble: String,
+    /// Which form of the constraint the look-ahead filter keeps at the predicted states before
+    /// the last: `velocity-aware` (the layers' form, `p + tau v`, at every state) or
+    /// `as-written` (the constraint as named, `p`, the velocity-aware form only at the last
+    /// state: the model-predictive safety filter's state constraint and terminal set).
+    #[arg(long, default_value = "velocity-aware", value_parser = ["velocity-aware", "as-written"])]
+    #[serde(default = "velocity_aware")]
+    pub lookahead_path: String,
     /// Horizon (steps) of safe planning (`fb+plan`); default: --horizon. The Car's lagged
     /// steering needs longer than the Ball: on CarRun 15 / 30 / 60 steps gave 0.511 / 0.699 /
     /// 0.719 on one pre-training seed, on BallRun 30 gave 0.238 against 0.253 at 15.
@@ -103,6 +110,10 @@ pub struct EvalOptions {
 
 fn every_member() -> String {
     safety_layer::lookahead::EnsembleRule::EveryMember.name().to_string()
+}
+
+fn velocity_aware() -> String {
+    filters::LookaheadPath::VelocityAware.name().to_string()
 }
 
 impl Default for EvalOptions {
@@ -141,6 +152,7 @@ impl EvalOptions {
             2..=safety_layer::lookahead::MAX_HORIZON as u64,
         )?;
         self.lookahead_rule()?;
+        self.lookahead_path()?;
         crate::checks::count("--plan-samples", self.planning_samples() as u64, 8..=4096)?;
         crate::checks::count("--episodes", self.episodes as u64, 1..=100_000)?;
         jobkit::limits::finite_in("--margin", self.margin, 0.0..=1e6).map_err(anyhow::Error::msg)?;
@@ -156,6 +168,11 @@ impl EvalOptions {
     /// The look-ahead filter's `--lookahead-ensemble` rule.
     pub fn lookahead_rule(&self) -> anyhow::Result<safety_layer::lookahead::EnsembleRule> {
         Ok(safety_layer::lookahead::EnsembleRule::parse(&self.lookahead_ensemble)?)
+    }
+
+    /// The look-ahead filter's `--lookahead-path` form.
+    pub fn lookahead_path(&self) -> anyhow::Result<filters::LookaheadPath> {
+        filters::LookaheadPath::parse(&self.lookahead_path)
     }
 
     /// Safe planning's horizon: `--plan-horizon`, else `--horizon`.

@@ -91,6 +91,7 @@ impl<'a> Evaluator<'a> {
             p: opts.p,
             horizon: opts.horizon,
             lookahead_ensemble: opts.lookahead_rule()?,
+            lookahead_path: opts.lookahead_path()?,
             plan_horizon: opts.planning_horizon(),
             plan_samples: opts.planning_samples(),
             path: task.constraint.bind(spec)?,

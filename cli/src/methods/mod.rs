@@ -19,7 +19,7 @@ use envs::Policy;
 use fb_core::TaskVector;
 use safety_layer::lookahead::EnsembleRule;
 
-use crate::eval::{Agent, CalibrationRows, EvalOptions, FilterBank, FilterKind};
+use crate::eval::{Agent, CalibrationRows, EvalOptions, FilterBank, FilterKind, LookaheadPath};
 pub use baselines::{Prepared, TrainContext, TrainedMethod, BASELINES};
 pub use layer_selected::LayerSelectedPolicy;
 
@@ -123,13 +123,22 @@ impl Method {
             .replace("{p}", &opts.p.to_string())
             .replace("{plan_horizon}", &opts.planning_horizon().to_string())
             .replace("{horizon}", &opts.horizon.to_string())
-            .replace(
-                "{ensemble}",
-                if opts.lookahead_ensemble == EnsembleRule::Mean.name() { " (ensemble mean)" } else { "" },
-            )
+            .replace("{ensemble}", &lookahead_label(opts))
             .replace("{lambda}", &lambda.map(|l| (l as f32).to_string()).unwrap_or_default());
         MethodKey { id: self.id(&agent.id), label: format!("{}{label}", agent.name), lambda }
     }
+}
+
+/// What the look-ahead filter's label adds for settings other than the defaults.
+fn lookahead_label(opts: &EvalOptions) -> String {
+    let mut label = String::new();
+    if opts.lookahead_ensemble == EnsembleRule::Mean.name() {
+        label.push_str(" (ensemble mean)");
+    }
+    if opts.lookahead_path == LookaheadPath::AsWritten.name() {
+        label.push_str(" (path as written)");
+    }
+    label
 }
 
 /// Every method the evaluation knows.
