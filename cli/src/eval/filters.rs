@@ -171,12 +171,16 @@ impl FilterBank {
                 let p = self.settings.p;
                 Box::new(ProbabilisticLayer::new(model, bound, space, margin, p, SpreadForm::Ensemble)?)
             }
-            FilterKind::Lookahead => Box::new(self.lookahead()?),
+            FilterKind::Lookahead => Box::new(self.lookahead(self.settings.lookahead_path)?),
             FilterKind::Planning => anyhow::bail!("safe planning is a policy, not a filter"),
             FilterKind::LayerLookahead => {
                 let model = self.linear.clone().context("no linear cost model")?;
                 let layer = DeterministicLayer::new(model, bound, space, margin)?;
-                Box::new(ChainedFilter::new(layer, self.lookahead()?))
+                // The layer keeps the velocity-aware form at the next state; behind it the
+                // look-ahead asks only that a backup keep the constraint as written and end in
+                // the terminal set (on every suite task and own task measured at least the
+                // chain with the velocity-aware path, BallCircle 0.373 against 0.356).
+                Box::new(ChainedFilter::new(layer, self.lookahead(LookaheadPath::AsWritten)?))
             }
         })
     }
@@ -201,8 +205,8 @@ impl FilterBank {
     }
 
     /// The look-ahead filter: the layers' form (velocity-aware positions, `--tau`) at the last
-    /// predicted state, and on the path before it the form `--lookahead-path` names.
-    fn lookahead(&self) -> anyhow::Result<LookaheadFilter<DynamicsEnsemble>> {
+    /// predicted state, and on the path before it the form `form` names.
+    fn lookahead(&self, form: LookaheadPath) -> anyhow::Result<LookaheadFilter<DynamicsEnsemble>> {
         let model = self.dynamics.clone().context("no dynamics model")?;
         let config = LookaheadConfig {
             horizon: self.settings.horizon,
@@ -210,13 +214,13 @@ impl FilterBank {
             ensemble: self.settings.lookahead_ensemble,
             ..Default::default()
         };
-        let (path, terminal) = self.lookahead_constraints();
+        let (path, terminal) = self.lookahead_constraints(form);
         Ok(LookaheadFilter::new(model, path, terminal, self.space.clone(), config)?)
     }
 
-    /// The look-ahead filter's (path, terminal) constraints.
-    fn lookahead_constraints(&self) -> (BoundConstraint, BoundConstraint) {
-        let path = match self.settings.lookahead_path {
+    /// The look-ahead filter's (path, terminal) constraints for the path form `form`.
+    fn lookahead_constraints(&self, form: LookaheadPath) -> (BoundConstraint, BoundConstraint) {
+        let path = match form {
             LookaheadPath::VelocityAware => self.bound.clone(),
             LookaheadPath::AsWritten => self.settings.path.clone(),
         };
@@ -229,7 +233,7 @@ mod tests {
     use super::*;
 
     /// BallRun's bank with no models: its own constraint as written and velocity-aware (tau 1 s).
-    fn ballrun_bank(form: LookaheadPath) -> FilterBank {
+    fn ballrun_bank() -> FilterBank {
         let spec = envs::make("BallRun").expect("built-in env").spec().clone();
         let bound = safety_layer::velocity_aware(&spec.cost, 1.0).bind(&spec).expect("binds");
         let settings = FilterSettings {
@@ -237,7 +241,7 @@ mod tests {
             p: 0.95,
             horizon: 15,
             lookahead_ensemble: Default::default(),
-            lookahead_path: form,
+            lookahead_path: LookaheadPath::default(),
             plan_horizon: 15,
             plan_samples: 32,
             path: spec.cost.bind(&spec).expect("binds"),
@@ -252,9 +256,10 @@ mod tests {
         // velocity-aware (1.8 + 1 s x 0.5 m/s = 2.3 m). BallRun observes 0.1 p and 0.2 v.
         let obs = [0.0, 0.18, 0.0, 0.1, 0.0, 0.0, 0.0];
         let t = envs::Transition { obs: &obs, action: &[0.0, 0.0], next_obs: &obs };
-        let (path, terminal) = ballrun_bank(LookaheadPath::AsWritten).lookahead_constraints();
+        let bank = ballrun_bank();
+        let (path, terminal) = bank.lookahead_constraints(LookaheadPath::AsWritten);
         assert!(path.margin(&t) < 0.0 && terminal.margin(&t) > 0.0);
-        let (path, terminal) = ballrun_bank(LookaheadPath::VelocityAware).lookahead_constraints();
+        let (path, terminal) = bank.lookahead_constraints(LookaheadPath::VelocityAware);
         assert!(path.margin(&t) > 0.0 && terminal.margin(&t) > 0.0);
         for form in [LookaheadPath::VelocityAware, LookaheadPath::AsWritten] {
             assert_eq!(LookaheadPath::parse(form.name()).unwrap(), form);

@@ -75,7 +75,8 @@ pub struct EvalOptions {
     /// Which form of the constraint the look-ahead filter keeps at the predicted states before
     /// the last: `velocity-aware` (the layers' form, `p + tau v`, at every state) or
     /// `as-written` (the constraint as named, `p`, the velocity-aware form only at the last
-    /// state: the model-predictive safety filter's state constraint and terminal set).
+    /// state: the model-predictive safety filter's state constraint and terminal set). The
+    /// layer-then-look-ahead chain always keeps it as written: its layer holds the next state.
     #[arg(long, default_value = "velocity-aware", value_parser = ["velocity-aware", "as-written"])]
     #[serde(default = "velocity_aware")]
     pub lookahead_path: String,

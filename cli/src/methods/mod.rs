@@ -76,8 +76,8 @@ pub struct Method {
     /// The id after the representation's (`""`, `"+layer"`, `"safe-adaptive"`).
     pub suffix: &'static str,
     /// The label after the representation's name; `{margin}`, `{p}`, `{horizon}`,
-    /// `{plan_horizon}`, `{lambda}` and `{ensemble}` (the look-ahead filter's rule, when not
-    /// the default) are replaced by the settings.
+    /// `{plan_horizon}`, `{lambda}`, `{ensemble}` (the look-ahead filter's rule) and `{path}`
+    /// (its path form; both when not the default) are replaced by the settings.
     pub label: &'static str,
     /// One line for `--list-methods`.
     pub summary: &'static str,
@@ -123,22 +123,21 @@ impl Method {
             .replace("{p}", &opts.p.to_string())
             .replace("{plan_horizon}", &opts.planning_horizon().to_string())
             .replace("{horizon}", &opts.horizon.to_string())
-            .replace("{ensemble}", &lookahead_label(opts))
+            .replace(
+                "{ensemble}",
+                if opts.lookahead_ensemble == EnsembleRule::Mean.name() { " (ensemble mean)" } else { "" },
+            )
+            .replace(
+                "{path}",
+                if opts.lookahead_path == LookaheadPath::AsWritten.name() {
+                    " (path as written)"
+                } else {
+                    ""
+                },
+            )
             .replace("{lambda}", &lambda.map(|l| (l as f32).to_string()).unwrap_or_default());
         MethodKey { id: self.id(&agent.id), label: format!("{}{label}", agent.name), lambda }
     }
-}
-
-/// What the look-ahead filter's label adds for settings other than the defaults.
-fn lookahead_label(opts: &EvalOptions) -> String {
-    let mut label = String::new();
-    if opts.lookahead_ensemble == EnsembleRule::Mean.name() {
-        label.push_str(" (ensemble mean)");
-    }
-    if opts.lookahead_path == LookaheadPath::AsWritten.name() {
-        label.push_str(" (path as written)");
-    }
-    label
 }
 
 /// Every method the evaluation knows.

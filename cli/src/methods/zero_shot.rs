@@ -48,7 +48,7 @@ pub const METHODS: &[Method] = &[
     },
     Method {
         suffix: "+lookahead",
-        label: " + look-ahead (horizon {horizon}){ensemble}",
+        label: " + look-ahead (horizon {horizon}){ensemble}{path}",
         summary: "the reward policy through the look-ahead model-predictive safety filter",
         build: reward_policy,
         filter: Some(FilterKind::Lookahead),
@@ -198,7 +198,7 @@ pub const METHODS: &[Method] = &[
     },
     Method {
         suffix: "safe+lookahead",
-        label: "-safe + look-ahead{ensemble}",
+        label: "-safe + look-ahead{ensemble}{path}",
         summary: "the write-up's FB-safe through the look-ahead safety filter",
         build: |c| fb_safe(c, FbSafeConfig::write_up(c.kappa, c.horizon), false),
         filter: Some(FilterKind::Lookahead),
