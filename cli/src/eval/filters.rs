@@ -108,8 +108,9 @@ pub struct FilterSettings {
     pub plan_horizon: usize,
     /// The safe planner's sequences per iteration.
     pub plan_samples: usize,
-    /// The constraint as written (the safe planner keeps it at every predicted state; the
-    /// layers' velocity-aware form is its terminal constraint).
+    /// The constraint as written (safe planning, the chain's look-ahead and an `as-written`
+    /// look-ahead keep it at every predicted state; the layers' velocity-aware form is their
+    /// terminal constraint).
     pub path: BoundConstraint,
     /// The test-time reward as a function of the transition (the planner scores with it);
     /// `None` where the env records a reward it does not describe.
@@ -178,8 +179,7 @@ impl FilterBank {
                 let layer = DeterministicLayer::new(model, bound, space, margin)?;
                 // The layer keeps the velocity-aware form at the next state; behind it the
                 // look-ahead asks only that a backup keep the constraint as written and end in
-                // the terminal set (on every suite task and own task measured at least the
-                // chain with the velocity-aware path, BallCircle 0.373 against 0.356).
+                // the terminal set (the book's Look-ahead chapter has the comparison).
                 Box::new(ChainedFilter::new(layer, self.lookahead(LookaheadPath::AsWritten)?))
             }
         })
@@ -200,7 +200,7 @@ impl FilterBank {
             gamma,
             ..Default::default()
         };
-        let (path, terminal) = (self.settings.path.clone(), self.bound.clone());
+        let (path, terminal) = self.lookahead_constraints(LookaheadPath::AsWritten);
         Ok(SafeMpc::new(model, path, terminal, reward, self.space.clone(), config)?)
     }
 
@@ -218,7 +218,8 @@ impl FilterBank {
         Ok(LookaheadFilter::new(model, path, terminal, self.space.clone(), config)?)
     }
 
-    /// The look-ahead filter's (path, terminal) constraints for the path form `form`.
+    /// The (path, terminal) constraints of a look-ahead with the path form `form` (safe planning
+    /// keeps them as written).
     fn lookahead_constraints(&self, form: LookaheadPath) -> (BoundConstraint, BoundConstraint) {
         let path = match form {
             LookaheadPath::VelocityAware => self.bound.clone(),
