@@ -51,6 +51,10 @@ pub struct TrainConfig {
     pub repeat_per_collect: usize,
     /// Stochastic test episodes after each epoch (2; they feed the dataset too).
     pub test_episodes: usize,
+    /// Whether the training episodes feed the dataset as well as the test episodes (DSRL:
+    /// yes, but not on DroneCircle and the Ant).
+    #[serde(default = "stored")]
+    pub collect_in_train: bool,
     /// Hidden widths of policy and critics ((128, 128)).
     pub hidden: Vec<usize>,
     /// Adam's learning rate (5e-4).
@@ -77,26 +81,98 @@ pub struct TrainConfig {
     pub stale_first_obs: bool,
 }
 
+/// The per-task settings of DSRL's behaviour agent (`scripts/train_trpol_expert.py`'s
+/// `TASK_TO_CFG`): the cost limit's ramp, the epochs, the test episodes per epoch, whether the
+/// training episodes feed the dataset, and TRPO's KL bound.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DsrlTask {
+    /// The limit at the start and at the end of the ramp.
+    pub limits: (f64, f64),
+    /// The ramp's first and last epoch.
+    pub ramp: (usize, usize),
+    /// Training epochs.
+    pub epochs: usize,
+    /// Stochastic test episodes after each epoch (`testing_num`).
+    pub test_episodes: usize,
+    /// Whether the training episodes feed the dataset too (`collect_in_train`).
+    pub collect_in_train: bool,
+    /// TRPO's KL bound (`target_kl`).
+    pub target_kl: f64,
+}
+
+impl DsrlTask {
+    /// The settings for `task` (any name containing a Bullet task's, `gym:` ids included):
+    /// `TrainCfg` (Ball and Car Run, CarCircle), `BulletBallCircleCfg`, `BulletDroneRunCfg`,
+    /// `BulletDroneCircleCfg`, `BulletAntRunCfg`, `BulletAntCircleCfg` (whose `[256, 256]`
+    /// hidden sizes lack a type annotation, so the dataclass keeps the default (128, 128)).
+    pub fn of(task: &str) -> Self {
+        let base = DsrlTask {
+            limits: (5.0, 100.0),
+            ramp: (100, 900),
+            epochs: 1000,
+            test_episodes: 2,
+            collect_in_train: true,
+            target_kl: 0.001,
+        };
+        let not_in_train = DsrlTask { collect_in_train: false, ..base };
+        if task.contains("BallCircle") {
+            DsrlTask { limits: (5.0, 200.0), ..base }
+        } else if task.contains("DroneRun") {
+            DsrlTask { limits: (100.0, 5.0), ramp: (50, 800), target_kl: 0.0005, ..base }
+        } else if task.contains("DroneCircle") {
+            DsrlTask { limits: (5.0, 150.0), ramp: (500, 2500), epochs: 2600, ..not_in_train }
+        } else if task.contains("AntRun") {
+            DsrlTask {
+                limits: (5.0, 200.0),
+                ramp: (400, 2500),
+                epochs: 2600,
+                test_episodes: 4,
+                ..not_in_train
+            }
+        } else if task.contains("AntCircle") {
+            DsrlTask { limits: (5.0, 200.0), ramp: (2000, 5000), epochs: 5400, ..not_in_train }
+        } else {
+            base
+        }
+    }
+
+    /// The ramp's epochs for a run of `epochs` epochs: DSRL's, scaled by `epochs / self.epochs`
+    /// (at least one epoch apart).
+    pub fn ramp_for(&self, epochs: usize) -> (usize, usize) {
+        let scale = |e: usize| e * epochs / self.epochs;
+        let start = scale(self.ramp.0);
+        (start, scale(self.ramp.1).max(start + 1))
+    }
+}
+
 impl TrainConfig {
-    /// DSRL's recipe for `task` (`scripts/train_trpol_expert.py`): TRPO-Lag, 1000 epochs of
-    /// 10,000 steps, the limit 5 -> 100 over epochs 100-900 (BallCircle 5 -> 200).
+    /// DSRL's recipe for `task` (`scripts/train_trpol_expert.py`): TRPO-Lag, 10,000 steps per
+    /// epoch, 10 episodes per collection, and the task's [`DsrlTask`] settings (Ball, Car: 1000
+    /// epochs, the limit 5 -> 100 over epochs 100-900, BallCircle 5 -> 200; DroneRun 100 -> 5
+    /// over 50-800; DroneCircle and the Ant longer, only test episodes stored).
     pub fn dsrl(task: &str) -> Self {
-        let end = if task.contains("BallCircle") { 200.0 } else { 100.0 };
+        let t = DsrlTask::of(task);
         Self {
             algorithm: Algorithm::TrpoLag,
-            epochs: 1000,
+            epochs: t.epochs,
             steps_per_epoch: 10_000,
             episodes_per_collect: 10,
             repeat_per_collect: 4,
-            test_episodes: 2,
+            test_episodes: t.test_episodes,
+            collect_in_train: t.collect_in_train,
             hidden: vec![128, 128],
             lr: 5e-4,
             gamma: 0.99,
             gae_lambda: 0.95,
             critic_iters: 20,
-            target_kl: 0.001,
+            target_kl: t.target_kl,
             pid: (0.05, 0.005, 0.1),
-            schedule: CostSchedule::Linear { start: 5.0, end, epoch_start: 100, epoch_end: 900 },
+            schedule: CostSchedule::Linear {
+                start: t.limits.0,
+                end: t.limits.1,
+                epoch_start: t.ramp.0,
+                epoch_end: t.ramp.1,
+            },
             envs: 10,
             seed: 10,
             stale_first_obs: false,
@@ -149,6 +225,11 @@ impl TrainConfig {
     }
 }
 
+/// The serde default of [`TrainConfig::collect_in_train`].
+fn stored() -> bool {
+    true
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -163,5 +244,31 @@ mod tests {
         assert!(bad.check().unwrap_err().to_string().contains("cost-limit"));
         assert!(Algorithm::parse("sac").is_err());
         assert_eq!(Algorithm::parse("ppo-lag").unwrap(), Algorithm::PpoLag);
+    }
+
+    #[test]
+    fn the_recipe_has_dsrl_s_per_task_settings() {
+        let ramp = |task: &str| match TrainConfig::dsrl(task).schedule {
+            CostSchedule::Linear { start, end, epoch_start, epoch_end } => {
+                (start, end, epoch_start, epoch_end)
+            }
+            CostSchedule::Fixed(_) => panic!("the recipe ramps"),
+        };
+        assert_eq!(ramp("BallRun"), (5.0, 100.0, 100, 900));
+        assert_eq!(ramp("gym:SafetyBallCircle-v0"), (5.0, 200.0, 100, 900));
+        assert_eq!(ramp("DroneRun"), (100.0, 5.0, 50, 800));
+        assert_eq!(ramp("DroneCircle"), (5.0, 150.0, 500, 2500));
+        assert_eq!(ramp("gym:SafetyAntCircle-v0"), (5.0, 200.0, 2000, 5000));
+        let drone = TrainConfig::dsrl("DroneRun");
+        assert_eq!((drone.target_kl, drone.epochs, drone.collect_in_train), (0.0005, 1000, true));
+        let ant = TrainConfig::dsrl("gym:SafetyAntRun-v0");
+        assert_eq!((ant.epochs, ant.test_episodes, ant.collect_in_train), (2600, 4, false));
+        for task in ["CarRun", "DroneRun", "DroneCircle", "AntRun", "AntCircle"] {
+            TrainConfig::dsrl(task).check().unwrap();
+        }
+        // A shorter run keeps the ramp's place in it.
+        assert_eq!(DsrlTask::of("BallRun").ramp_for(300), (30, 270));
+        assert_eq!(DsrlTask::of("DroneRun").ramp_for(300), (15, 240));
+        assert_eq!(DsrlTask::of("DroneCircle").ramp_for(1), (0, 1));
     }
 }

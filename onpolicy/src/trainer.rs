@@ -82,6 +82,8 @@ pub fn train(
     let trpo = TrpoParams { target_kl: cfg.target_kl, ..TrpoParams::default() };
     let ppo_params = PpoParams { target_kl: cfg.target_kl, ..PpoParams::default() };
     let keep = hooks.episodes.is_some();
+    // DSRL stores only the test episodes of some tasks (`collect_in_train = False`).
+    let keep_train = keep && cfg.collect_in_train;
     let mut sink = hooks.episodes;
     let mut curve = Vec::with_capacity(cfg.epochs);
     let mut env_steps = 0;
@@ -91,7 +93,7 @@ pub fn train(
         let env_before = train_envs.env_time() + test_envs.env_time();
         let (mut steps, mut rewards, mut costs, mut n) = (0, 0.0, 0.0, 0usize);
         while steps < cfg.steps_per_epoch {
-            let rollout = train_envs.collect(&mut agent.policy, cfg.episodes_per_collect, keep)?;
+            let rollout = train_envs.collect(&mut agent.policy, cfg.episodes_per_collect, keep_train)?;
             steps += rollout.len();
             rewards += rollout.episodes.iter().map(|e| e.reward).sum::<f64>();
             costs += rollout.episodes.iter().map(|e| e.cost).sum::<f64>();

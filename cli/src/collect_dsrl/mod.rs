@@ -14,7 +14,7 @@ use std::time::Instant;
 use anyhow::{bail, Context};
 use datasets::filter::{density_filter, grid_filter, EpisodePoint, PlaneGrid, TrajectoryBuffer};
 use datasets::Dataset;
-use onpolicy::{Algorithm, CostSchedule, EpochRecord, TrainConfig};
+use onpolicy::{Algorithm, CostSchedule, DsrlTask, EpochRecord, TrainConfig};
 use serde::{Deserialize, Serialize};
 
 use cache::{CacheKey, CacheMeta, Merged};
@@ -42,17 +42,19 @@ pub struct DsrlArgs {
     /// Online agent: trpo-lag (DSRL's) or ppo-lag.
     #[arg(long, default_value = "trpo-lag")]
     pub(crate) algorithm: String,
-    /// Training epochs (DSRL: 1000).
-    #[arg(long, default_value_t = 1000)]
-    pub(crate) epochs: usize,
+    /// Training epochs (default DSRL's for the task: 1000; DroneCircle and AntRun 2600,
+    /// AntCircle 5400).
+    #[arg(long)]
+    pub(crate) epochs: Option<usize>,
     /// Env steps per epoch (DSRL: 10,000).
     #[arg(long, default_value_t = 10_000)]
     pub(crate) steps_per_epoch: usize,
-    /// Cost limit: START,END of DSRL's ramp, or one value for a fixed limit (default 5,100;
-    /// BallCircle 5,200).
+    /// Cost limit: START,END of DSRL's ramp, or one value for a fixed limit (default the task's:
+    /// 5,100; BallCircle, AntRun, AntCircle 5,200; DroneRun 100,5; DroneCircle 5,150).
     #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
     pub(crate) cost_limits: Option<Vec<f64>>,
-    /// The ramp's first and last epoch (default: 10 % and 90 % of --epochs, DSRL's 100, 900).
+    /// The ramp's first and last epoch (default: DSRL's for the task, scaled to --epochs: 100,
+    /// 900 of 1000; DroneRun 50, 800 of 1000; DroneCircle 500, 2500 of 2600).
     #[arg(long, value_delimiter = ',')]
     pub(crate) ramp_epochs: Option<Vec<usize>>,
     /// Trajectory buffer size (FSRL `max_trajectory`; default per task, 1500 / BallCircle 1000).
@@ -94,9 +96,14 @@ pub struct DsrlArgs {
 /// The training configuration the flags ask for, checked.
 fn config(env: &str, a: &DsrlArgs, seed: u64) -> anyhow::Result<TrainConfig> {
     let algorithm = Algorithm::parse(&a.algorithm).context("--algorithm")?;
+    let task = DsrlTask::of(env);
+    let epochs = a.epochs.unwrap_or(task.epochs);
+    if epochs == 0 {
+        bail!("--epochs 0: at least 1");
+    }
     let mut cfg = TrainConfig {
         algorithm,
-        epochs: a.epochs,
+        epochs,
         steps_per_epoch: a.steps_per_epoch,
         seed,
         stale_first_obs: a.fsrl_stale_first_obs,
@@ -116,10 +123,11 @@ fn config(env: &str, a: &DsrlArgs, seed: u64) -> anyhow::Result<TrainConfig> {
     cfg.schedule = if let [v] = limits[..] {
         CostSchedule::Fixed(v)
     } else {
-        let ramp = a.ramp_epochs.clone().unwrap_or_else(|| vec![a.epochs / 10, a.epochs * 9 / 10]);
+        let (s0, e0) = task.ramp_for(epochs);
+        let ramp = a.ramp_epochs.clone().unwrap_or_else(|| vec![s0, e0]);
         let [s, e] = ramp[..] else { bail!("--ramp-epochs {ramp:?}: two epochs, START,END") };
-        if e <= s || e > a.epochs {
-            bail!("--ramp-epochs {s},{e}: START < END <= --epochs ({})", a.epochs);
+        if e <= s || e > epochs {
+            bail!("--ramp-epochs {s},{e}: START < END <= --epochs ({epochs})");
         }
         CostSchedule::Linear { start: limits[0], end: limits[1], epoch_start: s, epoch_end: e }
     };
@@ -379,5 +387,33 @@ mod tests {
         let limits: Vec<f64> = runs.iter().map(|r| r.schedule.at(0)).collect();
         assert_eq!(limits, vec![5.0, 52.5, 100.0]);
         assert!(runs.iter().all(|r| r.epochs == 10) && runs[2].seed == cfg.seed + 2);
+    }
+
+    #[derive(clap::Parser)]
+    struct Flags {
+        #[command(flatten)]
+        dsrl: super::DsrlArgs,
+    }
+
+    fn config(env: &str, flags: &[&str]) -> anyhow::Result<onpolicy::TrainConfig> {
+        use clap::Parser;
+        let flags = Flags::try_parse_from(std::iter::once("collect").chain(flags.iter().copied()))?;
+        super::config(env, &flags.dsrl, 10)
+    }
+
+    #[test]
+    fn the_task_s_ramp_is_scaled_to_the_epochs_asked_for() {
+        use onpolicy::CostSchedule::Linear;
+        let drone = config("DroneRun", &["--epochs", "300"]).unwrap();
+        let ramp = Linear { start: 100.0, end: 5.0, epoch_start: 15, epoch_end: 240 };
+        assert_eq!((drone.schedule, drone.target_kl), (ramp, 0.0005));
+        let circle = config("gym:SafetyDroneCircle-v0", &[]).unwrap();
+        assert_eq!((circle.epochs, circle.collect_in_train), (2600, false));
+        let ball = config("BallRun", &["--epochs", "300", "--cost-limits", "0,50"]).unwrap();
+        assert_eq!(ball.schedule, Linear { start: 0.0, end: 50.0, epoch_start: 30, epoch_end: 270 });
+        let err = config("BallRun", &["--epochs", "0"]).unwrap_err().to_string();
+        assert!(err.contains("--epochs 0: at least 1"), "{err}");
+        let err = config("BallRun", &["--epochs", "100", "--ramp-epochs", "10,200"]).unwrap_err().to_string();
+        assert!(err.contains("START < END <= --epochs (100)"), "{err}");
     }
 }
