@@ -154,7 +154,7 @@ impl FilterBank {
         }
         (kind == FilterKind::Planning && self.settings.reward.is_none()).then(|| {
             "the test-time reward is the env's recorded one, not a function of the observation \
-             the planner could score predicted states with"
+             the planner could score predicted states with (a task file's `plan_reward` names one)"
                 .to_string()
         })
     }

@@ -32,6 +32,9 @@ pub struct TestTask {
     /// The same for the cost: the labels are the dataset's recorded 0/1 costs, episodes are
     /// scored with the env's own cost, and there is no constraint signal for a layer to keep.
     pub recorded_cost: bool,
+    /// The reward safe planning scores predicted states with: the task file's `plan_reward`,
+    /// else `reward` where it is a function of the observation; `None` when neither is.
+    pub plan_reward: Option<TaskFn>,
     /// The look-ahead of the velocity-aware form, seconds.
     pub tau: f64,
 }
@@ -62,6 +65,10 @@ impl TestTask {
         let named = |p: Option<&Path>| p.map_or(String::new(), |p| format!(" of {}", p.display()));
         reward.bind(spec).with_context(|| format!("the reward{} in {}", named(path), spec.name))?;
         constraint.bind(spec).with_context(|| format!("the constraint{} in {}", named(path), spec.name))?;
+        let plan_reward = file.plan_reward.or_else(|| (!recorded_reward).then(|| reward.clone()));
+        if let Some(r) = &plan_reward {
+            r.bind(spec).with_context(|| format!("the plan_reward{} in {}", named(path), spec.name))?;
+        }
         let layer_constraint =
             if tau > 0.0 { safety_layer::velocity_aware(&constraint, tau) } else { constraint.clone() };
         Ok(TestTask {
@@ -73,6 +80,7 @@ impl TestTask {
             own_cost,
             recorded_reward,
             recorded_cost,
+            plan_reward,
             tau,
         })
     }
@@ -131,5 +139,38 @@ impl TestTask {
                 spec.name
             )
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::TestTask;
+    use std::path::Path;
+
+    fn spec(name: &str) -> envs::EnvSpec {
+        envs::make(name).unwrap().spec().clone()
+    }
+
+    #[test]
+    fn safe_planning_gets_the_task_file_s_planning_reward_or_the_reward() {
+        let ball = TestTask::new(&spec("BallRun"), None, 1.0).unwrap();
+        assert_eq!(ball.plan_reward.as_ref(), Some(&ball.reward));
+        let drone = TestTask::new(&spec("DroneRun"), None, 1.0).unwrap();
+        assert!(drone.recorded_reward && drone.plan_reward.is_none());
+        let file = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../tasks/dronerun-plan.toml"));
+        let planned = TestTask::new(&spec("DroneRun"), Some(file), 1.0).unwrap();
+        assert!(planned.recorded_reward && planned.own_reward && planned.own_cost);
+        assert!(matches!(planned.plan_reward, Some(envs::TaskFn::Scale { .. })));
+    }
+
+    #[test]
+    fn a_planning_reward_the_observation_cannot_give_is_refused_before_any_work() {
+        let dir = std::env::temp_dir().join(format!("fbsafe-plan-reward-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("bad.toml");
+        std::fs::write(&file, "[plan_reward]\nkind = \"position\"\naxis = 5\n").unwrap();
+        let err = TestTask::new(&spec("DroneRun"), Some(&file), 1.0).unwrap_err();
+        assert!(format!("{err:#}").contains("the plan_reward of"), "{err:#}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -6,7 +6,8 @@ use super::constraint::Constraint;
 use super::func::TaskFn;
 use crate::error::{Error, Result};
 
-/// A test-time task as written in a TOML file: an optional reward and an optional constraint.
+/// A test-time task as written in a TOML file: an optional reward, an optional constraint, and
+/// an optional reward for safe planning alone.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TaskFile {
@@ -17,6 +18,11 @@ pub struct TaskFile {
     pub reward: Option<TaskFn>,
     /// The constraint to satisfy.
     pub cost: Option<Constraint>,
+    /// The reward safe planning scores predicted states with, where it cannot be `reward`: an
+    /// env whose own reward the observation does not give (the Drone's ground-contact
+    /// penalties) plans on a function of the observation close to it, while episodes are still
+    /// scored, and FB's policy and value still inferred, with `reward`. Default: `reward`.
+    pub plan_reward: Option<TaskFn>,
 }
 
 /// Kinds without fields: serde's `deny_unknown_fields` does not reach their tables, so keys
