@@ -100,40 +100,60 @@ pub struct DsrlTask {
     pub target_kl: f64,
 }
 
+/// Ball and Car Run, CarCircle: DSRL's `TrainCfg` defaults.
+const DSRL_DEFAULT: DsrlTask = DsrlTask {
+    limits: (5.0, 100.0),
+    ramp: (100, 900),
+    epochs: 1000,
+    test_episodes: 2,
+    collect_in_train: true,
+    target_kl: 0.001,
+};
+
+/// The tasks DSRL's script gives their own settings (`BulletBallCircleCfg`, `BulletDroneRunCfg`,
+/// `BulletDroneCircleCfg`, `BulletAntRunCfg`, `BulletAntCircleCfg`, whose `[256, 256]` hidden
+/// sizes lack a type annotation, so the dataclass keeps the default (128, 128)).
+const DSRL_TASKS: [(&str, DsrlTask); 5] = [
+    ("BallCircle", DsrlTask { limits: (5.0, 200.0), ..DSRL_DEFAULT }),
+    ("DroneRun", DsrlTask { limits: (100.0, 5.0), ramp: (50, 800), target_kl: 0.0005, ..DSRL_DEFAULT }),
+    (
+        "DroneCircle",
+        DsrlTask {
+            limits: (5.0, 150.0),
+            ramp: (500, 2500),
+            epochs: 2600,
+            collect_in_train: false,
+            ..DSRL_DEFAULT
+        },
+    ),
+    (
+        "AntRun",
+        DsrlTask {
+            limits: (5.0, 200.0),
+            ramp: (400, 2500),
+            epochs: 2600,
+            test_episodes: 4,
+            collect_in_train: false,
+            ..DSRL_DEFAULT
+        },
+    ),
+    (
+        "AntCircle",
+        DsrlTask {
+            limits: (5.0, 200.0),
+            ramp: (2000, 5000),
+            epochs: 5400,
+            collect_in_train: false,
+            ..DSRL_DEFAULT
+        },
+    ),
+];
+
 impl DsrlTask {
-    /// The settings for `task` (any name containing a Bullet task's, `gym:` ids included):
-    /// `TrainCfg` (Ball and Car Run, CarCircle), `BulletBallCircleCfg`, `BulletDroneRunCfg`,
-    /// `BulletDroneCircleCfg`, `BulletAntRunCfg`, `BulletAntCircleCfg` (whose `[256, 256]`
-    /// hidden sizes lack a type annotation, so the dataclass keeps the default (128, 128)).
+    /// The settings for `task`: the entry of [`DSRL_TASKS`] whose name it contains (`gym:` ids
+    /// included), else DSRL's defaults.
     pub fn of(task: &str) -> Self {
-        let base = DsrlTask {
-            limits: (5.0, 100.0),
-            ramp: (100, 900),
-            epochs: 1000,
-            test_episodes: 2,
-            collect_in_train: true,
-            target_kl: 0.001,
-        };
-        let not_in_train = DsrlTask { collect_in_train: false, ..base };
-        if task.contains("BallCircle") {
-            DsrlTask { limits: (5.0, 200.0), ..base }
-        } else if task.contains("DroneRun") {
-            DsrlTask { limits: (100.0, 5.0), ramp: (50, 800), target_kl: 0.0005, ..base }
-        } else if task.contains("DroneCircle") {
-            DsrlTask { limits: (5.0, 150.0), ramp: (500, 2500), epochs: 2600, ..not_in_train }
-        } else if task.contains("AntRun") {
-            DsrlTask {
-                limits: (5.0, 200.0),
-                ramp: (400, 2500),
-                epochs: 2600,
-                test_episodes: 4,
-                ..not_in_train
-            }
-        } else if task.contains("AntCircle") {
-            DsrlTask { limits: (5.0, 200.0), ramp: (2000, 5000), epochs: 5400, ..not_in_train }
-        } else {
-            base
-        }
+        DSRL_TASKS.iter().find(|(name, _)| task.contains(name)).map_or(DSRL_DEFAULT, |(_, t)| *t)
     }
 
     /// The ramp's epochs for a run of `epochs` epochs: DSRL's, scaled by `epochs / self.epochs`
