@@ -150,7 +150,7 @@ const DSRL_TASKS: [(&str, DsrlTask); 5] = [
 ];
 
 impl DsrlTask {
-    /// The settings for `task`: the entry of [`DSRL_TASKS`] whose name it contains (`gym:` ids
+    /// The settings for `task`: the entry of `DSRL_TASKS` whose name it contains (`gym:` ids
     /// included), else DSRL's defaults.
     pub fn of(task: &str) -> Self {
         DSRL_TASKS.iter().find(|(name, _)| task.contains(name)).map_or(DSRL_DEFAULT, |(_, t)| *t)
