@@ -176,9 +176,16 @@ fn shipped_task_files_load_and_bind_to_their_env() {
         let env_name = file.env.clone().unwrap_or_else(|| panic!("{} names no env", path.display()));
         assert!(stem.starts_with(&env_name.to_lowercase()), "{} is for {env_name}", path.display());
         let env = envs::make(&env_name).unwrap();
-        file.reward.unwrap().bind(env.spec()).unwrap();
-        file.cost.unwrap().bind(env.spec()).unwrap();
-        count += 1;
+        let parts = [&file.reward, &file.plan_reward].map(Option::as_ref);
+        assert!(parts.iter().any(Option::is_some) || file.cost.is_some(), "{} is empty", path.display());
+        for f in parts.into_iter().flatten() {
+            f.bind(env.spec()).unwrap();
+        }
+        if let Some(c) = &file.cost {
+            c.bind(env.spec()).unwrap();
+        }
+        // The look-ahead suite's tasks name a constraint.
+        count += usize::from(file.cost.is_some());
     }
     assert!(count >= 8, "the look-ahead suite has at least eight tasks, found {count}");
 }
