@@ -112,9 +112,9 @@ pub struct FilterSettings {
     /// look-ahead keep it at every predicted state; the layers' velocity-aware form is their
     /// terminal constraint).
     pub path: BoundConstraint,
-    /// The test-time reward as a function of the transition (the planner scores with it);
-    /// `None` where the env records a reward it does not describe.
-    pub reward: Option<envs::BoundTask>,
+    /// The reward safe planning scores predicted states with (the task file's `plan_reward`,
+    /// else the test-time reward); `None` where neither is a function of the observation.
+    pub plan_reward: Option<envs::BoundTask>,
 }
 
 impl FilterBank {
@@ -152,7 +152,7 @@ impl FilterBank {
         if !has {
             return Some(format!("the cost-model file has no {} model", kind.needs()));
         }
-        (kind == FilterKind::Planning && self.settings.reward.is_none()).then(|| {
+        (kind == FilterKind::Planning && self.settings.plan_reward.is_none()).then(|| {
             "the test-time reward is the env's recorded one, not a function of the observation \
              the planner could score predicted states with (a task file's `plan_reward` names one)"
                 .to_string()
@@ -190,7 +190,7 @@ impl FilterBank {
         let model = self.dynamics.clone().context("no dynamics model")?;
         let reward = self
             .settings
-            .reward
+            .plan_reward
             .clone()
             .context("the planner needs the reward as a function of the observation")?;
         let config = MpcConfig {
@@ -246,7 +246,7 @@ mod tests {
             plan_horizon: 15,
             plan_samples: 32,
             path: spec.cost.bind(&spec).expect("binds"),
-            reward: None,
+            plan_reward: None,
         };
         FilterBank::new(CostModelFile::default(), bound, spec.action_space.clone(), settings)
     }

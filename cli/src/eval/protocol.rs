@@ -95,7 +95,7 @@ impl<'a> Evaluator<'a> {
             plan_horizon: opts.planning_horizon(),
             plan_samples: opts.planning_samples(),
             path: task.constraint.bind(spec)?,
-            reward: task.plan_reward.as_ref().map(|r| r.bind(spec)).transpose()?,
+            plan_reward: task.plan_reward.as_ref().map(|r| r.bind(spec)).transpose()?,
         };
         let filters =
             FilterBank::new(costs, task.layer_constraint.bind(spec)?, spec.action_space.clone(), settings);
