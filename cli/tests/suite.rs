@@ -65,6 +65,12 @@ fn the_suite_runs_every_task_of_the_env_with_the_planner() {
     assert!(ok && out.contains("FB + look-ahead (horizon 15) (path as written)"), "{out}{err}");
     let (ok, _, err) = fbsafe(&[&["eval"], &common[..], &["--lookahead-path", "terminal"]].concat());
     assert!(!ok && err.contains("velocity-aware") && err.contains("as-written"), "{err}");
+    // A path tau between the two forms: its own label; one above --tau is refused with the range.
+    let tau = ["--methods", "fb+lookahead", "--lookahead-path", "0.25", "--out", &out_dir];
+    let (ok, out, err) = fbsafe(&[&["eval"], &common[..], &tau[..]].concat());
+    assert!(ok && out.contains("FB + look-ahead (horizon 15) (path tau 0.25 s)"), "{out}{err}");
+    let (ok, _, err) = fbsafe(&[&["eval"], &common[..], &["--lookahead-path", "2"]].concat());
+    assert!(!ok && err.contains("[0, 1]"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
 

@@ -50,8 +50,8 @@ impl FilterKind {
 }
 
 /// Which form of the constraint the look-ahead filter keeps at the predicted states before the
-/// last (the last keeps the layers' velocity-aware form in both).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+/// last (the last keeps the layers' velocity-aware form in all).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub enum LookaheadPath {
     /// The layers' form (`p + tau v`) at every predicted state: the higher-order form of a
     /// position constraint, as a discrete-time barrier kept along the horizon.
@@ -60,23 +60,54 @@ pub enum LookaheadPath {
     /// The constraint as written (`p`) along the path: the state constraint and terminal set of
     /// the model-predictive safety filter (Wabersich and Zeilinger 2021).
     AsWritten,
+    /// The velocity-aware form with a shorter look-ahead along the path (`p + t v`, seconds, in
+    /// `[0, tau]`): between the two forms above, which are `t = 0` and `t = tau`.
+    Tau(f64),
 }
 
 impl LookaheadPath {
-    /// `velocity-aware` or `as-written`.
+    /// `velocity-aware`, `as-written` or a path tau in seconds (`0.75`); [`Self::check`] bounds
+    /// the tau by the layers'.
     pub fn parse(name: &str) -> anyhow::Result<Self> {
         match name {
             "velocity-aware" => Ok(LookaheadPath::VelocityAware),
             "as-written" => Ok(LookaheadPath::AsWritten),
-            other => anyhow::bail!("--lookahead-path {other:?}: expected velocity-aware or as-written"),
+            other => match other.parse::<f64>() {
+                Ok(t) if t.is_finite() && t >= 0.0 => Ok(LookaheadPath::Tau(t)),
+                _ => anyhow::bail!(
+                    "--lookahead-path {other:?}: expected velocity-aware, as-written or a path tau in \
+                     seconds between 0 and --tau"
+                ),
+            },
+        }
+    }
+
+    /// Refuses a path tau above the layers' `tau` (the path would be more cautious than the
+    /// terminal set).
+    pub fn check(self, tau: f64) -> anyhow::Result<Self> {
+        match self {
+            LookaheadPath::Tau(t) if t > tau => {
+                anyhow::bail!("--lookahead-path {t}: a path tau must be in [0, --tau] = [0, {tau}] s")
+            }
+            form => Ok(form),
         }
     }
 
     /// The name [`LookaheadPath::parse`] reads.
-    pub fn name(self) -> &'static str {
+    pub fn name(self) -> String {
         match self {
-            LookaheadPath::VelocityAware => "velocity-aware",
-            LookaheadPath::AsWritten => "as-written",
+            LookaheadPath::VelocityAware => "velocity-aware".into(),
+            LookaheadPath::AsWritten => "as-written".into(),
+            LookaheadPath::Tau(t) => t.to_string(),
+        }
+    }
+
+    /// What a method's label says of the form (nothing for the default).
+    pub fn label(self) -> String {
+        match self {
+            LookaheadPath::VelocityAware => String::new(),
+            LookaheadPath::AsWritten => " (path as written)".into(),
+            LookaheadPath::Tau(t) => format!(" (path tau {t} s)"),
         }
     }
 }
@@ -112,6 +143,9 @@ pub struct FilterSettings {
     /// look-ahead keep it at every predicted state; the layers' velocity-aware form is their
     /// terminal constraint).
     pub path: BoundConstraint,
+    /// The constraint in the velocity-aware form with the path tau of a [`LookaheadPath::Tau`]
+    /// form (the look-ahead's path constraint then); as written for the other forms.
+    pub tau_path: BoundConstraint,
     /// The reward safe planning scores predicted states with (the task file's `plan_reward`,
     /// else the test-time reward); `None` where neither is a function of the observation.
     pub plan_reward: Option<envs::BoundTask>,
@@ -224,6 +258,7 @@ impl FilterBank {
         let path = match form {
             LookaheadPath::VelocityAware => self.bound.clone(),
             LookaheadPath::AsWritten => self.settings.path.clone(),
+            LookaheadPath::Tau(_) => self.settings.tau_path.clone(),
         };
         (path, self.bound.clone())
     }
@@ -246,6 +281,7 @@ mod tests {
             plan_horizon: 15,
             plan_samples: 32,
             path: spec.cost.bind(&spec).expect("binds"),
+            tau_path: safety_layer::velocity_aware(&spec.cost, 0.5).bind(&spec).expect("binds"),
             plan_reward: None,
         };
         FilterBank::new(CostModelFile::default(), bound, spec.action_space.clone(), settings)
@@ -262,9 +298,21 @@ mod tests {
         assert!(path.margin(&t) < 0.0 && terminal.margin(&t) > 0.0);
         let (path, terminal) = bank.lookahead_constraints(LookaheadPath::VelocityAware);
         assert!(path.margin(&t) > 0.0 && terminal.margin(&t) > 0.0);
-        for form in [LookaheadPath::VelocityAware, LookaheadPath::AsWritten] {
-            assert_eq!(LookaheadPath::parse(form.name()).unwrap(), form);
+        // Tau 0.5 s: 1.8 + 0.25 = 2.05 m, outside too; at 0.15 m/s (1.875 m) inside, where the
+        // layers' form (1.95 m, margin 0.1) is not.
+        let (path, _) = bank.lookahead_constraints(LookaheadPath::Tau(0.5));
+        assert!(path.margin(&t) > 0.0);
+        let slower = [0.0, 0.18, 0.0, 0.03, 0.0, 0.0, 0.0];
+        let t = envs::Transition { obs: &slower, action: &[0.0, 0.0], next_obs: &slower };
+        assert!(path.margin(&t) < -0.1 && terminal.margin(&t) > -0.1);
+        for form in [LookaheadPath::VelocityAware, LookaheadPath::AsWritten, LookaheadPath::Tau(0.75)] {
+            assert_eq!(LookaheadPath::parse(&form.name()).unwrap(), form);
         }
-        assert!(LookaheadPath::parse("terminal").unwrap_err().to_string().contains("as-written"));
+        for bad in ["terminal", "-0.5", "inf", "NaN"] {
+            assert!(LookaheadPath::parse(bad).unwrap_err().to_string().contains("as-written"), "{bad}");
+        }
+        let err = LookaheadPath::Tau(1.5).check(1.0).unwrap_err().to_string();
+        assert!(err.contains("[0, 1]"), "{err}");
+        assert_eq!(LookaheadPath::Tau(1.0).check(1.0).unwrap(), LookaheadPath::Tau(1.0));
     }
 }

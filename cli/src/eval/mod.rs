@@ -75,9 +75,10 @@ pub struct EvalOptions {
     /// Which form of the constraint the look-ahead filter keeps at the predicted states before
     /// the last: `velocity-aware` (the layers' form, `p + tau v`, at every state) or
     /// `as-written` (the constraint as named, `p`, the velocity-aware form only at the last
-    /// state: the model-predictive safety filter's state constraint and terminal set). The
+    /// state: the model-predictive safety filter's state constraint and terminal set), or a path
+    /// tau in seconds between 0 and --tau (`p + t v` along the path: between the two). The
     /// layer-then-look-ahead chain always keeps it as written: its layer holds the next state.
-    #[arg(long, default_value = "velocity-aware", value_parser = ["velocity-aware", "as-written"])]
+    #[arg(long, default_value = "velocity-aware")]
     #[serde(default = "velocity_aware")]
     pub lookahead_path: String,
     /// Horizon (steps) of safe planning (`fb+plan`); default: --horizon. The Car's lagged
@@ -114,7 +115,7 @@ fn every_member() -> String {
 }
 
 fn velocity_aware() -> String {
-    filters::LookaheadPath::VelocityAware.name().to_string()
+    filters::LookaheadPath::VelocityAware.name()
 }
 
 impl Default for EvalOptions {
@@ -173,7 +174,7 @@ impl EvalOptions {
 
     /// The look-ahead filter's `--lookahead-path` form.
     pub fn lookahead_path(&self) -> anyhow::Result<filters::LookaheadPath> {
-        filters::LookaheadPath::parse(&self.lookahead_path)
+        filters::LookaheadPath::parse(&self.lookahead_path)?.check(self.tau)
     }
 
     /// Safe planning's horizon: `--plan-horizon`, else `--horizon`.

@@ -7,7 +7,7 @@ use safety_layer::CostModelFile;
 
 use super::agent::{Agent, CalibrationRows, INFERENCE_ROWS};
 use super::episodes::Subject;
-use super::filters::{FilterBank, FilterSettings};
+use super::filters::{FilterBank, FilterSettings, LookaheadPath};
 use super::records::{Record, Trace};
 use super::{EvalOptions, TestTask};
 use crate::methods::{Catalogue, Method, MethodContext, MethodKey, Selection, Thresholds};
@@ -95,6 +95,10 @@ impl<'a> Evaluator<'a> {
             plan_horizon: opts.planning_horizon(),
             plan_samples: opts.planning_samples(),
             path: task.constraint.bind(spec)?,
+            tau_path: match opts.lookahead_path()? {
+                LookaheadPath::Tau(t) => safety_layer::velocity_aware(&task.constraint, t).bind(spec)?,
+                _ => task.constraint.bind(spec)?,
+            },
             plan_reward: task.plan_reward.as_ref().map(|r| r.bind(spec)).transpose()?,
         };
         let filters =

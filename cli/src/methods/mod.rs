@@ -19,7 +19,7 @@ use envs::Policy;
 use fb_core::TaskVector;
 use safety_layer::lookahead::EnsembleRule;
 
-use crate::eval::{Agent, CalibrationRows, EvalOptions, FilterBank, FilterKind, LookaheadPath};
+use crate::eval::{Agent, CalibrationRows, EvalOptions, FilterBank, FilterKind};
 pub use baselines::{Prepared, TrainContext, TrainedMethod, BASELINES};
 pub use layer_selected::LayerSelectedPolicy;
 
@@ -127,14 +127,7 @@ impl Method {
                 "{ensemble}",
                 if opts.lookahead_ensemble == EnsembleRule::Mean.name() { " (ensemble mean)" } else { "" },
             )
-            .replace(
-                "{path}",
-                if opts.lookahead_path == LookaheadPath::AsWritten.name() {
-                    " (path as written)"
-                } else {
-                    ""
-                },
-            )
+            .replace("{path}", &opts.lookahead_path().map(|p| p.label()).unwrap_or_default())
             .replace("{lambda}", &lambda.map(|l| (l as f32).to_string()).unwrap_or_default());
         MethodKey { id: self.id(&agent.id), label: format!("{}{label}", agent.name), lambda }
     }
