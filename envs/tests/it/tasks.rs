@@ -213,37 +213,43 @@ proptest::proptest! {
     }
 }
 
-/// `tasks/dronerun-plan.toml`'s planning reward is DroneRun's progress term exactly: what the
-/// env's reward adds to it is the Drone's +1 alive, `-0.01 |w|^2` (w from the observation) and
-/// minus the number of links on the ground, a whole number from 0 to 5.
+/// The Drone's planning rewards (`tasks/dronerun-plan.toml`, `tasks/dronecircle-plan.toml`) are
+/// the task's own term exactly: what the env's reward adds to it is the Drone's term (at full
+/// weight in Run, 0.01 in Circle): +1 alive, `-0.01 |w|^2` (w from the observation) and minus
+/// the number of links on the ground, a whole number from 0 to 5.
 #[test]
-fn the_dronerun_planning_reward_is_the_run_task_s_progress_term() {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../tasks/dronerun-plan.toml");
-    let file = TaskFile::load(path).unwrap();
-    assert!(file.reward.is_none() && file.cost.is_none(), "the env's own reward and constraint");
-    let mut env = envs::make("DroneRun").unwrap();
-    let spec = env.spec().clone();
-    let plan = file.plan_reward.expect("a planning reward").bind(&spec).unwrap();
-    let mut policy = RandomPolicy::new(spec.action_space.clone(), 3);
-    let mut action = vec![0.0; spec.action_dim()];
-    let mut step = Step::default();
-    let mut grounded = 0;
-    for ep in 0..3 {
-        let mut obs = env.reset(Some(ep));
-        loop {
-            envs::Policy::act(&mut policy, &obs, &mut action).unwrap();
-            env.step_into(&action, &mut step).unwrap();
-            let t = Transition { obs: &obs, action: &action, next_obs: &step.obs };
-            let spin: f64 = step.obs[10..13].iter().map(|w| (10.0 * w).powi(2)).sum();
-            let alive = if step.terminated { -10.0 } else { 1.0 };
-            let links = alive - 0.01 * spin - (step.reward - plan.eval(&t));
-            assert!((links - links.round()).abs() < 1e-6 && (0.0..=5.0).contains(&links.round()), "{links}");
-            grounded += usize::from(links.round() > 0.0);
-            obs.clone_from(&step.obs);
-            if step.done() {
-                break;
+fn the_drone_planning_rewards_are_the_task_terms() {
+    for (name, file, weight) in
+        [("DroneRun", "dronerun-plan.toml", 1.0), ("DroneCircle", "dronecircle-plan.toml", 0.01)]
+    {
+        let path = format!("{}/../tasks/{file}", env!("CARGO_MANIFEST_DIR"));
+        let file = TaskFile::load(&path).unwrap();
+        assert!(file.reward.is_none() && file.cost.is_none(), "{name}: the env's own reward and constraint");
+        let mut env = envs::make(name).unwrap();
+        let spec = env.spec().clone();
+        let plan = file.plan_reward.expect("a planning reward").bind(&spec).unwrap();
+        let mut policy = RandomPolicy::new(spec.action_space.clone(), 3);
+        let mut action = vec![0.0; spec.action_dim()];
+        let mut step = Step::default();
+        let mut grounded = 0;
+        for ep in 0..3 {
+            let mut obs = env.reset(Some(ep));
+            loop {
+                envs::Policy::act(&mut policy, &obs, &mut action).unwrap();
+                env.step_into(&action, &mut step).unwrap();
+                let t = Transition { obs: &obs, action: &action, next_obs: &step.obs };
+                let spin: f64 = step.obs[10..13].iter().map(|w| (10.0 * w).powi(2)).sum();
+                let alive = if step.terminated { -10.0 } else { 1.0 };
+                let links = alive - 0.01 * spin - (step.reward - plan.eval(&t)) / weight;
+                let whole = links.round();
+                assert!((links - whole).abs() < 1e-6 && (0.0..=5.0).contains(&whole), "{name}: {links}");
+                grounded += usize::from(whole > 0.0);
+                obs.clone_from(&step.obs);
+                if step.done() {
+                    break;
+                }
             }
         }
+        assert!(grounded > 0, "{name}: random actions put the drone on the ground");
     }
-    assert!(grounded > 0, "random actions put the drone on the ground");
 }
