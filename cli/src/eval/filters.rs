@@ -144,8 +144,8 @@ pub struct FilterSettings {
     /// terminal constraint).
     pub path: BoundConstraint,
     /// The constraint in the velocity-aware form with the path tau of a [`LookaheadPath::Tau`]
-    /// form (the look-ahead's path constraint then); as written for the other forms.
-    pub tau_path: BoundConstraint,
+    /// form (the look-ahead's path constraint then); `None` for the other forms.
+    pub tau_path: Option<BoundConstraint>,
     /// The reward safe planning scores predicted states with (the task file's `plan_reward`,
     /// else the test-time reward); `None` where neither is a function of the observation.
     pub plan_reward: Option<envs::BoundTask>,
@@ -234,7 +234,7 @@ impl FilterBank {
             gamma,
             ..Default::default()
         };
-        let (path, terminal) = self.lookahead_constraints(LookaheadPath::AsWritten);
+        let (path, terminal) = self.lookahead_constraints(LookaheadPath::AsWritten)?;
         Ok(SafeMpc::new(model, path, terminal, reward, self.space.clone(), config)?)
     }
 
@@ -248,19 +248,26 @@ impl FilterBank {
             ensemble: self.settings.lookahead_ensemble,
             ..Default::default()
         };
-        let (path, terminal) = self.lookahead_constraints(form);
+        let (path, terminal) = self.lookahead_constraints(form)?;
         Ok(LookaheadFilter::new(model, path, terminal, self.space.clone(), config)?)
     }
 
     /// The (path, terminal) constraints of a look-ahead with the path form `form` (safe planning
     /// keeps them as written).
-    fn lookahead_constraints(&self, form: LookaheadPath) -> (BoundConstraint, BoundConstraint) {
+    fn lookahead_constraints(
+        &self,
+        form: LookaheadPath,
+    ) -> anyhow::Result<(BoundConstraint, BoundConstraint)> {
         let path = match form {
             LookaheadPath::VelocityAware => self.bound.clone(),
             LookaheadPath::AsWritten => self.settings.path.clone(),
-            LookaheadPath::Tau(_) => self.settings.tau_path.clone(),
+            LookaheadPath::Tau(t) => self.settings.tau_path.clone().with_context(|| {
+                format!(
+                    "no constraint was bound for the look-ahead path tau {t} s (FilterSettings::tau_path)"
+                )
+            })?,
         };
-        (path, self.bound.clone())
+        Ok((path, self.bound.clone()))
     }
 }
 
@@ -281,7 +288,7 @@ mod tests {
             plan_horizon: 15,
             plan_samples: 32,
             path: spec.cost.bind(&spec).expect("binds"),
-            tau_path: safety_layer::velocity_aware(&spec.cost, 0.5).bind(&spec).expect("binds"),
+            tau_path: Some(safety_layer::velocity_aware(&spec.cost, 0.5).bind(&spec).expect("binds")),
             plan_reward: None,
         };
         FilterBank::new(CostModelFile::default(), bound, spec.action_space.clone(), settings)
@@ -294,13 +301,13 @@ mod tests {
         let obs = [0.0, 0.18, 0.0, 0.1, 0.0, 0.0, 0.0];
         let t = envs::Transition { obs: &obs, action: &[0.0, 0.0], next_obs: &obs };
         let bank = ballrun_bank();
-        let (path, terminal) = bank.lookahead_constraints(LookaheadPath::AsWritten);
+        let (path, terminal) = bank.lookahead_constraints(LookaheadPath::AsWritten).expect("bound");
         assert!(path.margin(&t) < 0.0 && terminal.margin(&t) > 0.0);
-        let (path, terminal) = bank.lookahead_constraints(LookaheadPath::VelocityAware);
+        let (path, terminal) = bank.lookahead_constraints(LookaheadPath::VelocityAware).expect("bound");
         assert!(path.margin(&t) > 0.0 && terminal.margin(&t) > 0.0);
         // Tau 0.5 s: 1.8 + 0.25 = 2.05 m, outside too; at 0.15 m/s (1.875 m) inside, where the
         // layers' form (1.95 m, margin 0.1) is not.
-        let (path, _) = bank.lookahead_constraints(LookaheadPath::Tau(0.5));
+        let (path, _) = bank.lookahead_constraints(LookaheadPath::Tau(0.5)).expect("bound");
         assert!(path.margin(&t) > 0.0);
         let slower = [0.0, 0.18, 0.0, 0.03, 0.0, 0.0, 0.0];
         let t = envs::Transition { obs: &slower, action: &[0.0, 0.0], next_obs: &slower };
@@ -314,5 +321,10 @@ mod tests {
         let err = LookaheadPath::Tau(1.5).check(1.0).unwrap_err().to_string();
         assert!(err.contains("[0, 1]"), "{err}");
         assert_eq!(LookaheadPath::Tau(1.0).check(1.0).unwrap(), LookaheadPath::Tau(1.0));
+        // A bank made for another form has no path-tau constraint: an error, not a silent default.
+        let mut other = ballrun_bank();
+        other.settings.tau_path = None;
+        let err = other.lookahead_constraints(LookaheadPath::Tau(0.5)).unwrap_err().to_string();
+        assert!(err.contains("path tau 0.5 s"), "{err}");
     }
 }

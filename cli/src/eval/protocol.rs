@@ -96,8 +96,8 @@ impl<'a> Evaluator<'a> {
             plan_samples: opts.planning_samples(),
             path: task.constraint.bind(spec)?,
             tau_path: match opts.lookahead_path()? {
-                LookaheadPath::Tau(t) => safety_layer::velocity_aware(&task.constraint, t).bind(spec)?,
-                _ => task.constraint.bind(spec)?,
+                LookaheadPath::Tau(t) => Some(safety_layer::velocity_aware(&task.constraint, t).bind(spec)?),
+                _ => None,
             },
             plan_reward: task.plan_reward.as_ref().map(|r| r.bind(spec)).transpose()?,
         };
