@@ -125,7 +125,7 @@ impl Method {
             .replace("{horizon}", &opts.horizon.to_string())
             .replace(
                 "{ensemble}",
-                if opts.lookahead_ensemble == EnsembleRule::Mean.name() { " (ensemble mean)" } else { "" },
+                if matches!(opts.lookahead_rule(), Ok(EnsembleRule::Mean)) { " (ensemble mean)" } else { "" },
             )
             .replace("{path}", &opts.lookahead_path().map(|p| p.label()).unwrap_or_default())
             .replace("{lambda}", &lambda.map(|l| (l as f32).to_string()).unwrap_or_default());
