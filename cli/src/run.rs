@@ -111,6 +111,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         agent_ids.push("vcfb".into());
     }
     args.opts.check_methods(&agent_ids.iter().map(String::as_str).collect::<Vec<_>>())?;
+    check_vc_methods(args)?;
     let mut env = envs::make(&args.env)?;
     let spec: EnvSpec = env.spec().clone();
     if args.data.is_none() {
@@ -238,4 +239,20 @@ fn pretrain(
     };
     trainer.train(data, &options)?;
     Ok(trainer.model)
+}
+
+/// Refuses `--with-vc` with a `--methods` list that selects none of VC-FB's methods: VC-FB would
+/// be pre-trained and then not evaluated.
+fn check_vc_methods(args: &RunArgs) -> anyhow::Result<()> {
+    let catalogue = Catalogue::default();
+    if !args.with_vc || !catalogue.select(&Selection::Core, "vcfb", &args.opts.methods).is_empty() {
+        return Ok(());
+    }
+    let ids: Vec<String> =
+        catalogue.select(&Selection::Core, "vcfb", &[]).iter().map(|m| m.id("vcfb")).collect();
+    anyhow::bail!(
+        "--with-vc: --methods {} selects none of VC-FB's methods ({}): add them, or drop --with-vc",
+        args.opts.methods.join(","),
+        ids.join(", ")
+    )
 }
