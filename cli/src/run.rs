@@ -168,13 +168,14 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
 
         tracing::info!("[4/4] evaluation: {} seeds x {} episodes{step}", args.opts.seeds, args.opts.episodes);
         let traces = outcome.traces.len();
-        let agent = Agent::new(Box::new(model), &data, &evaluator.labels)?;
+        let spread = args.opts.spread_rows();
+        let agent = Agent::with_rows(Box::new(model), &data, &evaluator.labels, spread)?;
         evaluator.evaluate(&agent, &Selection::All, &mut outcome)?;
         if args.with_vc {
             tracing::info!("[extra] pre-training VC-FB for {} updates beside FB{step}", args.updates);
             let vc_config = FbConfig { seed, ..base.clone().with_vc() };
             let vc_model = pretrain(args, &out, vc_config, &data, &spec, &format!("vcfb{suffix}"))?;
-            let vc = Agent::new(Box::new(vc_model), &data, &evaluator.labels)?;
+            let vc = Agent::with_rows(Box::new(vc_model), &data, &evaluator.labels, spread)?;
             evaluator.evaluate(&vc, &Selection::Core, &mut outcome)?;
         }
         if args.baselines {

@@ -155,7 +155,7 @@ pub fn run(args: &SuiteArgs) -> anyhow::Result<()> {
         let mut evaluator = Evaluator::new(&args.env, &spec, &opts, &task, &data, fitted.file)?;
         let model = load()?;
         evaluator.train_seed = model.config.seed;
-        let agent = Agent::new(Box::new(model), &data, &evaluator.labels)?;
+        let agent = Agent::with_rows(Box::new(model), &data, &evaluator.labels, args.opts.spread_rows())?;
         let mut outcome = Outcome::default();
         evaluator.evaluate(&agent, &Selection::All, &mut outcome)?;
         if !args.no_planner {

@@ -83,6 +83,7 @@ fn sizes_and_counts_out_of_range_are_refused_before_any_work() {
     refused(&["run", "--threads", "0", "--out", &s(&dir.join("r"))], &["--threads", "got 0"]);
     refused(&["run", "--threads", "100000", "--out", &s(&dir.join("r"))], &["--threads", "cores"]);
     refused(&["run", "--methods", "Nope", "--out", &s(&dir.join("r"))], &["Nope", "fb+layer"]);
+    refused(&["run", "--inference-rows", "middle", "--out", &s(&dir.join("r"))], &["first", "spread"]);
     refused(
         &["run", "--with-vc", "--methods", "fb,fb+layer", "--out", &s(&dir.join("r"))],
         &["--with-vc", "vcfb+layer", "drop --with-vc"],

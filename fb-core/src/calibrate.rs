@@ -139,6 +139,9 @@ mod tests {
         fn infer_z(&mut self, _: &[f32], _: &[f32]) -> Result<TaskVector> {
             Ok(TaskVector::from_raw(vec![1.0, 0.0], 0.0, 0.9))
         }
+        fn embed_backward(&mut self, next_obs: &[f32]) -> Result<Vec<f32>> {
+            Ok(next_obs.iter().flat_map(|&s| [s, 0.0]).collect())
+        }
         fn act_batch(&mut self, obs: &[f32], _: &[f32], actions: &mut Vec<f32>) -> Result<()> {
             actions.clear();
             actions.resize(obs.len(), 0.0);

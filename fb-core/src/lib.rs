@@ -9,7 +9,8 @@
 //!   B(s) normalised to radius sqrt(d); a tanh actor over embeddings of s and (s, z); orthogonal
 //!   initialisation; optional observation normalisation from the dataset, stored with the model.
 //! - [`Representation`]: infer a task from labelled states ([`TaskVector`]: the raw vector and
-//!   its projection), act with pi_z, and evaluate `F(s, a, z)^T w` for any task w, in batches.
+//!   its projection), act with pi_z, and evaluate `F(s, a, z)^T w` for any task w, in batches;
+//!   [`reward_span`] says how well a reward lies in the span of `B` ([`SpanFit`]).
 //! - [`FbTrainer`]: one update is the measure loss
 //!   `sum_k 0.5 mean_{i != j} (M_k - gamma_i M_bar)^2 - mean_i M_k,ii` with Polyak targets and
 //!   the min (or mean) over target heads, the orthonormality penalty
@@ -70,6 +71,7 @@
 pub mod calibrate;
 pub mod checkpoint;
 mod config;
+mod diagnostics;
 mod error;
 pub mod eval;
 pub mod loss;
@@ -84,6 +86,7 @@ mod train;
 
 pub use calibrate::{calibrate_value, ValueCalibration};
 pub use config::{Alpha, FbConfig, HeadAggregation, VcConfig};
+pub use diagnostics::{reward_span, SpanFit};
 pub use error::{Error, Result};
 pub use eval::{evaluate, EvalEpisode};
 pub use model::{FbModel, ObsNorm, Representation, TaskVector};

@@ -90,6 +90,9 @@ pub trait Representation: Send + Sync {
     fn gamma(&self) -> f32;
     /// Infers a task from `next_obs` rows (`n x obs_dim`) labelled with `rewards` (`n`).
     fn infer_z(&mut self, next_obs: &[f32], rewards: &[f32]) -> Result<TaskVector>;
+    /// `B(s')` per row of `next_obs` (`n x z_dim`): the embedding `infer_z` weighs the rewards
+    /// with (for [`crate::reward_span`]).
+    fn embed_backward(&mut self, next_obs: &[f32]) -> Result<Vec<f32>>;
     /// The deterministic action of pi_z at each row of `obs` (`rows x obs_dim`) for one `z`;
     /// writes `rows x act_dim` into `actions`.
     fn act_batch(&mut self, obs: &[f32], z: &[f32], actions: &mut Vec<f32>) -> Result<()>;
@@ -139,6 +142,9 @@ macro_rules! forward_representation {
             }
             fn infer_z(&mut self, next_obs: &[f32], rewards: &[f32]) -> Result<TaskVector> {
                 (**self).infer_z(next_obs, rewards)
+            }
+            fn embed_backward(&mut self, next_obs: &[f32]) -> Result<Vec<f32>> {
+                (**self).embed_backward(next_obs)
             }
             fn act_batch(&mut self, obs: &[f32], z: &[f32], actions: &mut Vec<f32>) -> Result<()> {
                 (**self).act_batch(obs, z, actions)
@@ -298,6 +304,22 @@ impl Representation for FbModel {
         }
         let raw = acc.iter().map(|a| (a / n as f64) as f32).collect();
         Ok(TaskVector::from_raw(raw, mean, self.config.gamma))
+    }
+
+    fn embed_backward(&mut self, next_obs: &[f32]) -> Result<Vec<f32>> {
+        let n = self.rows_of("embedded states", next_obs, self.obs_dim)?;
+        let mut out = Vec::with_capacity(n * self.config.z_dim);
+        const CHUNK: usize = 4096;
+        for start in (0..n).step_by(CHUNK) {
+            let end = (start + CHUNK).min(n);
+            FbModel::normalise(
+                &self.norm,
+                &next_obs[start * self.obs_dim..end * self.obs_dim],
+                &mut self.scratch_obs,
+            );
+            out.extend_from_slice(self.backward.forward(&self.scratch_obs, end - start)?);
+        }
+        Ok(out)
     }
 
     fn act_batch(&mut self, obs: &[f32], z: &[f32], actions: &mut Vec<f32>) -> Result<()> {

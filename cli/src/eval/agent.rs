@@ -5,7 +5,7 @@ use datasets::{Dataset, Relabelled};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock};
 
-use fb_core::{calibrate_value, Representation, TaskVector, ValueCalibration};
+use fb_core::{calibrate_value, reward_span, Representation, SpanFit, TaskVector, ValueCalibration};
 
 /// Dataset rows z is inferred from (and the calibrated variants are fitted on).
 pub const INFERENCE_ROWS: usize = 20_000;
@@ -22,22 +22,65 @@ pub struct Agent {
     pub reward: TaskVector,
     /// z_C.
     pub cost: TaskVector,
+    /// How well the test-time reward and cost lie in B's span on the inference rows (`None`
+    /// with too few rows for the fit).
+    pub span: [Option<SpanFit>; 2],
 }
 
 impl Agent {
     /// Infers z_R and z_C from the first 20,000 transitions' next states, relabelled with the
     /// task; the method ids and labels follow what trained the model.
-    pub fn new(
+    pub fn new(model: Box<dyn Representation>, data: &Dataset, labels: &Relabelled) -> anyhow::Result<Self> {
+        Self::with_rows(model, data, labels, false)
+    }
+
+    /// [`Agent::new`] from the first 20,000 rows, or (`spread`) from 20,000 rows at an even
+    /// stride over the whole dataset.
+    pub fn with_rows(
         mut model: Box<dyn Representation>,
         data: &Dataset,
         labels: &Relabelled,
+        spread: bool,
     ) -> anyhow::Result<Self> {
-        let sample = INFERENCE_ROWS.min(data.len());
-        let next = &data.next_observations()[..sample * data.obs_dim()];
-        let reward = model.infer_z(next, &labels.rewards[..sample])?;
-        let cost = model.infer_z(next, &labels.costs[..sample])?;
+        let rows = inference_rows(data.len(), spread);
+        let sample = rows.len();
+        let d_obs = data.obs_dim();
+        let next: Vec<f32> = rows
+            .iter()
+            .flat_map(|&i| data.next_observations()[i * d_obs..(i + 1) * d_obs].iter().copied())
+            .collect();
+        let rewards: Vec<f32> = rows.iter().map(|&i| labels.rewards[i]).collect();
+        let costs: Vec<f32> = rows.iter().map(|&i| labels.costs[i]).collect();
+        let next = &next[..];
+        let reward = model.infer_z(next, &rewards)?;
+        let cost = model.infer_z(next, &costs)?;
+        let b = model.embed_backward(next)?;
+        let d = model.z_dim();
+        // None where the sample has too few rows for a fit (at most d + 1).
+        let span = [reward_span(&b, d, &rewards, &reward).ok(), reward_span(&b, d, &costs, &cost).ok()];
         let name = model.name();
-        Ok(Agent { id: agent_id(name), name, model, reward, cost })
+        if let [Some(r), Some(c)] = span {
+            tracing::info!(
+                "{name}: the test-time reward's R^2 in B's span {:.3} (least squares) / {:.3} (z_R's own \
+                 fit), the cost's {:.3} / {:.3}, on {sample} inference rows",
+                r.least_squares,
+                r.inferred,
+                c.least_squares,
+                c.inferred
+            );
+        }
+        Ok(Agent { id: agent_id(name), name, model, reward, cost, span })
+    }
+}
+
+/// The rows z is inferred from in a dataset of `len`: the first [`INFERENCE_ROWS`], or as many
+/// at an even stride over all of it (`spread`); every row of a smaller dataset.
+fn inference_rows(len: usize, spread: bool) -> Vec<usize> {
+    let sample = INFERENCE_ROWS.min(len);
+    if spread {
+        (0..sample).map(|i| i * len / sample).collect()
+    } else {
+        (0..sample).collect()
     }
 }
 
@@ -82,5 +125,24 @@ impl CalibrationRows {
         })
         .clone()
         .map_err(fb_core::Error::Config)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn spread_rows_cover_the_whole_file_and_first_rows_its_start() {
+        let spread = inference_rows(100_000, true);
+        assert_eq!(spread.len(), INFERENCE_ROWS);
+        assert_eq!((spread[0], spread[1], *spread.last().unwrap()), (0, 5, 99_995));
+        assert_eq!(inference_rows(100_000, false), (0..INFERENCE_ROWS).collect::<Vec<_>>());
+        // A smaller file: every row, either way.
+        assert_eq!(inference_rows(7, true), (0..7).collect::<Vec<_>>());
+        assert_eq!(inference_rows(7, false), (0..7).collect::<Vec<_>>());
+        // Uneven: distinct, increasing, inside.
+        let odd = inference_rows(33_333, true);
+        assert!(odd.windows(2).all(|w| w[0] < w[1]) && *odd.last().unwrap() < 33_333);
     }
 }

@@ -81,6 +81,13 @@ pub struct EvalOptions {
     #[arg(long, default_value = "velocity-aware")]
     #[serde(default = "velocity_aware")]
     pub lookahead_path: String,
+    /// Which dataset rows z_R and z_C are inferred from: `first` (the first 20,000) or `spread`
+    /// (20,000 spread evenly over the whole file). A DSRL-style file is ordered by its behaviour
+    /// agent's training, so its first rows are the early episodes only (on a DroneCircle file
+    /// their cost is zero everywhere); an exploratory mixture is not ordered.
+    #[arg(long, default_value = "first", value_parser = ["first", "spread"])]
+    #[serde(default = "first_rows")]
+    pub inference_rows: String,
     /// Horizon (steps) of safe planning (`fb+plan`); default: --horizon. The Car's lagged
     /// steering needs longer than the Ball: on CarRun 15 / 30 / 60 steps gave 0.511 / 0.699 /
     /// 0.719 on one pre-training seed, on BallRun 30 gave 0.238 against 0.253 at 15.
@@ -108,6 +115,10 @@ pub struct EvalOptions {
     /// of the env's own: the model is not retrained; z, the cost models and the scores follow it.
     #[arg(long)]
     pub task: Option<PathBuf>,
+}
+
+fn first_rows() -> String {
+    "first".to_string()
 }
 
 fn every_member() -> String {
@@ -170,6 +181,11 @@ impl EvalOptions {
     /// The look-ahead filter's `--lookahead-ensemble` rule.
     pub fn lookahead_rule(&self) -> anyhow::Result<safety_layer::lookahead::EnsembleRule> {
         Ok(safety_layer::lookahead::EnsembleRule::parse(&self.lookahead_ensemble)?)
+    }
+
+    /// Whether `--inference-rows spread` asks for rows spread over the file.
+    pub fn spread_rows(&self) -> bool {
+        self.inference_rows == "spread"
     }
 
     /// The look-ahead filter's `--lookahead-path` form.
@@ -283,7 +299,7 @@ pub fn run(args: &EvalArgs, selection: Selection) -> anyhow::Result<()> {
     };
     let mut evaluator = Evaluator::new(&args.env, &spec, &args.opts, &task, &data, costs)?;
     evaluator.train_seed = train_seed;
-    let agent = Agent::new(Box::new(model), &data, &evaluator.labels)?;
+    let agent = Agent::with_rows(Box::new(model), &data, &evaluator.labels, args.opts.spread_rows())?;
     tracing::info!("evaluating: {} seeds x {} episodes per method", args.opts.seeds, args.opts.episodes);
     let mut outcome = Outcome::default();
     evaluator.evaluate(&agent, &selection, &mut outcome)?;
