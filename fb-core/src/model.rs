@@ -286,20 +286,10 @@ impl Representation for FbModel {
         let d = self.config.z_dim;
         let mean = (rewards.iter().map(|&r| f64::from(r)).sum::<f64>() / n as f64) as f32;
         let mut acc = vec![0.0f64; d];
-        const CHUNK: usize = 4096;
-        for start in (0..n).step_by(CHUNK) {
-            let end = (start + CHUNK).min(n);
-            FbModel::normalise(
-                &self.norm,
-                &next_obs[start * self.obs_dim..end * self.obs_dim],
-                &mut self.scratch_obs,
-            );
-            let b = self.backward.forward(&self.scratch_obs, end - start)?;
-            for (row, &r) in b.chunks_exact(d).zip(&rewards[start..end]) {
-                let w = f64::from(r - mean);
-                for (a, v) in acc.iter_mut().zip(row) {
-                    *a += w * f64::from(*v);
-                }
+        for (row, &r) in self.embed_backward(next_obs)?.chunks_exact(d).zip(rewards) {
+            let w = f64::from(r - mean);
+            for (a, v) in acc.iter_mut().zip(row) {
+                *a += w * f64::from(*v);
             }
         }
         let raw = acc.iter().map(|a| (a / n as f64) as f32).collect();
