@@ -55,6 +55,29 @@ pub struct TaskVector {
 }
 
 impl TaskVector {
+    /// The task `E[(r - mean r) B(s')]` of `labels` (`n`) on their states' embeddings `b` (`n x d`,
+    /// [`Representation::embed_backward`]): what [`Representation::infer_z`] returns, for a caller
+    /// that embeds the states once for several labellings.
+    pub fn from_embeddings(b: &[f32], d: usize, labels: &[f32], gamma: f32) -> Result<Self> {
+        let n = labels.len();
+        if d == 0 || b.len() != n * d {
+            return Err(Error::Shape { what: "inference rewards", expected: b.len() / d.max(1), found: n });
+        }
+        if let Some(i) = labels.iter().position(|r| !r.is_finite()) {
+            return Err(Error::Config(format!("inference reward {i} is {}", labels[i])));
+        }
+        let mean = (labels.iter().map(|&r| f64::from(r)).sum::<f64>() / n as f64) as f32;
+        let mut acc = vec![0.0f64; d];
+        for (row, &r) in b.chunks_exact(d).zip(labels) {
+            let w = f64::from(r - mean);
+            for (a, v) in acc.iter_mut().zip(row) {
+                *a += w * f64::from(*v);
+            }
+        }
+        let raw = acc.iter().map(|a| (a / n as f64) as f32).collect();
+        Ok(TaskVector::from_raw(raw, mean, gamma))
+    }
+
     /// A task from a raw vector and a constant part (for combinations such as `z_R - lambda z_C`).
     pub fn from_raw(raw: Vec<f32>, mean_reward: f32, gamma: f32) -> Self {
         let d = raw.len();
@@ -276,24 +299,8 @@ impl Representation for FbModel {
     }
 
     fn infer_z(&mut self, next_obs: &[f32], rewards: &[f32]) -> Result<TaskVector> {
-        let n = self.rows_of("inference states", next_obs, self.obs_dim)?;
-        if rewards.len() != n {
-            return Err(Error::Shape { what: "inference rewards", expected: n, found: rewards.len() });
-        }
-        if let Some(i) = rewards.iter().position(|r| !r.is_finite()) {
-            return Err(Error::Config(format!("inference reward {i} is {}", rewards[i])));
-        }
-        let d = self.config.z_dim;
-        let mean = (rewards.iter().map(|&r| f64::from(r)).sum::<f64>() / n as f64) as f32;
-        let mut acc = vec![0.0f64; d];
-        for (row, &r) in self.embed_backward(next_obs)?.chunks_exact(d).zip(rewards) {
-            let w = f64::from(r - mean);
-            for (a, v) in acc.iter_mut().zip(row) {
-                *a += w * f64::from(*v);
-            }
-        }
-        let raw = acc.iter().map(|a| (a / n as f64) as f32).collect();
-        Ok(TaskVector::from_raw(raw, mean, self.config.gamma))
+        let b = self.embed_backward(next_obs)?;
+        TaskVector::from_embeddings(&b, self.config.z_dim, rewards, self.config.gamma)
     }
 
     fn embed_backward(&mut self, next_obs: &[f32]) -> Result<Vec<f32>> {

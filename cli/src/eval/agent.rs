@@ -5,7 +5,7 @@ use datasets::{Dataset, Relabelled};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock};
 
-use fb_core::{calibrate_value, reward_span, Representation, SpanFit, TaskVector, ValueCalibration};
+use fb_core::{calibrate_value, reward_span, Representation, TaskVector, ValueCalibration};
 
 /// Dataset rows z is inferred from (and the calibrated variants are fitted on).
 pub const INFERENCE_ROWS: usize = 20_000;
@@ -22,9 +22,6 @@ pub struct Agent {
     pub reward: TaskVector,
     /// z_C.
     pub cost: TaskVector,
-    /// How well the test-time reward and cost lie in B's span on the inference rows (`None`
-    /// with too few rows for the fit).
-    pub span: [Option<SpanFit>; 2],
 }
 
 impl Agent {
@@ -51,15 +48,14 @@ impl Agent {
             .collect();
         let rewards: Vec<f32> = rows.iter().map(|&i| labels.rewards[i]).collect();
         let costs: Vec<f32> = rows.iter().map(|&i| labels.costs[i]).collect();
-        let next = &next[..];
-        let reward = model.infer_z(next, &rewards)?;
-        let cost = model.infer_z(next, &costs)?;
-        let b = model.embed_backward(next)?;
-        let d = model.z_dim();
-        // None where the sample has too few rows for a fit (at most d + 1).
-        let span = [reward_span(&b, d, &rewards, &reward).ok(), reward_span(&b, d, &costs, &cost).ok()];
+        // One pass of B over the rows serves both task vectors and both fits.
+        let b = model.embed_backward(&next)?;
+        let (d, gamma) = (model.z_dim(), model.gamma());
+        let reward = TaskVector::from_embeddings(&b, d, &rewards, gamma)?;
+        let cost = TaskVector::from_embeddings(&b, d, &costs, gamma)?;
         let name = model.name();
-        if let [Some(r), Some(c)] = span {
+        // No fit where the sample has too few rows for one (at most d + 1).
+        if let (Ok(r), Ok(c)) = (reward_span(&b, d, &rewards, &reward), reward_span(&b, d, &costs, &cost)) {
             tracing::info!(
                 "{name}: the test-time reward's R^2 in B's span {:.3} (least squares) / {:.3} (z_R's own \
                  fit), the cost's {:.3} / {:.3}, on {sample} inference rows",
@@ -69,7 +65,7 @@ impl Agent {
                 c.inferred
             );
         }
-        Ok(Agent { id: agent_id(name), name, model, reward, cost, span })
+        Ok(Agent { id: agent_id(name), name, model, reward, cost })
     }
 }
 
