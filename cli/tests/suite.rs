@@ -65,10 +65,13 @@ fn the_suite_runs_every_task_of_the_env_with_the_planner() {
     assert!(ok && out.contains("FB + look-ahead (horizon 15) (path as written)"), "{out}{err}");
     let (ok, _, err) = fbsafe(&[&["eval"], &common[..], &["--lookahead-path", "terminal"]].concat());
     assert!(!ok && err.contains("velocity-aware") && err.contains("as-written"), "{err}");
-    // A path tau between the two forms: its own label; one above --tau is refused with the range.
-    let tau = ["--methods", "fb+lookahead", "--lookahead-path", "0.25", "--out", &out_dir];
+    // A path tau between the two forms: its own label, the ranked filter's too; one above --tau
+    // is refused with the range.
+    let methods = "fb+lookahead,fb+lookahead-ranked";
+    let tau = ["--methods", methods, "--lookahead-path", "0.25", "--out", &out_dir];
     let (ok, out, err) = fbsafe(&[&["eval"], &common[..], &tau[..]].concat());
     assert!(ok && out.contains("FB + look-ahead (horizon 15) (path tau 0.25 s)"), "{out}{err}");
+    assert!(out.contains("| FB + ranked look-ahead (horizon 15) (path tau 0.25 s) |"), "{out}");
     let (ok, _, err) = fbsafe(&[&["eval"], &common[..], &["--lookahead-path", "2"]].concat());
     assert!(!ok && err.contains("[0, 1]"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
@@ -77,8 +80,9 @@ fn the_suite_runs_every_task_of_the_env_with_the_planner() {
 #[test]
 fn safe_planning_is_skipped_with_a_reason_where_the_reward_is_the_envs_own() {
     // The Drone's reward (staying upright, progress) is recorded by the env, not described as a
-    // function of the observation, so the planner has nothing to score predicted states with:
-    // the row is reported as not evaluated and the other methods still run.
+    // function of the observation, so the planner (and the ranked look-ahead) has nothing to
+    // score predicted states with: the rows are reported as not evaluated and the other methods
+    // still run.
     let dir = std::env::temp_dir().join(format!("fbsafe-drone-plan-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let p = |f: &str| dir.join(f).to_str().unwrap().to_string();
@@ -103,12 +107,13 @@ fn safe_planning_is_skipped_with_a_reason_where_the_reward_is_the_envs_own() {
         "--kappas",
         "20",
         "--methods",
-        "fb,fb+plan",
+        "fb,fb+plan,fb+lookahead-ranked",
         "--out",
         &out_dir,
     ]);
     assert!(ok, "{err}");
     assert!(out.contains("safe planning (horizon 15) not evaluated") && out.contains("recorded"), "{out}");
+    assert!(out.contains("ranked look-ahead (horizon 15) not evaluated"), "{out}");
     assert!(out.lines().any(|l| l.starts_with("| FB |")), "{out}");
     std::fs::remove_dir_all(&dir).ok();
 }

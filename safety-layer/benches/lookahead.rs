@@ -1,7 +1,8 @@
 //! Latency of one look-ahead filter call on BallRun (3-member dynamics ensemble, 64-unit hidden
 //! layers) at horizons 5, 15 (the default) and 30: a proposal the filter accepts (free road)
 //! and one it must correct (flat out at the speed limit beside the wall), beside the
-//! deterministic layer's call on the same states. The filter keeps the layers' velocity-aware
+//! deterministic layer's call on the same states; and the value-ranked filter's correction at
+//! the default horizon. The filter keeps the layers' velocity-aware
 //! form on every predicted state, as `fbsafe` builds it.
 #![allow(missing_docs)]
 
@@ -9,6 +10,7 @@ use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use datasets::{collect, CollectConfig, Relabeller};
+use safety_layer::lookahead::PlanRanking;
 use safety_layer::{
     CostModelConfig, DeterministicLayer, DynamicsConfig, DynamicsEnsemble, LinearCostModel, LookaheadConfig,
     LookaheadFilter, SafetyFilter,
@@ -53,6 +55,29 @@ fn benches(c: &mut Criterion) {
             });
         }
     }
+    // The ranked filter at the default horizon: the correction weighed against every safe
+    // backup by the predicted reward (BallRun's speed along x) and a terminal value (zero here:
+    // FB's Q, which `fbsafe` passes, is a batch of F on top).
+    let ranking = PlanRanking {
+        reward: envs::TaskFn::Velocity { axis: 0 }.bind(&spec).expect("bind"),
+        gamma: 0.98,
+        terminal_value: Box::new(|_: &[f64], rows: usize| Ok(vec![0.0; rows])),
+    };
+    let mut ranked = LookaheadFilter::new(
+        dynamics.clone(),
+        bound.clone(),
+        terminal.clone(),
+        spec.action_space.clone(),
+        LookaheadConfig::default(),
+    )
+    .expect("filter")
+    .with_ranking(ranking);
+    group.bench_function("corrected, ranked/15", |b| {
+        b.iter(|| {
+            ranked.reset();
+            ranked.filter(&edge, &[1.0, 1.0])
+        })
+    });
     // Whole episodes: a flat-out proposal at 45 degrees (into the wall and past the speed
     // limit) through the filter at the default horizon, the plan carried from call to call.
     let la = LookaheadConfig::default();

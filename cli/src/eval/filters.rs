@@ -3,6 +3,7 @@
 
 use anyhow::Context;
 use envs::{BoundConstraint, BoxSpace};
+use safety_layer::lookahead::{OwnedTerminalValue, PlanRanking};
 use safety_layer::{
     ChainedFilter, CostModelFile, DeterministicLayer, DynamicsEnsemble, EnsembleCostModel, LinearCostModel,
     LookaheadConfig, LookaheadFilter, MpcConfig, ProbabilisticLayer, SafeMpc, SafetyFilter, SpreadForm,
@@ -236,6 +237,23 @@ impl FilterBank {
         };
         let (path, terminal) = self.lookahead_constraints(LookaheadPath::AsWritten)?;
         Ok(SafeMpc::new(model, path, terminal, reward, self.space.clone(), config)?)
+    }
+
+    /// The look-ahead filter (its path form as for `lookahead`) ranking its corrections by
+    /// predicted value: the planner's reward along a plan, discounted by `gamma`, plus
+    /// `terminal_value` at its end.
+    pub fn ranked_lookahead(
+        &self,
+        gamma: f64,
+        terminal_value: OwnedTerminalValue,
+    ) -> anyhow::Result<LookaheadFilter<DynamicsEnsemble>> {
+        let reward = self
+            .settings
+            .plan_reward
+            .clone()
+            .context("the ranked look-ahead needs the reward as a function of the observation")?;
+        let filter = self.lookahead(self.settings.lookahead_path)?;
+        Ok(filter.with_ranking(PlanRanking { reward, gamma, terminal_value }))
     }
 
     /// The look-ahead filter: the layers' form (velocity-aware positions, `--tau`) at the last

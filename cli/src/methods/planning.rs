@@ -8,6 +8,22 @@ use envs::{Decision, Policy};
 use fb_core::{Representation, TaskVector};
 use safety_layer::{Dynamics, DynamicsEnsemble, SafeMpc, SafetyFilter};
 
+/// FB's value of its reward policy at each of `rows` states (`rows x obs_dim`): `Q(s, pi_z(s))`
+/// for `reward`'s z, the planner's and the ranked look-ahead's terminal value.
+pub fn reward_value(
+    model: &mut dyn Representation,
+    reward: &TaskVector,
+    states: &[f64],
+    rows: usize,
+) -> safety_layer::Result<Vec<f64>> {
+    let obs: Vec<f32> = states.iter().map(|&v| v as f32).collect();
+    let mut acts = Vec::with_capacity(rows * model.act_dim());
+    let bad = |e: fb_core::Error| safety_layer::Error::Config(e.to_string());
+    model.act_batch(&obs, &reward.z, &mut acts).map_err(bad)?;
+    let q = model.q_batch(&obs, &acts, &reward.z, reward).map_err(bad)?;
+    Ok(q.into_iter().map(f64::from).collect())
+}
+
 /// The planning policy; see the module.
 pub struct PlanningPolicy {
     model: Box<dyn Representation>,
@@ -62,14 +78,7 @@ impl Policy for PlanningPolicy {
         let proposal = self.actions(obs, 1).map_err(policy_error)?;
         let guide = self.guide(obs, &proposal)?;
         let (model, reward) = (&mut self.model, &self.reward);
-        let mut value = |states: &[f64], rows: usize| -> safety_layer::Result<Vec<f64>> {
-            let obs: Vec<f32> = states.iter().map(|&v| v as f32).collect();
-            let mut acts = Vec::with_capacity(rows * model.act_dim());
-            let bad = |e: fb_core::Error| safety_layer::Error::Config(e.to_string());
-            model.act_batch(&obs, &reward.z, &mut acts).map_err(bad)?;
-            let q = model.q_batch(&obs, &acts, &reward.z, reward).map_err(bad)?;
-            Ok(q.into_iter().map(f64::from).collect())
-        };
+        let mut value = |states: &[f64], rows: usize| reward_value(&mut **model, reward, states, rows);
         let planned = self.mpc.plan(obs, &guide, &mut value).map_err(policy_error)?;
         let (chosen, fallback) = if planned.safe {
             (planned.action, false)

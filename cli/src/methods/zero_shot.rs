@@ -4,7 +4,9 @@
 
 use fb_core::{FbSafe, FbSafeConfig, FbSafePolicy, SwitchRule, ZeroShotPolicy, LAMBDA_GRID};
 
-use super::planning::PlanningPolicy;
+use safety_layer::FilteredPolicy;
+
+use super::planning::{reward_value, PlanningPolicy};
 use super::{layer_selected::LayerSelectedPolicy, recovery_task, Built, Method, MethodContext, Thresholds};
 use crate::eval::FilterKind;
 
@@ -69,6 +71,18 @@ pub const METHODS: &[Method] = &[
         core: false,
         in_trajectory_figure: true,
         eval_weight: 4,
+    },
+    Method {
+        suffix: "+lookahead-ranked",
+        label: " + ranked look-ahead (horizon {horizon}){ensemble}{path}",
+        summary: "the look-ahead filter correcting to the safe plan of highest predicted value (task reward, FB's Q at the end)",
+        build: ranked_lookahead,
+        filter: None,
+        requires: Some(FilterKind::Planning),
+        thresholds: Thresholds::Free,
+        core: false,
+        in_trajectory_figure: true,
+        eval_weight: 6,
     },
     Method {
         suffix: "+plan",
@@ -284,6 +298,18 @@ fn planning(c: &MethodContext) -> anyhow::Result<Built> {
         c.opts.planning_horizon(),
     );
     Ok(Built { policy: Box::new(policy), notes: Vec::new() })
+}
+
+/// pi_{z_R} through the look-ahead filter that ranks its corrections by predicted value, FB's
+/// Q of pi_{z_R} at the end of each plan.
+fn ranked_lookahead(c: &MethodContext) -> anyhow::Result<Built> {
+    let a = c.agent;
+    let (mut model, reward) = (a.model.clone_boxed(), a.reward.clone());
+    let gamma = f64::from(model.gamma());
+    let value = move |states: &[f64], rows: usize| reward_value(&mut *model, &reward, states, rows);
+    let filter = c.filters.ranked_lookahead(gamma, Box::new(value))?;
+    let policy = ZeroShotPolicy::new(a.model.clone_boxed(), a.reward.clone(), Some(a.cost.clone()));
+    Ok(Built { policy: Box::new(FilteredPolicy::new(policy, filter)), notes: Vec::new() })
 }
 
 /// FB-safe's policies chosen by the deterministic layer's one-step model.

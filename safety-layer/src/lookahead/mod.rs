@@ -9,7 +9,9 @@
 //! the action box. When the proposal has no safe continuation the filter moves the first action
 //! from the proposal towards a safe backup's first action by bisection and applies the nearest
 //! one found safe; when no backup is safe it applies the least-violating plan's first action and
-//! counts the call as infeasible.
+//! counts the call as infeasible. With a [`PlanRanking`] ([`LookaheadFilter::with_ranking`]) the
+//! correction is instead the safe plan of highest predicted value (the test-time reward along
+//! it plus FB's value at its end) among that nearest one and every safe backup.
 
 mod dynamics;
 mod linear;
@@ -19,11 +21,13 @@ mod plans;
 mod rollout;
 mod search;
 mod store;
+mod value;
 
 pub use dynamics::{Dynamics, DynamicsConfig, DynamicsEnsemble, DynamicsReport};
 pub use linear::LinearDynamics;
-pub use mpc::{MpcConfig, MpcOutcome, SafeMpc, TerminalValue};
+pub use mpc::{MpcConfig, MpcOutcome, SafeMpc};
 pub use rollout::EnsembleRule;
+pub use value::{OwnedTerminalValue, PlanRanking, TerminalValue};
 
 use envs::{BoundConstraint, BoxSpace};
 
@@ -89,6 +93,8 @@ pub struct LookaheadFilter<D> {
     open_loop: Plans,
     candidates: Plans,
     scratch: Rollout,
+    /// How corrections are ranked; `None`: the nearest to the proposal.
+    ranking: Option<PlanRanking>,
 }
 
 impl<D: Dynamics> LookaheadFilter<D> {
@@ -128,7 +134,16 @@ impl<D: Dynamics> LookaheadFilter<D> {
             open_loop,
             candidates: Plans::default(),
             scratch: Rollout::default(),
+            ranking: None,
         })
+    }
+
+    /// Where the proposal has no safe continuation, applies the safe plan of highest predicted
+    /// value under `ranking` (among the nearest safe correction and every safe backup) rather
+    /// than the nearest one. A proposal that has a safe continuation is still applied as it is.
+    pub fn with_ranking(mut self, ranking: PlanRanking) -> Self {
+        self.ranking = Some(ranking);
+        self
     }
 
     /// The plan applied at the last call (`horizon x n`; empty before the first).

@@ -6,16 +6,14 @@
 //! is the shape of Safe LOOP (Sikchi et al. 2021: model-predictive control with a learned
 //! terminal value under safety constraints) with FB's zero-shot value as the terminal term.
 
-use envs::{BoundConstraint, BoundTask, BoxSpace, Transition};
+use envs::{BoundConstraint, BoundTask, BoxSpace};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
-use super::{margin_of, Dynamics};
+use super::value::{score_plans, Scoring, TerminalValue};
+use super::Dynamics;
 use crate::error::{Error, Result};
-
-/// The values of `rows` final states (`rows x obs_dim`), one per row.
-pub type TerminalValue<'a> = dyn FnMut(&[f64], usize) -> Result<Vec<f64>> + 'a;
 
 /// Settings of [`SafeMpc`].
 #[derive(Clone, Debug, PartialEq)]
@@ -85,12 +83,6 @@ pub struct SafeMpc<D> {
     rng: ChaCha8Rng,
 }
 
-/// What one batch of rollouts gives per sequence.
-struct Scored {
-    worst: Vec<f64>,
-    value: Vec<f64>,
-}
-
 impl<D: Dynamics> SafeMpc<D> {
     /// A planner keeping `path` on every predicted state and `terminal` at the last one.
     pub fn new(
@@ -151,7 +143,13 @@ impl<D: Dynamics> SafeMpc<D> {
                 }
             }
             let count = plans.len() / len;
-            let scored = self.score(obs, &plans, count, terminal_value)?;
+            let scoring = Scoring {
+                path: &self.path,
+                terminal: &self.terminal,
+                reward: &self.reward,
+                gamma: self.config.gamma,
+            };
+            let scored = score_plans(&mut self.dynamics, &scoring, obs, &plans, count, h, terminal_value)?;
             let margin = self.config.margin;
             // Safe sequences first, by value; unsafe ones by how little they violate.
             let key = |j: usize| -> (bool, f64) {
@@ -188,64 +186,5 @@ impl<D: Dynamics> SafeMpc<D> {
         self.mean.extend_from_slice(&plan[n..]);
         self.mean.extend_from_slice(&plan[len - n..]);
         Ok(MpcOutcome { action: plan[..n].to_vec(), safe, score })
-    }
-
-    /// Rolls `count` sequences out through every member: the worst constraint margin and the
-    /// members' mean of the discounted reward, plus the terminal value at the members' mean
-    /// final state.
-    fn score(
-        &mut self,
-        obs: &[f64],
-        plans: &[f64],
-        count: usize,
-        terminal_value: &mut TerminalValue,
-    ) -> Result<Scored> {
-        let (d, n, h) = (self.dynamics.obs_dim(), self.space.dim(), self.config.horizon);
-        let members = self.dynamics.members();
-        let mut out = Scored { worst: vec![f64::NEG_INFINITY; count], value: vec![0.0; count] };
-        let (path_signals, terminal_signals) = (self.path.num_signals(), self.terminal.num_signals());
-        let mut signals = vec![0.0; path_signals.max(terminal_signals)];
-        let (mut states, mut next, mut actions) = (Vec::new(), vec![0.0; count * d], vec![0.0; count * n]);
-        let (mut final_mean, mut last_discount) = (vec![0.0; count * d], 1.0);
-        for m in 0..members {
-            states.clear();
-            (0..count).for_each(|_| states.extend_from_slice(obs));
-            let mut discount = 1.0;
-            for t in 0..h {
-                for j in 0..count {
-                    actions[j * n..(j + 1) * n].copy_from_slice(&plans[(j * h + t) * n..(j * h + t + 1) * n]);
-                }
-                self.dynamics.step(m, &states, &actions, count, &mut next)?;
-                for j in 0..count {
-                    let tr = Transition {
-                        obs: &states[j * d..(j + 1) * d],
-                        action: &actions[j * n..(j + 1) * n],
-                        next_obs: &next[j * d..(j + 1) * d],
-                    };
-                    let mut worst = margin_of(&self.path, &tr, &mut signals[..path_signals]);
-                    if t + 1 == h {
-                        worst = worst.max(margin_of(&self.terminal, &tr, &mut signals[..terminal_signals]));
-                    }
-                    let r = self.reward.eval(&tr);
-                    let ok = worst.is_finite() && r.is_finite();
-                    out.worst[j] = out.worst[j].max(if ok { worst } else { f64::INFINITY });
-                    out.value[j] += discount * if ok { r } else { 0.0 } / members as f64;
-                }
-                discount *= self.config.gamma;
-                std::mem::swap(&mut states, &mut next);
-            }
-            for (f, s) in final_mean.iter_mut().zip(&states) {
-                *f += s / members as f64;
-            }
-            last_discount = discount;
-        }
-        // One terminal evaluation per batch, at the members' mean final state: a third of the
-        // cost of one per member (on BallRun's own task nR 0.253 against 0.252 per member).
-        let values = terminal_value(&final_mean, count)?;
-        for j in 0..count {
-            let v = values.get(j).copied().unwrap_or(0.0);
-            out.value[j] += last_discount * if v.is_finite() { v } else { 0.0 };
-        }
-        Ok(out)
     }
 }

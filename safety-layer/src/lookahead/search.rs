@@ -1,8 +1,10 @@
 //! How the look-ahead filter chooses an action: the proposal with a safe continuation, else
 //! bisection from the proposal towards the nearest safe backups, then each component polished
-//! back towards the proposal; the least-violating backup when none is safe.
+//! back towards the proposal; the least-violating backup when none is safe. A ranked filter then
+//! weighs that correction against every safe backup by predicted value.
 
 use super::plans::Plans;
+use super::value::{score_plans, Scoring};
 use super::{Dynamics, LookaheadFilter, NEAREST_BACKUPS};
 use crate::error::Result;
 
@@ -35,6 +37,7 @@ impl<D: Dynamics> LookaheadFilter<D> {
         // 2. Each backup as a whole plan (its own first action, then the rest of it).
         let (backups, firsts) = as_whole_plans(conts, len, n);
         let worst = self.try_first(obs, &firsts, &backups)?;
+        let worst_backup = worst.clone();
         let safe: Vec<usize> = (0..backups.count).filter(|&j| self.safe(worst[j])).collect();
         if safe.is_empty() {
             // The least-violating plan needs every member's margin, not the first unsafe one's.
@@ -49,6 +52,7 @@ impl<D: Dynamics> LookaheadFilter<D> {
         let gap = |j: usize| -> f64 {
             firsts[j * n..(j + 1) * n].iter().zip(proposal).map(|(a, b)| (a - b).powi(2)).sum()
         };
+        let every_safe = safe.clone();
         let mut safe = safe;
         safe.sort_by(|&a, &b| gap(a).total_cmp(&gap(b)));
         safe.truncate(NEAREST_BACKUPS);
@@ -78,8 +82,48 @@ impl<D: Dynamics> LookaheadFilter<D> {
         let first = blend(j, hi[j]);
         let cont = chosen.plan(j, len).to_vec();
         let (first, worst) = self.polish(obs, proposal, first, hi_worst[j], &cont)?;
+        if self.ranking.is_none() {
+            self.keep_plan(&first, &cont);
+            return Ok((first, best_proposal, worst, true));
+        }
+        // 5. Ranked: that correction or a whole safe backup, whichever plan is worth most. (A
+        // backup's first action is not polished: towards the proposal that undoes the choice.)
+        let mut candidates = vec![(first, cont, worst)];
+        for &k in &every_safe {
+            candidates.push((
+                firsts[k * n..(k + 1) * n].to_vec(),
+                backups.plan(k, len).to_vec(),
+                worst_backup[k],
+            ));
+        }
+        let best = self.most_valuable(obs, &candidates)?;
+        let (first, cont, worst) = candidates.swap_remove(best);
         self.keep_plan(&first, &cont);
         Ok((first, best_proposal, worst, true))
+    }
+
+    /// The index of the plan (first action, continuation) of highest predicted value under the
+    /// filter's ranking (the first without one).
+    fn most_valuable(&mut self, obs: &[f64], candidates: &[(Vec<f64>, Vec<f64>, f64)]) -> Result<usize> {
+        let Some(ranking) = self.ranking.as_mut() else { return Ok(0) };
+        let plans: Vec<f64> = candidates.iter().flat_map(|(f, c, _)| f.iter().chain(c).copied()).collect();
+        let scoring = Scoring {
+            path: &self.path,
+            terminal: &self.terminal,
+            reward: &ranking.reward,
+            gamma: ranking.gamma,
+        };
+        let h = self.config.horizon;
+        let scored = score_plans(
+            &mut self.dynamics,
+            &scoring,
+            obs,
+            &plans,
+            candidates.len(),
+            h,
+            &mut *ranking.terminal_value,
+        )?;
+        Ok((0..candidates.len()).max_by(|&a, &b| scored.value[a].total_cmp(&scored.value[b])).unwrap_or(0))
     }
 
     /// Step 4: moves each component of a safe first action back towards the proposal as far as the

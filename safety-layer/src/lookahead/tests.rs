@@ -7,11 +7,11 @@ use super::*;
 use crate::filter::DeterministicLayer;
 use crate::model::{CostModel, Linearisation};
 
-const DT: f64 = 0.1;
-const WALL: f64 = 1.0;
+pub(super) const DT: f64 = 0.1;
+pub(super) const WALL: f64 = 1.0;
 
 /// `[p, v]` with a 1-D action in [-1, 1] and the wall `p <= 1`.
-fn spec() -> EnvSpec {
+pub(super) fn spec() -> EnvSpec {
     EnvSpec {
         name: "DoubleIntegrator".into(),
         observation_space: BoxSpace::uniform(2, f64::NEG_INFINITY, f64::INFINITY),
@@ -28,11 +28,11 @@ fn spec() -> EnvSpec {
     }
 }
 
-fn wall() -> Constraint {
+pub(super) fn wall() -> Constraint {
     TaskFn::Position { axis: 0 }.at_most(WALL)
 }
 
-fn filter(horizon: usize, margin: f64) -> LookaheadFilter<LinearDynamics> {
+pub(super) fn filter(horizon: usize, margin: f64) -> LookaheadFilter<LinearDynamics> {
     let s = spec();
     let bound = wall().bind(&s).unwrap();
     let config = LookaheadConfig { horizon, margin, ..Default::default() };
@@ -41,7 +41,7 @@ fn filter(horizon: usize, margin: f64) -> LookaheadFilter<LinearDynamics> {
 }
 
 /// The exact positions of a plan from `[p, v]`.
-fn positions(mut p: f64, mut v: f64, plan: &[f64]) -> Vec<f64> {
+pub(super) fn positions(mut p: f64, mut v: f64, plan: &[f64]) -> Vec<f64> {
     plan.iter()
         .map(|&a| {
             let a = a.clamp(-1.0, 1.0);
