@@ -17,9 +17,11 @@ pub(super) enum Shape {
     Line { axis: usize, value: f64 },
     /// A circle (a zone's edge).
     Circle { center: (f64, f64), radius: f64 },
+    /// An axis-aligned rectangle (a box obstacle's edge, or a box to stay inside).
+    Rect { low: (f64, f64), high: (f64, f64) },
 }
 
-/// The walls (bounds on a position, its absolute value or a multiple) and zones of
+/// The walls (bounds on a position, its absolute value or a multiple), zones and boxes of
 /// `constraint`; other signals (speed, heading...) have no place in the plane and are left out.
 pub(super) fn shapes(constraint: &Constraint) -> Vec<Shape> {
     let mut out = Vec::new();
@@ -41,6 +43,14 @@ pub(super) fn shapes(constraint: &Constraint) -> Vec<Shape> {
             }
             TaskFn::Zone { center, radius } if center.len() >= 2 && radius - b > 0.0 => {
                 out.push(Shape::Circle { center: (center[0], center[1]), radius: radius - b })
+            }
+            // `factor d <= bound` keeps the signed distance d on one side of b: the box grown by b.
+            TaskFn::BoxDistance { low, high }
+                if low.len() >= 2 && high.len() >= 2 && high[0] - low[0] + 2.0 * b > 0.0 =>
+            {
+                if high[1] - low[1] + 2.0 * b > 0.0 {
+                    out.push(Shape::Rect { low: (low[0] - b, low[1] - b), high: (high[0] + b, high[1] + b) })
+                }
             }
             _ => {}
         }
@@ -77,6 +87,12 @@ where
                 grow(1, center.1 + radius);
             }
             Shape::Line { axis, value } => grow(axis, value),
+            Shape::Rect { low, high } => {
+                grow(0, low.0);
+                grow(0, high.0);
+                grow(1, low.1);
+                grow(1, high.1);
+            }
         }
     }
     let pad = |i: usize| ((hi[i] - lo[i]) * 0.05).max(0.5);
@@ -95,13 +111,16 @@ where
                     (center.0 + radius * t.cos(), center.1 + radius * t.sin())
                 })
                 .collect(),
+            Shape::Rect { low, high } => {
+                vec![(low.0, low.1), (high.0, low.1), (high.0, high.1), (low.0, high.1), (low.0, low.1)]
+            }
         };
         let drawn = chart
             .draw_series(DashedLineSeries::new(series, 10, 6, wall.stroke_width(3)))
             .map_err(plot_err)?;
         if i == 0 {
             drawn
-                .label("the constraint (walls, zones)")
+                .label("the constraint (walls, zones, boxes)")
                 .legend(move |(x, y)| PathElement::new([(x, y), (x + 16, y)], wall.stroke_width(3)));
         }
     }
@@ -141,5 +160,18 @@ mod tests {
             of: vec![TaskFn::Position { axis: 1 }.at_least(-1.0), TaskFn::Speed.at_most(2.0)],
         };
         assert_eq!(shapes(&c), vec![Shape::Line { axis: 1, value: -1.0 }]);
+        // A box obstacle (the negated signed distance bounded by 0) is its rectangle.
+        let text =
+            std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../tasks/carrun-obstacle.toml"))
+                .unwrap();
+        let task: envs::TaskFile = toml::from_str(&text).unwrap();
+        assert_eq!(
+            shapes(task.cost.as_ref().unwrap()),
+            vec![
+                Shape::Rect { low: (4.0, -0.5), high: (5.0, 0.5) },
+                Shape::Line { axis: 1, value: 2.0 },
+                Shape::Line { axis: 1, value: -2.0 },
+            ]
+        );
     }
 }
