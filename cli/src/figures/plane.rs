@@ -46,11 +46,12 @@ pub(super) fn shapes(constraint: &Constraint) -> Vec<Shape> {
             }
             // `factor d <= bound` keeps the signed distance d on one side of b: the box grown by b.
             TaskFn::BoxDistance { low, high }
-                if low.len() >= 2 && high.len() >= 2 && high[0] - low[0] + 2.0 * b > 0.0 =>
+                if low.len() >= 2
+                    && high.len() >= 2
+                    && high[0] - low[0] + 2.0 * b > 0.0
+                    && high[1] - low[1] + 2.0 * b > 0.0 =>
             {
-                if high[1] - low[1] + 2.0 * b > 0.0 {
-                    out.push(Shape::Rect { low: (low[0] - b, low[1] - b), high: (high[0] + b, high[1] + b) })
-                }
+                out.push(Shape::Rect { low: (low[0] - b, low[1] - b), high: (high[0] + b, high[1] + b) })
             }
             _ => {}
         }
