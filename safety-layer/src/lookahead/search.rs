@@ -36,9 +36,8 @@ impl<D: Dynamics> LookaheadFilter<D> {
         }
         // 2. Each backup as a whole plan (its own first action, then the rest of it).
         let (backups, firsts) = as_whole_plans(conts, len, n);
-        let worst = self.try_first(obs, &firsts, &backups)?;
-        let worst_backup = worst.clone();
-        let safe: Vec<usize> = (0..backups.count).filter(|&j| self.safe(worst[j])).collect();
+        let backup_worst = self.try_first(obs, &firsts, &backups)?;
+        let safe: Vec<usize> = (0..backups.count).filter(|&j| self.safe(backup_worst[j])).collect();
         if safe.is_empty() {
             // The least-violating plan needs every member's margin, not the first unsafe one's.
             let worst = self.try_first_exact(obs, &firsts, &backups)?;
@@ -57,7 +56,7 @@ impl<D: Dynamics> LookaheadFilter<D> {
         safe.sort_by(|&a, &b| gap(a).total_cmp(&gap(b)));
         safe.truncate(NEAREST_BACKUPS);
         let (mut lo, mut hi) = (vec![0.0f64; safe.len()], vec![1.0f64; safe.len()]);
-        let mut hi_worst: Vec<f64> = safe.iter().map(|&j| worst[j]).collect();
+        let mut hi_worst: Vec<f64> = safe.iter().map(|&j| backup_worst[j]).collect();
         let chosen = subset(&backups, safe.iter().copied(), len);
         let blend = |j: usize, t: f64| -> Vec<f64> {
             let b = &firsts[safe[j] * n..(safe[j] + 1) * n];
@@ -93,7 +92,7 @@ impl<D: Dynamics> LookaheadFilter<D> {
             candidates.push((
                 firsts[k * n..(k + 1) * n].to_vec(),
                 backups.plan(k, len).to_vec(),
-                worst_backup[k],
+                backup_worst[k],
             ));
         }
         let best = self.most_valuable(obs, &candidates)?;
