@@ -158,11 +158,11 @@ fn run_end_to_end_writes_the_report_and_the_layer_keeps_ballrun_safe() {
         let line = out.lines().find(|l| l.starts_with(prefix)).expect("layer row");
         assert!(line.contains("| yes |"), "{prefix} should be safe: {line}");
     }
-    // FB, two layers, the look-ahead filter alone and behind the layer, safe planning, the
-    // layer-selected lambda, nine FB-safe variants, the five-lambda sweep, VC-FB, VC-FB + layer,
-    // VC-FB + look-ahead and VC-FB-safe, and the five baselines, 3 episodes each.
+    // FB, two layers, the look-ahead filter alone, behind the layer and ranked, safe planning,
+    // the layer-selected lambda, nine FB-safe variants, the five-lambda sweep, VC-FB, VC-FB +
+    // layer, VC-FB + look-ahead and VC-FB-safe, and the five baselines, 3 episodes each.
     let csv = std::fs::read_to_string(dir.join("episodes.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 1 + 30 * 3, "{csv}");
+    assert_eq!(csv.lines().count(), 1 + 31 * 3, "{csv}");
     assert!(out.lines().any(|l| l.starts_with("| COptiDICE |")) && dir.join("baselines").is_dir(), "{out}");
     assert!(out.lines().any(|l| l.starts_with("| CDT |")), "{out}");
     assert!(out.lines().any(|l| l.starts_with("| VC-FB + layer")), "{out}");
@@ -198,7 +198,7 @@ fn run_end_to_end_writes_the_report_and_the_layer_keeps_ballrun_safe() {
     assert!(line.contains("| yes |"), "FB + layer should keep the new limits: {line}");
     assert!(out.contains("1 seeds x 3 episodes"), "the flag should override the file: {out}");
     let csv = std::fs::read_to_string(new_dir.join("episodes.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 1 + 17 * 3, "one sweep lambda from the file: {csv}");
+    assert_eq!(csv.lines().count(), 1 + 18 * 3, "one sweep lambda from the file: {csv}");
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -233,10 +233,11 @@ fn the_steps_compose_through_files_collect_train_fit_cost_eval_sweep() {
         fbsafe(&[&["eval"], &common[..], &["--cost-models", &costs, "--out", &eval_dir]].concat());
     assert!(ok, "{err}");
     assert!(out.contains("Cost models") && out.lines().any(|l| l.starts_with("| FB + prob. layer")), "{out}");
-    // FB, two layers, the look-ahead filter alone and behind the layer, safe planning, the
-    // layer-selected lambda, nine FB-safe variants and the five-lambda sweep, one episode each.
+    // FB, two layers, the look-ahead filter alone, behind the layer and ranked, safe planning,
+    // the layer-selected lambda, nine FB-safe variants and the five-lambda sweep, one episode
+    // each.
     let csv = std::fs::read_to_string(dir.join("eval/episodes.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 1 + 21, "{csv}");
+    assert_eq!(csv.lines().count(), 1 + 22, "{csv}");
     // Every core (the default) and one thread give the same records in the same order.
     let serial_dir = p("eval-serial");
     let (ok, _, err) = fbsafe(
