@@ -223,11 +223,7 @@ impl FilterBank {
     /// The safe planner on the dynamics model for the test-time reward, discounting with `gamma`.
     pub fn planner(&self, gamma: f64) -> anyhow::Result<SafeMpc<DynamicsEnsemble>> {
         let model = self.dynamics.clone().context("no dynamics model")?;
-        let reward = self
-            .settings
-            .plan_reward
-            .clone()
-            .context("the planner needs the reward as a function of the observation")?;
+        let reward = self.plan_reward()?;
         let config = MpcConfig {
             horizon: self.settings.plan_horizon,
             samples: self.settings.plan_samples,
@@ -247,13 +243,17 @@ impl FilterBank {
         gamma: f64,
         terminal_value: OwnedTerminalValue,
     ) -> anyhow::Result<LookaheadFilter<DynamicsEnsemble>> {
-        let reward = self
-            .settings
-            .plan_reward
-            .clone()
-            .context("the ranked look-ahead needs the reward as a function of the observation")?;
+        let reward = self.plan_reward()?;
         let filter = self.lookahead(self.settings.lookahead_path)?;
         Ok(filter.with_ranking(PlanRanking { reward, gamma, terminal_value }))
+    }
+
+    /// The reward predicted transitions are scored with (safe planning, the ranked look-ahead).
+    fn plan_reward(&self) -> anyhow::Result<envs::BoundTask> {
+        self.settings
+            .plan_reward
+            .clone()
+            .context("scoring plans needs the reward as a function of the observation")
     }
 
     /// The look-ahead filter: the layers' form (velocity-aware positions, `--tau`) at the last
