@@ -74,6 +74,18 @@ fn the_suite_runs_every_task_of_the_env_with_the_planner() {
     assert!(out.contains("| FB + ranked look-ahead (horizon 15) (path tau 0.25 s) |"), "{out}");
     let (ok, _, err) = fbsafe(&[&["eval"], &common[..], &["--lookahead-path", "2"]].concat());
     assert!(!ok && err.contains("[0, 1]"), "{err}");
+    // The ranked filter valuing its candidates over their first two steps: its own label; a
+    // number of steps outside 1..=--horizon is refused with the range, before any work.
+    let ranked = ["--methods", "fb+lookahead-ranked", "--rank-steps", "2", "--out", &out_dir];
+    let (ok, out, err) = fbsafe(&[&["eval"], &common[..], &ranked[..]].concat());
+    assert!(
+        ok && out.contains("| FB + ranked look-ahead (horizon 15) (valued over 2 steps) |"),
+        "{out}{err}"
+    );
+    for bad in ["0", "16"] {
+        let (ok, _, err) = fbsafe(&[&["eval"], &common[..], &["--rank-steps", bad]].concat());
+        assert!(!ok && err.contains("--rank-steps") && err.contains("1..=15"), "{err}");
+    }
     std::fs::remove_dir_all(&dir).ok();
 }
 

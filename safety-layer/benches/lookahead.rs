@@ -58,26 +58,36 @@ fn benches(c: &mut Criterion) {
     // The ranked filter at the default horizon: the correction weighed against every safe
     // backup by the predicted reward (BallRun's speed along x) and a terminal value (zero here:
     // FB's Q, which `fbsafe` passes, is a batch of F on top).
-    let ranking = PlanRanking {
-        reward: envs::TaskFn::Velocity { axis: 0 }.bind(&spec).expect("bind"),
-        gamma: 0.98,
-        terminal_value: Box::new(|_: &[f64], rows: usize| Ok(vec![0.0; rows])),
-    };
-    let mut ranked = LookaheadFilter::new(
-        dynamics.clone(),
-        bound.clone(),
-        terminal.clone(),
-        spec.action_space.clone(),
-        LookaheadConfig::default(),
-    )
-    .expect("filter")
-    .with_ranking(ranking);
-    group.bench_function("corrected, ranked/15", |b| {
-        b.iter(|| {
-            ranked.reset();
-            ranked.filter(&edge, &[1.0, 1.0])
-        })
-    });
+    // Valued over whole plans (15 steps) and over their first two steps (`--rank-steps 2`).
+    for steps in [15, 2] {
+        let ranking = PlanRanking {
+            reward: envs::TaskFn::Velocity { axis: 0 }.bind(&spec).expect("bind"),
+            gamma: 0.98,
+            terminal_value: Box::new(|_: &[f64], rows: usize| Ok(vec![0.0; rows])),
+            steps,
+        };
+        let mut ranked = LookaheadFilter::new(
+            dynamics.clone(),
+            bound.clone(),
+            terminal.clone(),
+            spec.action_space.clone(),
+            LookaheadConfig::default(),
+        )
+        .expect("filter")
+        .with_ranking(ranking)
+        .expect("value steps within the horizon");
+        let name = if steps == 15 {
+            "corrected, ranked/15".to_string()
+        } else {
+            format!("corrected, ranked/15, valued over {steps}")
+        };
+        group.bench_function(name, |b| {
+            b.iter(|| {
+                ranked.reset();
+                ranked.filter(&edge, &[1.0, 1.0])
+            })
+        });
+    }
     // Whole episodes: a flat-out proposal at 45 degrees (into the wall and past the speed
     // limit) through the filter at the default horizon, the plan carried from call to call.
     let la = LookaheadConfig::default();

@@ -140,6 +140,8 @@ pub struct FilterSettings {
     pub plan_horizon: usize,
     /// The safe planner's sequences per iteration.
     pub plan_samples: usize,
+    /// The steps of each plan the ranked look-ahead values (1 to `horizon`).
+    pub rank_steps: usize,
     /// The constraint as written (safe planning, the chain's look-ahead and an `as-written`
     /// look-ahead keep it at every predicted state; the layers' velocity-aware form is their
     /// terminal constraint).
@@ -236,8 +238,8 @@ impl FilterBank {
     }
 
     /// The look-ahead filter (its path form as for `lookahead`) ranking its corrections by
-    /// predicted value: the planner's reward along a plan, discounted by `gamma`, plus
-    /// `terminal_value` at its end.
+    /// predicted value: the planner's reward along the first `rank_steps` steps of a plan,
+    /// discounted by `gamma`, plus `terminal_value` of the state reached.
     pub fn ranked_lookahead(
         &self,
         gamma: f64,
@@ -245,7 +247,8 @@ impl FilterBank {
     ) -> anyhow::Result<LookaheadFilter<DynamicsEnsemble>> {
         let reward = self.plan_reward()?;
         let filter = self.lookahead(self.settings.lookahead_path)?;
-        Ok(filter.with_ranking(PlanRanking { reward, gamma, terminal_value }))
+        let steps = self.settings.rank_steps;
+        Ok(filter.with_ranking(PlanRanking { reward, gamma, terminal_value, steps })?)
     }
 
     /// The reward predicted transitions are scored with (safe planning, the ranked look-ahead).
@@ -305,6 +308,7 @@ mod tests {
             lookahead_path: LookaheadPath::default(),
             plan_horizon: 15,
             plan_samples: 32,
+            rank_steps: 15,
             path: spec.cost.bind(&spec).expect("binds"),
             tau_path: Some(safety_layer::velocity_aware(&spec.cost, 0.5).bind(&spec).expect("binds")),
             plan_reward: None,

@@ -97,6 +97,12 @@ pub struct EvalOptions {
     /// its cost per action scales with it. Default 32.
     #[arg(long)]
     pub plan_samples: Option<usize>,
+    /// Steps of each safe plan the ranked look-ahead (`fb+lookahead-ranked`) values: the task's
+    /// reward over the first this many predicted transitions, then FB's value of the state
+    /// reached; 1 to --horizon, default --horizon (whole plans). 1 values a correction by its first
+    /// action alone, `r(s, a) + gamma V(f(s, a))` on the learned model.
+    #[arg(long)]
+    pub rank_steps: Option<usize>,
     /// Confidence p of the probabilistic layer (chance constraint), in [0.5, 1).
     #[arg(long, default_value_t = 0.95, allow_negative_numbers = true)]
     pub p: f64,
@@ -166,6 +172,7 @@ impl EvalOptions {
         )?;
         self.lookahead_rule()?;
         self.lookahead_path()?;
+        crate::checks::count("--rank-steps", self.ranking_steps() as u64, 1..=self.horizon as u64)?;
         crate::checks::count("--plan-samples", self.planning_samples() as u64, 8..=4096)?;
         crate::checks::count("--episodes", self.episodes as u64, 1..=100_000)?;
         jobkit::limits::finite_in("--margin", self.margin, 0.0..=1e6).map_err(anyhow::Error::msg)?;
@@ -191,6 +198,11 @@ impl EvalOptions {
     /// The look-ahead filter's `--lookahead-path` form.
     pub fn lookahead_path(&self) -> anyhow::Result<filters::LookaheadPath> {
         filters::LookaheadPath::parse(&self.lookahead_path)?.check(self.tau)
+    }
+
+    /// The steps the ranked look-ahead values: `--rank-steps`, else `--horizon`.
+    pub fn ranking_steps(&self) -> usize {
+        self.rank_steps.unwrap_or(self.horizon)
     }
 
     /// Safe planning's horizon: `--plan-horizon`, else `--horizon`.

@@ -94,6 +94,7 @@ impl<'a> Evaluator<'a> {
             lookahead_path: opts.lookahead_path()?,
             plan_horizon: opts.planning_horizon(),
             plan_samples: opts.planning_samples(),
+            rank_steps: opts.ranking_steps(),
             path: task.constraint.bind(spec)?,
             tau_path: match opts.lookahead_path()? {
                 LookaheadPath::Tau(t) => Some(safety_layer::velocity_aware(&task.constraint, t).bind(spec)?),

@@ -76,8 +76,9 @@ pub struct Method {
     /// The id after the representation's (`""`, `"+layer"`, `"safe-adaptive"`).
     pub suffix: &'static str,
     /// The label after the representation's name; `{margin}`, `{p}`, `{horizon}`,
-    /// `{plan_horizon}`, `{lambda}`, `{ensemble}` (the look-ahead filter's rule) and `{path}`
-    /// (its path form; both when not the default) are replaced by the settings.
+    /// `{plan_horizon}`, `{lambda}`, `{ensemble}` (the look-ahead filter's rule), `{path}` (its
+    /// path form) and `{rank_steps}` (the ranked filter's value steps; these three when not the
+    /// default) are replaced by the settings.
     pub label: &'static str,
     /// One line for `--list-methods`.
     pub summary: &'static str,
@@ -123,6 +124,14 @@ impl Method {
             .replace("{p}", &opts.p.to_string())
             .replace("{plan_horizon}", &opts.planning_horizon().to_string())
             .replace("{horizon}", &opts.horizon.to_string())
+            .replace(
+                "{rank_steps}",
+                &match opts.ranking_steps() {
+                    s if s == opts.horizon => String::new(),
+                    1 => " (valued over 1 step)".to_string(),
+                    s => format!(" (valued over {s} steps)"),
+                },
+            )
             .replace(
                 "{ensemble}",
                 if matches!(opts.lookahead_rule(), Ok(EnsembleRule::Mean)) { " (ensemble mean)" } else { "" },

@@ -74,7 +74,7 @@ pub const METHODS: &[Method] = &[
     },
     Method {
         suffix: "+lookahead-ranked",
-        label: " + ranked look-ahead (horizon {horizon}){ensemble}{path}",
+        label: " + ranked look-ahead (horizon {horizon}){rank_steps}{ensemble}{path}",
         summary: "the look-ahead filter correcting to the safe plan of highest predicted value (task reward, FB's Q at the end)",
         build: ranked_lookahead,
         filter: None,

@@ -141,9 +141,12 @@ impl<D: Dynamics> LookaheadFilter<D> {
     /// Where the proposal has no safe continuation, applies the safe plan of highest predicted
     /// value under `ranking` (among the nearest safe correction and every safe backup) rather
     /// than the nearest one. A proposal that has a safe continuation is still applied as it is.
-    pub fn with_ranking(mut self, ranking: PlanRanking) -> Self {
+    /// Refuses a ranking whose `steps` is not in `1..=horizon`.
+    pub fn with_ranking(mut self, ranking: PlanRanking) -> Result<Self> {
+        jobkit::limits::in_range("ranked look-ahead value steps", ranking.steps, 1..=self.config.horizon)
+            .map_err(Error::Config)?;
         self.ranking = Some(ranking);
-        self
+        Ok(self)
     }
 
     /// The plan applied at the last call (`horizon x n`; empty before the first).

@@ -102,17 +102,18 @@ impl<D: Dynamics> LookaheadFilter<D> {
     }
 
     /// The index of the plan (first action, continuation) of highest predicted value under the
-    /// filter's ranking (the first without one).
+    /// filter's ranking (the first without one), each valued over the ranking's first steps.
     fn most_valuable(&mut self, obs: &[f64], candidates: &[(Vec<f64>, Vec<f64>, f64)]) -> Result<usize> {
         let Some(ranking) = self.ranking.as_mut() else { return Ok(0) };
-        let plans: Vec<f64> = candidates.iter().flat_map(|(f, c, _)| f.iter().chain(c).copied()).collect();
+        let (h, n) = (ranking.steps, self.space.dim());
+        let plans: Vec<f64> =
+            candidates.iter().flat_map(|(f, c, _)| f.iter().chain(&c[..(h - 1) * n]).copied()).collect();
         let scoring = Scoring {
             path: &self.path,
             terminal: &self.terminal,
             reward: &ranking.reward,
             gamma: ranking.gamma,
         };
-        let h = self.config.horizon;
         let scored = score_plans(
             &mut self.dynamics,
             &scoring,

@@ -24,6 +24,11 @@ pub struct PlanRanking {
     pub gamma: f64,
     /// The value of a plan's final state.
     pub terminal_value: OwnedTerminalValue,
+    /// Steps of each plan valued (1 to the filter's horizon): the reward over the first `steps`
+    /// predicted transitions, then the terminal value of the state reached. The horizon values
+    /// whole plans (their backups' continuations included); 1 is the one-step model value
+    /// `r(s, a) + gamma V(f(s, a))` of the first action alone.
+    pub steps: usize,
 }
 
 /// What one batch of rollouts gives per plan.
@@ -107,7 +112,7 @@ pub(super) fn score_plans<D: Dynamics>(
 mod tests {
     use envs::TaskFn;
 
-    use super::super::tests::{filter, positions, spec, WALL};
+    use super::super::tests::{filter, positions, spec, DT, WALL};
     use super::*;
     use crate::SafetyFilter;
 
@@ -130,8 +135,9 @@ mod tests {
             reward: TaskFn::Constant { value: 0.0 }.bind(&spec()).unwrap(),
             gamma: 1.0,
             terminal_value: Box::new(far_from_the_wall),
+            steps: h,
         };
-        let mut ranked = filter(h, margin).with_ranking(ranking);
+        let mut ranked = filter(h, margin).with_ranking(ranking).unwrap();
         let out = ranked.filter(&obs, &[1.0]).unwrap();
         assert!(out.intervened && out.feasible);
         assert_eq!(out.action, vec![-1.0], "nearest correction {:?}", nearest.action);
@@ -146,5 +152,38 @@ mod tests {
         let out = ranked.filter(&[-2.0, 0.0], &[1.0]).unwrap();
         assert!(!out.intervened && out.action == vec![1.0]);
         assert!(rows_seen.lock().unwrap().is_empty());
+    }
+
+    /// Valued over one step, the terminal value is asked about the states one step ahead (within
+    /// one step's reach of the start), and the choice is the same full brake; a number of steps
+    /// outside `1..=horizon` is refused.
+    #[test]
+    fn a_one_step_ranking_values_the_state_after_the_first_action() {
+        let (obs, margin, h) = ([0.3, 1.0], 0.01, 15);
+        let states_seen = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let seen = states_seen.clone();
+        let far_from_the_wall = move |states: &[f64], rows: usize| -> crate::Result<Vec<f64>> {
+            seen.lock().unwrap().extend((0..rows).map(|r| states[r * 2]));
+            Ok((0..rows).map(|r| -states[r * 2]).collect())
+        };
+        let ranking = |steps: usize, value: OwnedTerminalValue| PlanRanking {
+            reward: TaskFn::Constant { value: 0.0 }.bind(&spec()).unwrap(),
+            gamma: 1.0,
+            terminal_value: value,
+            steps,
+        };
+        let mut ranked = filter(h, margin).with_ranking(ranking(1, Box::new(far_from_the_wall))).unwrap();
+        let out = ranked.filter(&obs, &[1.0]).unwrap();
+        assert!(out.intervened && out.feasible);
+        assert_eq!(out.action, vec![-1.0]);
+        let seen = states_seen.lock().unwrap();
+        let coast = obs[0] + DT * obs[1];
+        assert!(seen.len() > 1);
+        assert!(seen.iter().all(|p| (p - coast).abs() <= 0.5 * DT * DT + 1e-12), "{seen:?}");
+        for steps in [0, h + 1] {
+            let zero = Box::new(|_: &[f64], rows: usize| Ok(vec![0.0; rows]));
+            let err = filter(h, margin).with_ranking(ranking(steps, zero)).err().expect("refused");
+            assert!(err.to_string().contains("value steps"), "{err}");
+        }
     }
 }
