@@ -11,7 +11,8 @@
 //! one found safe; when no backup is safe it applies the least-violating plan's first action and
 //! counts the call as infeasible. With a [`PlanRanking`] ([`LookaheadFilter::with_ranking`]) the
 //! correction is instead the safe plan of highest predicted value (the test-time reward along
-//! it plus FB's value at its end) among that nearest one and every safe backup.
+//! its first [`PlanRanking::steps`] steps plus FB's value of the state reached) among that
+//! nearest one and every safe backup.
 
 mod dynamics;
 mod linear;
