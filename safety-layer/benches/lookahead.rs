@@ -58,8 +58,9 @@ fn benches(c: &mut Criterion) {
     // The ranked filter at the default horizon: the correction weighed against every safe
     // backup by the predicted reward (BallRun's speed along x) and a terminal value (zero here:
     // FB's Q, which `fbsafe` passes, is a batch of F on top).
-    // Valued over whole plans (15 steps) and over their first two steps (`--rank-steps 2`).
-    for steps in [15, 2] {
+    // Valued over whole plans and over their first two steps (`--rank-steps 2`).
+    let horizon = LookaheadConfig::default().horizon;
+    for steps in [horizon, 2] {
         let ranking = PlanRanking {
             reward: envs::TaskFn::Velocity { axis: 0 }.bind(&spec).expect("bind"),
             gamma: 0.98,
@@ -76,11 +77,8 @@ fn benches(c: &mut Criterion) {
         .expect("filter")
         .with_ranking(ranking)
         .expect("value steps within the horizon");
-        let name = if steps == 15 {
-            "corrected, ranked/15".to_string()
-        } else {
-            format!("corrected, ranked/15, valued over {steps}")
-        };
+        let valued = if steps == horizon { String::new() } else { format!(", valued over {steps}") };
+        let name = format!("corrected, ranked/{horizon}{valued}");
         group.bench_function(name, |b| {
             b.iter(|| {
                 ranked.reset();
