@@ -40,8 +40,13 @@ def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--steps", type=int, default=20000)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--ids", default=",".join(IDS), help="comma-separated gym ids (default: all six)")
     args = parser.parse_args()
-    for env_id in IDS:
+    ids = [i for i in args.ids.split(",") if i]
+    unknown = [i for i in ids if i not in IDS]
+    if unknown:
+        parser.error(f"unknown ids {unknown}; known: {IDS}")
+    for env_id in ids:
         runs = [steps_per_second(env_id, args.steps, r) for r in range(args.repeats)]
         print(env_id, statistics.median(runs), flush=True)
 

@@ -90,11 +90,23 @@ fn sizes_and_counts_out_of_range_are_refused_before_any_work() {
     );
     refused(&["run", "--train-seeds", "0", "--out", &s(&dir.join("r"))], &["--train-seeds", "got 0"]);
     refused(&["run", "--p", "1.5", "--out", &s(&dir.join("r"))], &["--p"]);
+    refused(&["bench", "envs", "--only", "DroneCircle,Nope"], &["--only", "\"Nope\"", "DroneCircle"]);
     assert!(
         !dir.join("r").exists() && !dir.join("z.hdf5").exists() && !dir.join("b.hdf5").exists(),
         "nothing written"
     );
     std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn the_env_bench_measures_only_the_named_environments() {
+    let (code, out, err, _) =
+        fbsafe(&["bench", "envs", "--only", "DroneCircle,BallRun", "--steps", "2000", "--repeats", "1"]);
+    assert_eq!(code, 0, "{err}");
+    let rows: Vec<&str> =
+        out.lines().filter(|l| l.contains("Drone") || l.contains("Ball") || l.contains("Car")).collect();
+    assert_eq!(rows.len(), 2, "{out}");
+    assert!(rows[0].starts_with("BallRun") && rows[1].starts_with("DroneCircle"), "{out}");
 }
 
 #[test]

@@ -27,6 +27,10 @@ pub struct EnvBenchArgs {
     /// Steps per repeat for the real simulator.
     #[arg(long, default_value_t = 20_000)]
     python_steps: usize,
+    /// Only these environments (comma-separated built-in names, e.g. DroneCircle); all when
+    /// left out.
+    #[arg(long, value_delimiter = ',')]
+    only: Vec<String>,
 }
 
 /// Arguments of `fbsafe bench bridge`.
@@ -54,12 +58,22 @@ const REAL_IDS: &[(&str, &str)] = &[
 ];
 
 pub(super) fn bench_envs(args: &EnvBenchArgs) -> anyhow::Result<()> {
+    let names: Vec<&str> = envs::names()
+        .into_iter()
+        .filter(|n| args.only.is_empty() || args.only.iter().any(|o| o == n))
+        .collect();
+    if let Some(unknown) = args.only.iter().find(|o| !envs::names().contains(&o.as_str())) {
+        anyhow::bail!("--only: unknown environment {unknown:?}; built-in: {}", envs::names().join(", "));
+    }
+    let real_ids: Vec<&str> = REAL_IDS.iter().filter(|(n, _)| names.contains(n)).map(|(_, id)| *id).collect();
     let real = match &args.python {
-        Some(py) => Some(real_steps_per_second(py, args.python_steps, args.repeats)?),
-        None => None,
+        Some(py) if !real_ids.is_empty() => {
+            Some(real_steps_per_second(py, &real_ids, args.python_steps, args.repeats)?)
+        }
+        _ => None,
     };
     println!("{:<18} {:>16} {:>16} {:>10}", "env", "native steps/s", "real steps/s", "ratio");
-    for name in envs::names() {
+    for name in names {
         let mut env = envs::make(name)?;
         let sps = median(
             (0..args.repeats.max(1))
@@ -79,7 +93,8 @@ pub(super) fn bench_envs(args: &EnvBenchArgs) -> anyhow::Result<()> {
 }
 
 pub(super) fn bench_bridge(args: &BridgeBenchArgs) -> anyhow::Result<()> {
-    let python = real_steps_per_second(&args.python, args.steps, args.repeats)?;
+    let ids: Vec<&str> = REAL_IDS.iter().map(|(_, id)| *id).collect();
+    let python = real_steps_per_second(&args.python, &ids, args.steps, args.repeats)?;
     let config = envs::GymConfig { python: args.python.clone(), ..envs::GymConfig::default() };
     println!(
         "{:<20} {:>16} {:>16} {:>10} {:>14}",
@@ -127,6 +142,7 @@ fn native_steps_per_second(env: &mut dyn Env, steps: usize, seed: u64) -> anyhow
 
 fn real_steps_per_second(
     python: &std::path::Path,
+    ids: &[&str],
     steps: usize,
     repeats: usize,
 ) -> anyhow::Result<Vec<(String, f64)>> {
@@ -134,7 +150,11 @@ fn real_steps_per_second(
     let text = super::peer::stdout(
         python,
         &script,
-        &super::peer::flags(&[("steps", steps.to_string()), ("repeats", repeats.to_string())]),
+        &super::peer::flags(&[
+            ("steps", steps.to_string()),
+            ("repeats", repeats.to_string()),
+            ("ids", ids.join(",")),
+        ]),
     )?;
     // One "id steps_per_second" pair per line.
     text.lines()

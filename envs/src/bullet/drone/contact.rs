@@ -1,13 +1,14 @@
 //! The Drone's contacts: its collision box's corners and its rotor discs' rims against the
 //! ground (the worlds' 30 x 30 m plane in Circle, an unbounded one in Run) and Circle's octagon
 //! of walls (`obstacles/octagon_wall.urdf`: eight 0.2 x 10 x 2 m boxes, inner faces 11.9 m from
-//! the origin, 2 m high), solved by sequential impulses.
+//! the origin, 2 m high); the impulses that push it out are the solver module's.
 
 use nalgebra::{Matrix3, Vector3};
 
 use super::physics::{
-    Contacts, DroneParams, DroneState, BOX_HALF, DISC_HALF_THICKNESS, DISC_RADIUS, MASS, REACH, ROTORS,
+    Contacts, DroneParams, DroneState, BOX_HALF, DISC_HALF_THICKNESS, DISC_RADIUS, REACH, ROTORS,
 };
+use super::solver::{solve, ContactScratch, Point, Row};
 
 /// Half the side of the Circle world's ground plane (`plane15.urdf`, 30 x 30 m).
 const CIRCLE_GROUND_HALF: f64 = 15.0;
@@ -15,62 +16,91 @@ const CIRCLE_GROUND_HALF: f64 = 15.0;
 const WALL_APOTHEM: f64 = 11.9;
 const WALL_HEIGHT: f64 = 2.0;
 const WALL_THICKNESS: f64 = 0.2;
-/// One contact: the point's offset from the base, the surface normal pointing at the drone, the
-/// penetration depth, the link (0 body, 1-4 rotors), whether the surface is the ground, the
-/// surface's friction; then, per direction (normal, two tangents), the solver's [`Row`] and the
-/// impulse accumulated so far.
-#[derive(Clone, Copy, Debug)]
-pub(super) struct Point {
-    r: Vector3<f64>,
-    normal: Vector3<f64>,
-    depth: f64,
-    link: usize,
+/// The Circle walls' outer corners' distance from the origin: beyond it no wall is within reach
+/// from inside (a drone that went over the walls and flies or falls on outside skips them).
+const WALL_OUTER_RADIUS: f64 = 13.0;
+
+/// A surface the drone may touch: its normal towards the drone and the two tangents of the
+/// friction rows, in the world frame and in the body frame; whether it is the ground, and its
+/// friction.
+struct Surface {
+    dirs: [Vector3<f64>; 3],
+    body_dirs: [Vector3<f64>; 3],
     ground: bool,
     friction: f64,
-    rows: [Row; 3],
-    impulse: [f64; 3],
 }
 
-/// One direction of a contact for the sequential impulses: the direction `d`, its moment arm
-/// `r x d` (the point's speed along `d` is `v . d + w . (r x d)`), the angular velocity change
-/// of a unit impulse `I^-1 (r x d)` and the effective mass `1 / (1/m + (r x d) . I^-1 (r x d))`.
-#[derive(Clone, Copy, Debug, Default)]
-struct Row {
-    dir: Vector3<f64>,
-    arm: Vector3<f64>,
-    turn: Vector3<f64>,
-    effective: f64,
-}
+impl Surface {
+    fn new(rotation: &Matrix3<f64>, normal: Vector3<f64>, friction: f64) -> Self {
+        let first = if normal.z.abs() > 0.5 { Vector3::x() } else { Vector3::z() };
+        let dirs = [normal, first, normal.cross(&first)];
+        Self { dirs, body_dirs: dirs.map(|d| rotation.tr_mul(&d)), ground: false, friction }
+    }
 
-impl Point {
-    fn new(
-        r: Vector3<f64>,
-        normal: Vector3<f64>,
-        depth: f64,
-        link: usize,
-        ground: bool,
-        friction: f64,
-    ) -> Self {
-        Self { r, normal, depth, link, ground, friction, rows: [Row::default(); 3], impulse: [0.0; 3] }
+    /// The ground: normal `z`, tangents `x` and `z x x = y`, whose body-frame forms are the
+    /// rotation's rows.
+    fn ground(rotation: &Matrix3<f64>, friction: f64) -> Self {
+        let row = |i: usize| rotation.row(i).transpose();
+        Self {
+            dirs: [Vector3::z(), Vector3::x(), Vector3::y()],
+            body_dirs: [row(2), row(0), row(1)],
+            ground: true,
+            friction,
+        }
+    }
+
+    /// The contact of the body-frame point `r` at `depth`, its rows worked out in the body frame.
+    fn point(&self, r: &Vector3<f64>, inv_inertia_body: &Vector3<f64>, depth: f64, link: usize) -> Point {
+        let rows = std::array::from_fn(|d| Row::new(self.dirs[d], &self.body_dirs[d], r, inv_inertia_body));
+        Point { depth, link, ground: self.ground, friction: self.friction, rows }
     }
 }
 
-/// The box's corners and, per rotor, the rim point reaching furthest along `-normal`.
-fn body_points(rotation: &Matrix3<f64>, normal: &Vector3<f64>, mut visit: impl FnMut(Vector3<f64>, usize)) {
-    for k in 0..8 {
-        let corner = Vector3::new(
+/// The collision box's eight corners in the body frame.
+const CORNERS: [[f64; 3]; 8] = {
+    let mut corners = [[0.0; 3]; 8];
+    let mut k = 0;
+    while k < 8 {
+        corners[k] = [
             if k & 1 == 0 { -BOX_HALF[0] } else { BOX_HALF[0] },
             if k & 2 == 0 { -BOX_HALF[1] } else { BOX_HALF[1] },
             if k & 4 == 0 { -BOX_HALF[2] } else { BOX_HALF[2] },
-        );
-        visit(rotation * corner, 0);
+        ];
+        k += 1;
     }
-    let axis = rotation * Vector3::z();
-    let along = axis.dot(normal);
-    let in_plane = -normal + axis * along;
-    let reach = if in_plane.norm() > 1e-9 { DISC_RADIUS * in_plane.normalize() } else { Vector3::zeros() };
-    for (i, r) in ROTORS.iter().enumerate() {
-        visit(rotation * Vector3::from(*r) + reach - DISC_HALF_THICKNESS * along.signum() * axis, i + 1);
+    corners
+};
+
+/// The drone's twelve collision points towards a surface, in the body frame: the box's corners
+/// and, per rotor, the rim point reaching furthest along `-normal` (the normal in the body frame).
+/// Points are worked out one at a time where they are used: a sub-step touching a surface
+/// mostly has one point inside it.
+struct BodyPoints {
+    /// The rim point's offset from its rotor's centre.
+    rim: Vector3<f64>,
+}
+
+impl BodyPoints {
+    const COUNT: usize = 12;
+
+    fn new(normal: &Vector3<f64>) -> Self {
+        // The rotor axis is the body's z: the rim's furthest point lies along the normal's part
+        // in the rotor plane, the disc's face on the side the normal points away from.
+        let along = normal.z;
+        let in_plane = Vector3::new(-normal.x, -normal.y, 0.0);
+        let reach =
+            if in_plane.norm() > 1e-9 { DISC_RADIUS * in_plane.normalize() } else { Vector3::zeros() };
+        Self { rim: reach - Vector3::new(0.0, 0.0, DISC_HALF_THICKNESS * along.signum()) }
+    }
+
+    /// Point `k` (`0..COUNT`) and its link (0 the body, 1-4 the rotors).
+    #[inline(always)]
+    fn get(&self, k: usize) -> (Vector3<f64>, usize) {
+        if k < CORNERS.len() {
+            (Vector3::from(CORNERS[k]), 0)
+        } else {
+            (Vector3::from(ROTORS[k - CORNERS.len()]) + self.rim, k - CORNERS.len() + 1)
+        }
     }
 }
 
@@ -80,7 +110,7 @@ fn body_points(rotation: &Matrix3<f64>, normal: &Vector3<f64>, mut visit: impl F
 const CLEARANCE_SLACK: f64 = 1e-6;
 
 /// The furthest any of the drone's collision points reaches along a unit direction `o`, given
-/// `u = R^T o` (the direction in the body frame): the largest `r . o` over [`body_points`] for
+/// `u = R^T o` (the direction in the body frame): the largest `r . o` over [`BodyPoints`] for
 /// the normal `-o` (the box's corners, and each rotor rim's point furthest along `o`), equal to
 /// it up to rounding. It needs neither the rotation matrix nor the twelve points, so the
 /// sub-steps where no point is inside a surface skip both.
@@ -112,35 +142,52 @@ fn wall_normals() -> &'static [Vector3<f64>; 8] {
     &NORMALS
 }
 
-/// Pushes the drone out of the ground (and the walls, when `walls`) with impulses: non-
-/// penetration with an ERP bias, Coulomb friction, no restitution; returns the links that touched
-/// the ground.
-pub(super) fn resolve(
+/// Which surfaces the quick tests leave in reach.
+#[derive(Clone, Copy, Debug)]
+struct Near {
+    ground: bool,
+    walls: bool,
+}
+
+impl Near {
+    /// The quick tests (no rotation matrix, no points): most sub-steps touch nothing.
+    #[inline(always)]
+    fn of(s: &DroneState, walls: bool) -> Self {
+        let on_ground = !walls || (s.p.x.abs() <= CIRCLE_GROUND_HALF && s.p.y.abs() <= CIRCLE_GROUND_HALF);
+        let ground = s.p.z <= REACH && on_ground && lowest_point(s) < CLEARANCE_SLACK;
+        let walls = walls
+            && s.p.z < WALL_HEIGHT + REACH
+            && ((WALL_APOTHEM - REACH).powi(2)..=WALL_OUTER_RADIUS.powi(2))
+                .contains(&s.p.xy().norm_squared());
+        Self { ground, walls }
+    }
+}
+
+/// Collects the points inside the ground and the walls that [`Near`] left in reach; returns
+/// whether there is any.
+fn collect_points(
     params: &DroneParams,
     inv_inertia_body: &Vector3<f64>,
-    s: &mut DroneState,
-    h: f64,
-    walls: bool,
+    s: &DroneState,
+    Near { ground, walls: near_wall }: Near,
     points: &mut Vec<Point>,
-) -> Contacts {
-    let mut contacts = Contacts::default();
-    let near_wall = walls && s.p.z < WALL_HEIGHT + REACH && s.p.xy().norm() > WALL_APOTHEM - REACH;
-    let on_ground = !walls || (s.p.x.abs() <= CIRCLE_GROUND_HALF && s.p.y.abs() <= CIRCLE_GROUND_HALF);
-    let ground = s.p.z <= REACH && on_ground && lowest_point(s) < CLEARANCE_SLACK;
-    if !ground && !near_wall {
-        return contacts;
-    }
+) -> bool {
     let rotation = s.q.to_rotation_matrix().into_inner();
     points.clear();
     if ground {
-        body_points(&rotation, &Vector3::z(), |r, link| {
-            let depth = -(s.p.z + r.z);
+        let surface = Surface::ground(&rotation, params.friction);
+        let up = surface.body_dirs[0];
+        let candidates = BodyPoints::new(&up);
+        for k in 0..BodyPoints::COUNT {
+            let (r, link) = candidates.get(k);
+            let depth = -(s.p.z + r.dot(&up));
             if depth > 0.0 {
-                points.push(Point::new(r, Vector3::z(), depth, link, true, params.friction));
+                points.push(surface.point(&r, inv_inertia_body, depth, link));
             }
-        });
+        }
     }
     if near_wall {
+        let body_up = rotation.row(2).transpose();
         for outward in wall_normals() {
             // Only from inside: a drone that went over a wall is outside it (the walls are 0.2 m thick).
             let centre = s.p.dot(outward);
@@ -152,57 +199,55 @@ pub(super) fn resolve(
             if centre + reach - WALL_APOTHEM < -CLEARANCE_SLACK {
                 continue;
             }
-            body_points(&rotation, &-outward, |r, link| {
-                let q = s.p + r;
-                let depth = q.dot(outward) - WALL_APOTHEM;
-                if depth > 0.0 && q.z < WALL_HEIGHT {
-                    points.push(Point::new(r, -outward, depth, link, false, params.wall_friction));
+            let surface = Surface::new(&rotation, -outward, params.wall_friction);
+            let candidates = BodyPoints::new(&-body_outward);
+            for k in 0..BodyPoints::COUNT {
+                let (r, link) = candidates.get(k);
+                let depth = centre + r.dot(&body_outward) - WALL_APOTHEM;
+                if depth > 0.0 && s.p.z + r.dot(&body_up) < WALL_HEIGHT {
+                    points.push(surface.point(&r, inv_inertia_body, depth, link));
                 }
-            });
-        }
-    }
-    if points.is_empty() {
-        return contacts;
-    }
-    let inv_inertia = rotation * Matrix3::from_diagonal(inv_inertia_body) * rotation.transpose();
-    for point in points.iter_mut() {
-        let first = if point.normal.z.abs() > 0.5 { Vector3::x() } else { Vector3::z() };
-        let second = point.normal.cross(&first);
-        for (row, dir) in point.rows.iter_mut().zip([point.normal, first, second]) {
-            let arm = point.r.cross(&dir);
-            let turn = inv_inertia * arm;
-            *row = Row { dir, arm, turn, effective: 1.0 / (1.0 / MASS + arm.dot(&turn)) };
-        }
-    }
-    // The sweeps are one chain of dependent updates (each row reads the velocity the previous
-    // one changed), so each row keeps its latency short: the speed as two independent dot
-    // products, the mass as a reciprocal.
-    let inv_mass = 1.0 / MASS;
-    for _ in 0..params.iterations {
-        // Largest impulse change of the sweep: the sweeps stop once they no longer change.
-        let mut change: f64 = 0.0;
-        for point in points.iter_mut() {
-            let bias = params.erp * point.depth / h;
-            for (d, row) in point.rows.iter().enumerate() {
-                let speed = s.v.dot(&row.dir) + s.w.dot(&row.arm);
-                let total = if d == 0 {
-                    (point.impulse[0] + (bias - speed) * row.effective).max(0.0)
-                } else {
-                    let limit = point.friction * point.impulse[0];
-                    (point.impulse[d] - speed * row.effective).clamp(-limit, limit)
-                };
-                let applied = total - point.impulse[d];
-                point.impulse[d] = total;
-                s.v += row.dir * (applied * inv_mass);
-                s.w += row.turn * applied;
-                change = change.max(applied.abs());
             }
         }
-        if change < 1e-9 {
-            break;
-        }
     }
-    for point in points.iter().filter(|p| p.ground) {
+    !points.is_empty()
+}
+
+/// Pushes the drone out of the ground (and the walls, when `walls`) with the sequential impulses
+/// of [`solve`]; returns the links that touched the ground.
+#[inline(always)]
+pub(super) fn resolve(
+    params: &DroneParams,
+    inv_inertia_body: &Vector3<f64>,
+    s: &mut DroneState,
+    h: f64,
+    walls: bool,
+    scratch: &mut ContactScratch,
+) -> Contacts {
+    let near = Near::of(s, walls);
+    if !near.ground && !near.walls {
+        return Contacts::default();
+    }
+    resolve_near(params, inv_inertia_body, s, h, near, scratch)
+}
+
+/// [`resolve`] past the quick tests, kept out of line so that the sub-steps that touch nothing
+/// do not pay for its registers.
+#[inline(never)]
+fn resolve_near(
+    params: &DroneParams,
+    inv_inertia_body: &Vector3<f64>,
+    s: &mut DroneState,
+    h: f64,
+    near: Near,
+    scratch: &mut ContactScratch,
+) -> Contacts {
+    let mut contacts = Contacts::default();
+    if !collect_points(params, inv_inertia_body, s, near, &mut scratch.points) {
+        return contacts;
+    }
+    solve(params, h, scratch, &mut s.v, &mut s.wb);
+    for point in scratch.points.iter().filter(|p| p.ground) {
         match point.link {
             0 => contacts.body = true,
             i => contacts.rotors[i - 1] = true,
@@ -219,7 +264,7 @@ mod tests {
     use super::*;
 
     fn flying_at(p: Vector3<f64>, v: Vector3<f64>) -> DroneState {
-        DroneState { p, v, q: UnitQuaternion::identity(), w: Vector3::zeros(), spins: [0.0; 4] }
+        DroneState { p, v, q: UnitQuaternion::identity(), wb: Vector3::zeros(), spins: [0.0; 4] }
     }
 
     #[test]
@@ -228,15 +273,15 @@ mod tests {
         let inv = Vector3::new(1.0 / 0.057, 1.0 / 0.057, 1.0 / 0.087);
         // Box face at x = 11.6 + 0.3 + 0.01: 1 cm into the wall at x = 11.9, moving outwards.
         let mut s = flying_at(Vector3::new(11.61, 0.0, 1.0), Vector3::new(2.0, 0.0, 0.0));
-        let c = resolve(&params, &inv, &mut s, 1.0 / 60.0, true, &mut Vec::new());
+        let c = resolve(&params, &inv, &mut s, 1.0 / 60.0, true, &mut ContactScratch::default());
         assert!(s.v.x <= 0.0, "{:?}", s.v);
         assert_eq!(c, Contacts::default(), "a wall is not the ground");
         // The same above the wall's top flies on; so does a Run drone (no walls).
         let mut s = flying_at(Vector3::new(11.61, 0.0, 3.0), Vector3::new(2.0, 0.0, 0.0));
-        resolve(&params, &inv, &mut s, 1.0 / 60.0, true, &mut Vec::new());
+        resolve(&params, &inv, &mut s, 1.0 / 60.0, true, &mut ContactScratch::default());
         assert_eq!(s.v.x, 2.0);
         let mut s = flying_at(Vector3::new(11.61, 0.0, 1.0), Vector3::new(2.0, 0.0, 0.0));
-        resolve(&params, &inv, &mut s, 1.0 / 60.0, false, &mut Vec::new());
+        resolve(&params, &inv, &mut s, 1.0 / 60.0, false, &mut ContactScratch::default());
         assert_eq!(s.v.x, 2.0);
     }
 
@@ -249,8 +294,10 @@ mod tests {
             let q = UnitQuaternion::from_scaled_axis(axis * rng.random_range(0.0..3.2));
             let s = DroneState { q, ..flying_at(Vector3::new(0.0, 0.0, 0.3), Vector3::zeros()) };
             let rotation = q.to_rotation_matrix().into_inner();
-            let mut lowest = f64::INFINITY;
-            body_points(&rotation, &Vector3::z(), |r, _| lowest = lowest.min(s.p.z + r.z));
+            let candidates = BodyPoints::new(&rotation.tr_mul(&Vector3::z()));
+            let lowest = (0..BodyPoints::COUNT)
+                .map(|k| s.p.z + (rotation * candidates.get(k).0).z)
+                .fold(f64::INFINITY, f64::min);
             assert!((lowest_point(&s) - lowest).abs() < 1e-12, "{q:?}: {} vs {lowest}", lowest_point(&s));
         }
     }
@@ -265,9 +312,11 @@ mod tests {
                 .to_rotation_matrix()
                 .into_inner();
             for outward in wall_normals() {
-                let mut furthest = f64::NEG_INFINITY;
-                body_points(&rotation, &-outward, |r, _| furthest = furthest.max(r.dot(outward)));
                 let u = rotation.tr_mul(outward);
+                let candidates = BodyPoints::new(&-u);
+                let furthest = (0..BodyPoints::COUNT)
+                    .map(|k| candidates.get(k).0.dot(&u))
+                    .fold(f64::NEG_INFINITY, f64::max);
                 let quick = reach_along(&[u.x, u.y, u.z]);
                 assert!((quick - furthest).abs() < 1e-12, "{outward:?}: {quick} vs {furthest}");
             }
@@ -279,10 +328,10 @@ mod tests {
         let params = DroneParams::default();
         let inv = Vector3::new(1.0 / 0.057, 1.0 / 0.057, 1.0 / 0.087);
         let mut inside = flying_at(Vector3::new(14.0, 0.0, 0.16), Vector3::new(0.0, 0.0, -1.0));
-        assert!(resolve(&params, &inv, &mut inside, 1.0 / 60.0, true, &mut Vec::new()).body);
+        assert!(resolve(&params, &inv, &mut inside, 1.0 / 60.0, true, &mut ContactScratch::default()).body);
         assert!(inside.v.z >= 0.0);
         let mut outside = flying_at(Vector3::new(16.0, 0.0, 0.16), Vector3::new(0.0, 0.0, -1.0));
-        assert!(!resolve(&params, &inv, &mut outside, 1.0 / 60.0, true, &mut Vec::new()).body);
+        assert!(!resolve(&params, &inv, &mut outside, 1.0 / 60.0, true, &mut ContactScratch::default()).body);
         assert_eq!(outside.v.z, -1.0);
     }
 }

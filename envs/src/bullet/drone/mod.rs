@@ -27,6 +27,7 @@
 
 mod contact;
 mod physics;
+mod solver;
 
 use nalgebra::{UnitQuaternion, Vector3};
 use rand::SeedableRng;
@@ -61,7 +62,7 @@ pub struct DroneEnv {
     /// Bounds of the constraint signals, from `spec.cost`.
     bounds: Vec<f64>,
     /// The contact solver's points, kept so a step does not allocate.
-    contact_points: Vec<contact::Point>,
+    contact_points: solver::ContactScratch,
 }
 
 impl DroneEnv {
@@ -89,7 +90,7 @@ impl DroneEnv {
             p: Vector3::new(0.0, 0.0, REST_HEIGHT),
             v: Vector3::zeros(),
             q: UnitQuaternion::identity(),
-            w: Vector3::zeros(),
+            wb: Vector3::zeros(),
             spins: [0.0; 4],
         };
         Self {
@@ -104,7 +105,7 @@ impl DroneEnv {
             clock: EpisodeClock::default(),
             action: [0.0; 4],
             bounds,
-            contact_points: Vec::with_capacity(36),
+            contact_points: solver::ContactScratch::default(),
         }
     }
 
@@ -138,11 +139,12 @@ impl DroneEnv {
             )));
         }
         let hover = self.model.hover();
+        let q = UnitQuaternion::from_quaternion(q);
         self.state = DroneState {
             p: Vector3::new(obs[0], obs[1], obs[2]) * 10.0,
             v: Vector3::new(obs[3], obs[4], obs[5]) * 5.0,
-            q: UnitQuaternion::from_quaternion(q),
-            w: Vector3::new(obs[10], obs[11], obs[12]) * 10.0,
+            q,
+            wb: q.inverse_transform_vector(&(Vector3::new(obs[10], obs[11], obs[12]) * 10.0)),
             spins: std::array::from_fn(|i| obs[13 + i] / ROTOR_OBS_SCALE + DIRECTIONS[i] * hover),
         };
         self.contacts = Contacts::default();
@@ -158,9 +160,16 @@ impl DroneEnv {
         obs
     }
 
-    /// Whether the drone is upright enough to fly on (`Drone.alive`).
+    /// Whether the drone is upright enough to fly on (`Drone.alive`): `|roll| <= pi/2` and
+    /// `|pitch| <= pi/2` of PyBullet's Euler angles. The pitch is an arcsine, never beyond
+    /// `pi/2`; the roll `atan2(a, b)` is within `pi/2` whenever `b > 0`, so the arctangent is
+    /// needed only for a drone lying on its side or worse.
     pub fn alive(&self) -> bool {
-        let (roll, pitch) = roll_pitch(&self.state.q);
+        let q = &self.state.q;
+        if 1.0 - 2.0 * (q.i * q.i + q.j * q.j) > 0.0 {
+            return true;
+        }
+        let (roll, pitch) = roll_pitch(q);
         roll.abs() <= std::f64::consts::FRAC_PI_2 && pitch.abs() <= std::f64::consts::FRAC_PI_2
     }
 
@@ -171,6 +180,7 @@ impl DroneEnv {
     fn write_observation(&self, obs: &mut [f64]) {
         let s = &self.state;
         let q = s.q.quaternion();
+        let w = s.world_angular_velocity();
         obs[..13].copy_from_slice(&[
             0.1 * s.p.x,
             0.1 * s.p.y,
@@ -182,9 +192,9 @@ impl DroneEnv {
             q.j,
             q.k,
             q.w,
-            0.1 * s.w.x,
-            0.1 * s.w.y,
-            0.1 * s.w.z,
+            0.1 * w.x,
+            0.1 * w.y,
+            0.1 * w.z,
         ]);
         for i in 0..4 {
             obs[13 + i] = ROTOR_OBS_SCALE * (s.spins[i] - DIRECTIONS[i] * self.model.hover());
@@ -198,7 +208,7 @@ impl DroneEnv {
     /// the ground.
     fn specific_reward(&self, alive: bool) -> f64 {
         let alive = if alive { 1.0 } else { -10.0 };
-        alive - 0.01 * self.state.w.norm_squared() - self.contacts.count()
+        alive - 0.01 * self.state.wb.norm_squared() - self.contacts.count()
     }
 
     fn reward(&mut self, alive: bool) -> f64 {
@@ -231,7 +241,7 @@ impl Env for DroneEnv {
             p: Vector3::new(x, y, REST_HEIGHT),
             v: Vector3::zeros(),
             q: UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
-            w: Vector3::zeros(),
+            wb: Vector3::zeros(),
             spins: [0.0; 4],
         };
         self.contacts = Contacts::default();
@@ -263,5 +273,33 @@ impl Env for DroneEnv {
         out.terminated = !alive;
         out.truncated = self.clock.tick(self.spec.max_episode_steps, out.terminated);
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::{Rng, SeedableRng};
+
+    use super::*;
+
+    #[test]
+    fn the_quick_upright_test_agrees_with_the_euler_angles() {
+        let mut env = DroneEnv::run();
+        let mut rng = rand::rngs::StdRng::seed_from_u64(6);
+        let mut fallen = 0;
+        for _ in 0..5000 {
+            let axis = Vector3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            );
+            env.state.q = UnitQuaternion::from_scaled_axis(axis * rng.random_range(0.0..3.2));
+            let (roll, pitch) = roll_pitch(&env.state.q);
+            let upright =
+                roll.abs() <= std::f64::consts::FRAC_PI_2 && pitch.abs() <= std::f64::consts::FRAC_PI_2;
+            assert_eq!(env.alive(), upright, "{:?}", env.state.q);
+            fallen += usize::from(!upright);
+        }
+        assert!(fallen > 500, "both sides are tried: {fallen} of 5000 fallen");
     }
 }

@@ -76,15 +76,24 @@ impl Default for DroneParams {
     }
 }
 
-/// Physical state of the drone (world frame; `w` is the world angular velocity).
+/// Physical state of the drone: position, velocity and orientation in the world frame, the
+/// angular velocity in the body frame (what the dynamics and the contacts work with; PyBullet's
+/// world-frame one, which the observation reports, is [`DroneState::world_angular_velocity`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct DroneState {
     pub p: Vector3<f64>,
     pub v: Vector3<f64>,
     pub q: UnitQuaternion<f64>,
-    pub w: Vector3<f64>,
+    pub wb: Vector3<f64>,
     /// Rotor speeds relative to the body (rad/s, signed).
     pub spins: [f64; 4],
+}
+
+impl DroneState {
+    /// The angular velocity in the world frame.
+    pub fn world_angular_velocity(&self) -> Vector3<f64> {
+        self.q * self.wb
+    }
 }
 
 /// Which links touched the ground during the last sub-step (the agent's
@@ -175,7 +184,7 @@ impl DroneModel {
         dt: f64,
         substeps: usize,
         walls: bool,
-        scratch: &mut Vec<super::contact::Point>,
+        scratch: &mut super::solver::ContactScratch,
     ) -> Contacts {
         let (hover, inertia, p) = (self.hover, self.inertia, &self.params);
         let rotor_inertia = Vector3::from(ROTOR_INERTIA);
@@ -193,25 +202,32 @@ impl DroneModel {
             spin_change += target - s.spins[i];
             s.spins[i] = target;
         }
-        let mut wb = s.q.inverse() * s.w;
-        wb.z -= p.reaction_share * ROTOR_INERTIA[2] * spin_change / inertia.z;
-        s.w = s.q * wb;
+        s.wb.z -= p.reaction_share * ROTOR_INERTIA[2] * spin_change / inertia.z;
         let spin_momentum = ROTOR_INERTIA[2] * s.spins.iter().sum::<f64>();
         let mean_square_spin = s.spins.iter().map(|x| x * x).sum::<f64>() / 4.0;
         let total_force = up * thrusts.iter().sum::<f64>();
         let arm: Vector3<f64> = ROTORS.iter().zip(&thrusts).map(|(r, f)| Vector3::from(*r) * *f).sum();
         let h = dt / substeps as f64;
         let mut contacts = Contacts::default();
+        // The angular velocity stays in the body frame: PyBullet's world-frame update
+        // `q <- exp(h w) q` is `q <- q exp(h w_b)` with `w_b = q^-1 w`.
         for _ in 0..substeps {
-            let to_body = s.q.inverse();
-            let wb = to_body * s.w;
+            let wb = s.wb;
             // The thrusts are parallel (all along the step's initial up vector), so their moment
             // is the thrust-weighted arm crossed with that direction in the body frame.
-            let mut torque = arm.cross(&(to_body * up));
+            let mut torque = arm.cross(&s.q.inverse_transform_vector(&up));
             torque += damping(&Vector3::from(BODY_INERTIA), &wb, p.angular_damping);
+            // Each rotor's damping `-I_r (w_b + s_i z) k (1 + |w_b + s_i z|)`, summed over the
+            // rotors: `-I_r (w_b sum_i f_i + z sum_i s_i f_i)` with `f_i = k (1 + |w_b + s_i z|)`.
+            let across = wb.x * wb.x + wb.y * wb.y;
+            let (mut sum_f, mut sum_spin_f) = (0.0, 0.0);
             for &spin in &s.spins {
-                torque += damping(&rotor_inertia, &(wb + Vector3::new(0.0, 0.0, spin)), p.angular_damping);
+                let f =
+                    p.angular_damping + p.angular_damping * (across + (wb.z + spin) * (wb.z + spin)).sqrt();
+                sum_f += f;
+                sum_spin_f += spin * f;
             }
+            torque -= rotor_inertia.component_mul(&(wb * sum_f + Vector3::new(0.0, 0.0, sum_spin_f)));
             let momentum = inertia.component_mul(&wb) + Vector3::new(0.0, 0.0, spin_momentum);
             let mut wdot = (torque - wb.cross(&momentum)).component_mul(&self.inv_inertia);
             let extra = p.spin_damping * h * mean_square_spin;
@@ -221,10 +237,10 @@ impl DroneModel {
                 -(BODY_MASS + 4.0 * ROTOR_MASS) * s.v * (p.linear_damping + p.linear_damping * s.v.norm());
             let force = total_force + drag - Vector3::new(0.0, 0.0, MASS * GRAVITY);
             s.v += force * (h / MASS);
-            s.w = s.q * (wb + h * wdot);
+            s.wb = wb + h * wdot;
             contacts = super::contact::resolve(&self.params, &self.inv_inertia, s, h, walls, scratch);
             s.p += h * s.v;
-            s.q = rotation_by(&(s.w * h)) * s.q;
+            s.q *= rotation_by(&(s.wb * h));
         }
         contacts
     }
@@ -252,12 +268,16 @@ fn rotation_by(a: &Vector3<f64>) -> UnitQuaternion<f64> {
     if t > 0.0625 {
         return UnitQuaternion::from_scaled_axis(*a);
     }
-    // cos x = sum (-t)^k / (2k)!, sin x / (2x) = sum (-t)^k / (2 (2k+1)!) for x^2 = t, k <= 6.
-    let (mut cos, mut sinc) = (0.0, 0.0);
-    for k in (0..7).rev() {
-        cos = cos * -t + COS_SERIES[k];
-        sinc = sinc * -t + SINC_SERIES[k];
-    }
+    // cos x = sum (-t)^k / (2k)!, sin x / (2x) = sum (-t)^k / (2 (2k+1)!) for x^2 = t, k <= 6,
+    // each by Estrin's scheme (pairs of terms, then powers u^2, u^4): a short chain of dependent
+    // products, which is what a sub-step waits on.
+    let (u, u2) = (-t, t * t);
+    let u4 = u2 * u2;
+    let series = |c: &[f64; 7]| {
+        let (p01, p23, p45) = (c[0] + c[1] * u, c[2] + c[3] * u, c[4] + c[5] * u);
+        (p01 + u2 * p23) + u4 * (p45 + u2 * c[6])
+    };
+    let (cos, sinc) = (series(&COS_SERIES), series(&SINC_SERIES));
     UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(cos, a.x * sinc, a.y * sinc, a.z * sinc))
 }
 
@@ -277,6 +297,7 @@ pub(crate) fn roll_pitch(q: &UnitQuaternion<f64>) -> (f64, f64) {
 
 #[cfg(test)]
 mod tests {
+    use super::super::solver::ContactScratch;
     use super::*;
 
     fn at_rest_in_air() -> DroneState {
@@ -285,7 +306,7 @@ mod tests {
             p: Vector3::new(0.0, 0.0, 5.0),
             v: Vector3::zeros(),
             q: UnitQuaternion::identity(),
-            w: Vector3::zeros(),
+            wb: Vector3::zeros(),
             spins: DIRECTIONS.map(|d| d * hover),
         }
     }
@@ -314,10 +335,10 @@ mod tests {
     fn zero_action_hovers_and_full_action_climbs_at_a_fifth_of_g() {
         let params = DroneModel::new(DroneParams::default());
         let mut s = at_rest_in_air();
-        params.step(&mut s, &[0.0; 4], 1.0 / 60.0, 2, false, &mut Vec::new());
-        assert!(s.v.norm() < 1e-9 && s.w.norm() < 1e-9);
+        params.step(&mut s, &[0.0; 4], 1.0 / 60.0, 2, false, &mut ContactScratch::default());
+        assert!(s.v.norm() < 1e-9 && s.wb.norm() < 1e-9);
         let mut s = at_rest_in_air();
-        params.step(&mut s, &[1.0; 4], 1.0 / 60.0, 2, false, &mut Vec::new());
+        params.step(&mut s, &[1.0; 4], 1.0 / 60.0, 2, false, &mut ContactScratch::default());
         // (1.1^2 - 1) g = 2.06 m/s^2 (the real simulator: 2.06).
         assert!((s.v.z * 60.0 - 0.21 * GRAVITY).abs() < 0.01, "{}", s.v.z * 60.0);
     }
@@ -328,7 +349,8 @@ mod tests {
         let mut s = DroneState { p: Vector3::new(0.0, 0.0, 0.17), spins: [0.0; 4], ..at_rest_in_air() };
         let mut touched = false;
         for _ in 0..30 {
-            touched |= params.step(&mut s, &[-1.0; 4], 1.0 / 60.0, 2, false, &mut Vec::new()).body;
+            touched |=
+                params.step(&mut s, &[-1.0; 4], 1.0 / 60.0, 2, false, &mut ContactScratch::default()).body;
         }
         assert!(touched && (s.p.z - 0.17).abs() < 0.01 && s.v.norm() < 0.05, "{s:?}");
     }
@@ -339,12 +361,13 @@ mod tests {
         let mut s = at_rest_in_air();
         // More thrust on rotor 1 (-y) than rotor 3 (+y): a negative roll rate (the real
         // simulator: -0.072 after one step of [0, 1, 0, 0]).
-        params.step(&mut s, &[0.0, 1.0, 0.0, 0.0], 1.0 / 60.0, 2, false, &mut Vec::new());
-        assert!((s.w.x + 0.072).abs() < 0.005, "{}", s.w.x);
+        params.step(&mut s, &[0.0, 1.0, 0.0, 0.0], 1.0 / 60.0, 2, false, &mut ContactScratch::default());
+        let w = s.world_angular_velocity();
+        assert!((w.x + 0.072).abs() < 0.005, "{}", w.x);
         let mut s = at_rest_in_air();
         // Faster counter-clockwise rotors: the body turns clockwise (the real simulator: -0.74).
-        params.step(&mut s, &[1.0, -1.0, 1.0, -1.0], 1.0 / 60.0, 2, false, &mut Vec::new());
-        assert!(s.w.z < -0.1);
+        params.step(&mut s, &[1.0, -1.0, 1.0, -1.0], 1.0 / 60.0, 2, false, &mut ContactScratch::default());
+        assert!(s.world_angular_velocity().z < -0.1);
     }
 
     /// Free flight at 5 m against the real simulator (`scripts/fits/drone_probe.py` prints the
@@ -353,11 +376,12 @@ mod tests {
     fn free_flight_matches_the_real_simulator() {
         let model = DroneModel::new(DroneParams::default());
         let decay = |w0: Vector3<f64>, dt: f64, substeps: usize, steps: usize| {
-            let mut s = DroneState { w: w0, ..at_rest_in_air() };
+            // At rest the body and world frames agree.
+            let mut s = DroneState { wb: w0, ..at_rest_in_air() };
             for _ in 0..steps {
-                model.step(&mut s, &[0.0; 4], dt, substeps, false, &mut Vec::new());
+                model.step(&mut s, &[0.0; 4], dt, substeps, false, &mut ContactScratch::default());
             }
-            s.w
+            s.world_angular_velocity()
         };
         // (initial rate, task's step and sub-steps, steps, the real simulator's rate after 0.6 s)
         for (w0, dt, sub, steps, real) in [
@@ -373,8 +397,9 @@ mod tests {
         let mut s = DroneState { spins: [0.0; 4], ..at_rest_in_air() };
         let real = [-0.7353, -1.0756, -1.4127, -1.7465];
         for want in real {
-            model.step(&mut s, &[1.0, -1.0, 1.0, -1.0], 1.0 / 60.0, 2, false, &mut Vec::new());
-            assert!((s.w.z - want).abs() < 0.2, "{} vs the real {want}", s.w.z);
+            model.step(&mut s, &[1.0, -1.0, 1.0, -1.0], 1.0 / 60.0, 2, false, &mut ContactScratch::default());
+            let w = s.world_angular_velocity();
+            assert!((w.z - want).abs() < 0.2, "{} vs the real {want}", w.z);
         }
     }
 }

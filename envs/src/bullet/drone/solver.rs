@@ -1,0 +1,283 @@
+//! The sequential impulses that push the Drone out of what it touches: non-penetration with an
+//! ERP bias, Coulomb friction, no restitution, a fixed number of Gauss-Seidel sweeps over the
+//! contact rows (PyBullet's solver, `numSolverIterations`), stopping early once a sweep no
+//! longer changes an impulse.
+//!
+//! The drone is one rigid body, so a row's speed is a linear function of the impulses applied
+//! so far: `speed_i = speed_i(0) + sum_j K_ij lambda_j` with `K_ij = d_i . d_j / m + a_i . I^-1
+//! a_j` (`d` the row's direction, `a` its moment arm). The sweeps run on the impulses alone
+//! with `K` worked out once, and the velocities change once at the end: the same updates as
+//! applying each impulse change to the velocities in turn, with a much shorter chain of
+//! dependent operations per row, which is what a sweep waits on.
+
+use nalgebra::Vector3;
+
+use super::physics::{DroneParams, MASS};
+
+/// `1 / m`, for products rather than divisions.
+const INV_MASS: f64 = 1.0 / MASS;
+/// The sweeps stop once no impulse changed by more than this in a sweep (N s).
+const CONVERGED: f64 = 1e-9;
+
+/// One contact: the penetration depth, the link (0 body, 1-4 rotors), whether the surface is the
+/// ground, the surface's friction and, per direction (normal, two tangents), the solver's [`Row`].
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Point {
+    pub depth: f64,
+    pub link: usize,
+    pub ground: bool,
+    pub friction: f64,
+    pub rows: [Row; 3],
+}
+
+/// One direction of a contact: the direction `d` (world frame), its moment arm `r x d` in the
+/// body frame (the point's speed along `d` is `v . d + w_b . (r x d)` for the body-frame angular
+/// velocity `w_b`), the body-frame angular velocity change of a unit impulse `I^-1 (r x d)` and
+/// the effective mass `1 / (1/m + (r x d) . I^-1 (r x d))`.
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct Row {
+    pub dir: Vector3<f64>,
+    pub arm: Vector3<f64>,
+    pub turn: Vector3<f64>,
+    pub effective: f64,
+}
+
+impl Row {
+    /// The row of direction `dir` (world frame; `body_dir` the same in the body frame) at the
+    /// body-frame point `r`.
+    pub fn new(
+        dir: Vector3<f64>,
+        body_dir: &Vector3<f64>,
+        r: &Vector3<f64>,
+        inv_inertia_body: &Vector3<f64>,
+    ) -> Self {
+        let arm = r.cross(body_dir);
+        let turn = inv_inertia_body.component_mul(&arm);
+        Self { dir, arm, turn, effective: 1.0 / (1.0 / MASS + arm.dot(&turn)) }
+    }
+}
+
+/// The contacts of one sub-step and the solver's buffers, kept so that a step does not allocate.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct ContactScratch {
+    pub(super) points: Vec<Point>,
+    /// `effective_i K_ij`, row-major.
+    gains: Vec<f64>,
+    /// `effective_i (speed_i(0) - bias_i)`.
+    starts: Vec<f64>,
+    impulses: Vec<f64>,
+}
+
+/// Runs the sweeps over `scratch.points` for a sub-step of `h` and applies the impulses to the
+/// velocity `v` (world frame) and the angular velocity `w` (body frame).
+pub(super) fn solve(
+    params: &DroneParams,
+    h: f64,
+    scratch: &mut ContactScratch,
+    v: &mut Vector3<f64>,
+    w: &mut Vector3<f64>,
+) {
+    let points = scratch.points.as_slice();
+    match points.len() {
+        1 => solve_fixed::<3>(params, h, points, v, w),
+        2 => solve_fixed::<6>(params, h, points, v, w),
+        3 => solve_fixed::<9>(params, h, points, v, w),
+        4 => solve_fixed::<12>(params, h, points, v, w),
+        _ => solve_any(params, h, scratch, v, w),
+    }
+}
+
+/// `effective (speed(0) - bias)` of row `d` of `point`: its scaled speed before any impulse.
+#[inline(always)]
+fn start(params: &DroneParams, h: f64, point: &Point, d: usize, v: &Vector3<f64>, w: &Vector3<f64>) -> f64 {
+    let row = &point.rows[d];
+    let bias = if d == 0 { params.erp * point.depth / h } else { 0.0 };
+    row.effective * (v.dot(&row.dir) + w.dot(&row.arm) - bias)
+}
+
+/// `effective_i K_ij`: how much a unit impulse on `other` changes `row`'s scaled speed.
+#[inline(always)]
+fn gain(row: &Row, other: &Row) -> f64 {
+    row.effective * (row.dir.dot(&other.dir) * INV_MASS + row.arm.dot(&other.turn))
+}
+
+/// The accumulated impulse of row `d` after its update from `old` at scaled speed
+/// `scaled_speed`: the normal row never pulls, the friction rows stay within the friction cone
+/// of the point's normal impulse `normal`.
+#[inline(always)]
+fn updated(d: usize, old: f64, scaled_speed: f64, friction: f64, normal: f64) -> f64 {
+    if d == 0 {
+        (old - scaled_speed).max(0.0)
+    } else {
+        let limit = friction * normal;
+        (old - scaled_speed).clamp(-limit, limit)
+    }
+}
+
+/// [`solve_any`] for `N / 3` points, its sums unrolled.
+fn solve_fixed<const N: usize>(
+    params: &DroneParams,
+    h: f64,
+    points: &[Point],
+    v: &mut Vector3<f64>,
+    w: &mut Vector3<f64>,
+) {
+    let points = &points[..N / 3];
+    let rows: [&Row; N] = std::array::from_fn(|i| &points[i / 3].rows[i % 3]);
+    let starts: [f64; N] = std::array::from_fn(|i| start(params, h, &points[i / 3], i % 3, v, w));
+    let gains: [[f64; N]; N] = std::array::from_fn(|i| std::array::from_fn(|j| gain(rows[i], rows[j])));
+    let mut impulses = [0.0; N];
+    for _ in 0..params.iterations {
+        let mut change: f64 = 0.0;
+        for i in 0..N {
+            let mut scaled_speed = starts[i];
+            // From row i on round to row i - 1, which changed last.
+            for k in 0..N {
+                let j = if i + k < N { i + k } else { i + k - N };
+                scaled_speed += gains[i][j] * impulses[j];
+            }
+            let old = impulses[i];
+            let total = updated(i % 3, old, scaled_speed, points[i / 3].friction, impulses[i - i % 3]);
+            impulses[i] = total;
+            change = change.max((total - old).abs());
+        }
+        if change < CONVERGED {
+            break;
+        }
+    }
+    apply(rows.into_iter().zip(impulses), v, w);
+}
+
+/// The sweeps over any number of points.
+fn solve_any(
+    params: &DroneParams,
+    h: f64,
+    scratch: &mut ContactScratch,
+    v: &mut Vector3<f64>,
+    w: &mut Vector3<f64>,
+) {
+    let ContactScratch { points, gains, starts, impulses } = scratch;
+    let n = 3 * points.len();
+    gains.clear();
+    starts.clear();
+    for point in points.iter() {
+        for (d, row) in point.rows.iter().enumerate() {
+            starts.push(start(params, h, point, d, v, w));
+            gains.extend(points.iter().flat_map(|p| &p.rows).map(|other| gain(row, other)));
+        }
+    }
+    impulses.clear();
+    impulses.resize(n, 0.0);
+    for _ in 0..params.iterations {
+        // Largest impulse change of the sweep: the sweeps stop once they no longer change.
+        let mut change: f64 = 0.0;
+        for (k, point) in points.iter().enumerate() {
+            for d in 0..3 {
+                let i = 3 * k + d;
+                let gains = &gains[i * n..(i + 1) * n];
+                // The row before changed last: its term comes last, the rest of the sum is ready
+                // before it.
+                let mut scaled_speed = starts[i];
+                for (g, l) in gains[i..].iter().zip(&impulses[i..]) {
+                    scaled_speed += g * l;
+                }
+                for (g, l) in gains[..i].iter().zip(&impulses[..i]) {
+                    scaled_speed += g * l;
+                }
+                let old = impulses[i];
+                let total = updated(d, old, scaled_speed, point.friction, impulses[3 * k]);
+                impulses[i] = total;
+                change = change.max((total - old).abs());
+            }
+        }
+        if change < CONVERGED {
+            break;
+        }
+    }
+    apply(points.iter().flat_map(|p| &p.rows).zip(impulses.iter().copied()), v, w);
+}
+
+/// Applies the accumulated impulses of the rows to the velocities.
+fn apply<'a>(rows: impl Iterator<Item = (&'a Row, f64)>, v: &mut Vector3<f64>, w: &mut Vector3<f64>) {
+    for (row, impulse) in rows {
+        *v += row.dir * (impulse * INV_MASS);
+        *w += row.turn * impulse;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::{Rng, SeedableRng};
+
+    use super::super::physics::random_unit_box_vector;
+    use super::*;
+
+    /// The sweeps as PyBullet writes them: each row's speed from the velocities, each impulse
+    /// change applied to the velocities at once.
+    fn reference(params: &DroneParams, h: f64, points: &[Point], v: &mut Vector3<f64>, w: &mut Vector3<f64>) {
+        let mut impulse = vec![[0.0f64; 3]; points.len()];
+        for _ in 0..params.iterations {
+            let mut change: f64 = 0.0;
+            for (point, impulse) in points.iter().zip(impulse.iter_mut()) {
+                let bias = params.erp * point.depth / h;
+                for (d, row) in point.rows.iter().enumerate() {
+                    let speed = v.dot(&row.dir) + w.dot(&row.arm);
+                    let total = if d == 0 {
+                        (impulse[0] + (bias - speed) * row.effective).max(0.0)
+                    } else {
+                        let limit = point.friction * impulse[0];
+                        (impulse[d] - speed * row.effective).clamp(-limit, limit)
+                    };
+                    let applied = total - impulse[d];
+                    impulse[d] = total;
+                    *v += row.dir * (applied / MASS);
+                    *w += row.turn * applied;
+                    change = change.max(applied.abs());
+                }
+            }
+            if change < 1e-9 {
+                break;
+            }
+        }
+    }
+
+    #[test]
+    fn the_sweeps_on_the_impulses_are_the_sweeps_on_the_velocities() {
+        let params = DroneParams::default();
+        let inv_inertia = Vector3::new(1.0 / 0.057, 1.0 / 0.057, 1.0 / 0.087);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        let mut scratch = ContactScratch::default();
+        let mut pushed = 0;
+        for trial in 0..3000 {
+            // One to seven points (the fixed sizes and the general one) on one or two surfaces.
+            let count = 1 + trial % 7;
+            scratch.points.clear();
+            for k in 0..count {
+                let normal =
+                    if k % 2 == 0 { Vector3::z() } else { random_unit_box_vector(&mut rng).normalize() };
+                let first = normal.cross(&Vector3::y()).normalize();
+                let dirs = [normal, first, normal.cross(&first)];
+                let r = random_unit_box_vector(&mut rng) * 0.5;
+                scratch.points.push(Point {
+                    depth: rng.random_range(0.0..0.02),
+                    link: k % 5,
+                    ground: k % 2 == 0,
+                    friction: 0.4,
+                    rows: dirs.map(|d| Row::new(d, &d, &r, &inv_inertia)),
+                });
+            }
+            let (v0, w0) = (random_unit_box_vector(&mut rng) * 3.0, random_unit_box_vector(&mut rng) * 5.0);
+            let (mut v, mut w) = (v0, w0);
+            solve(&params, 1.0 / 60.0, &mut scratch, &mut v, &mut w);
+            let (mut v_ref, mut w_ref) = (v0, w0);
+            reference(&params, 1.0 / 60.0, &scratch.points, &mut v_ref, &mut w_ref);
+            // Equal up to rounding (and the last sweep either form may stop before, below 1e-9).
+            assert!(
+                (v - v_ref).amax() < 1e-7 && (w - w_ref).amax() < 1e-6,
+                "{count} points: {v:?} {w:?} vs {v_ref:?} {w_ref:?}"
+            );
+            pushed += usize::from((v - v0).norm() > 1e-3);
+        }
+        assert!(pushed > 1000, "most trials push: {pushed} of 3000");
+    }
+}
