@@ -107,7 +107,7 @@ fn drone_terminates_when_it_rolls_over_and_is_penalised() {
 #[test]
 fn drone_circle_open_loop_ends_are_reported() {
     // Every recorded Circle episode ends by flipping over (after 14-62 steps). Open loop over
-    // 1.4-6 s of 0.1 s steps with ground contacts this is chaotic: the model flips later (31-138
+    // 1.4-6 s of 0.1 s steps with ground contacts this is chaotic: the model flips later (31-120
     // steps, four of five), and when changes with the rounding of the contact solver.
     // Reported, and checked only for what holds: every episode ends, at the limit or flipped.
     let mut env = DroneEnv::circle();

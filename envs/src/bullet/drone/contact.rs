@@ -88,8 +88,8 @@ impl BodyPoints {
         // in the rotor plane, the disc's face on the side the normal points away from.
         let along = normal.z;
         let in_plane = Vector3::new(-normal.x, -normal.y, 0.0);
-        let reach =
-            if in_plane.norm() > 1e-9 { DISC_RADIUS * in_plane.normalize() } else { Vector3::zeros() };
+        let length = in_plane.norm();
+        let reach = if length > 1e-9 { in_plane * (DISC_RADIUS / length) } else { Vector3::zeros() };
         Self { rim: reach - Vector3::new(0.0, 0.0, DISC_HALF_THICKNESS * along.signum()) }
     }
 

@@ -170,7 +170,7 @@ impl DroneModel {
 
     /// Thrust of a rotor at `speed` (rad/s) with inflow `v0` along the rotor axis (N).
     fn thrust(&self, speed: f64, v0: f64) -> f64 {
-        let u = speed / std::f64::consts::TAU * PROP_PITCH;
+        let u = speed * (PROP_PITCH / std::f64::consts::TAU);
         self.thrust_gain * (u * u - u * v0)
     }
 

@@ -95,6 +95,14 @@ fn start(params: &DroneParams, h: f64, point: &Point, d: usize, v: &Vector3<f64>
     row.effective * (v.dot(&row.dir) + w.dot(&row.arm) - bias)
 }
 
+/// Whether every point moves away faster than its bias asks (each normal row's scaled speed is
+/// at least zero): the first sweep would leave every impulse at zero (no normal impulse, so no
+/// friction either) and stop there, so the sweeps are not needed at all.
+#[inline(always)]
+fn separating(starts: &[f64]) -> bool {
+    starts.iter().step_by(3).all(|&s| s >= 0.0)
+}
+
 /// `effective_i K_ij`: how much a unit impulse on `other` changes `row`'s scaled speed.
 #[inline(always)]
 fn gain(row: &Row, other: &Row) -> f64 {
@@ -125,6 +133,9 @@ fn solve_fixed<const N: usize>(
     let points = &points[..N / 3];
     let rows: [&Row; N] = std::array::from_fn(|i| &points[i / 3].rows[i % 3]);
     let starts: [f64; N] = std::array::from_fn(|i| start(params, h, &points[i / 3], i % 3, v, w));
+    if separating(&starts) {
+        return;
+    }
     let gains: [[f64; N]; N] = std::array::from_fn(|i| std::array::from_fn(|j| gain(rows[i], rows[j])));
     let mut impulses = [0.0; N];
     for _ in 0..params.iterations {
@@ -160,11 +171,13 @@ fn solve_any(
     let n = 3 * points.len();
     gains.clear();
     starts.clear();
-    for point in points.iter() {
-        for (d, row) in point.rows.iter().enumerate() {
-            starts.push(start(params, h, point, d, v, w));
-            gains.extend(points.iter().flat_map(|p| &p.rows).map(|other| gain(row, other)));
-        }
+    let (v0, w0) = (*v, *w);
+    starts.extend(points.iter().flat_map(|point| (0..3).map(move |d| start(params, h, point, d, &v0, &w0))));
+    if separating(starts) {
+        return;
+    }
+    for row in points.iter().flat_map(|p| &p.rows) {
+        gains.extend(points.iter().flat_map(|p| &p.rows).map(|other| gain(row, other)));
     }
     impulses.clear();
     impulses.resize(n, 0.0);
