@@ -16,8 +16,10 @@ const CIRCLE_GROUND_HALF: f64 = 15.0;
 const WALL_APOTHEM: f64 = 11.9;
 const WALL_HEIGHT: f64 = 2.0;
 const WALL_THICKNESS: f64 = 0.2;
-/// The Circle walls' outer corners' distance from the origin: beyond it no wall is within reach
-/// from inside (a drone that went over the walls and flies or falls on outside skips them).
+/// Just beyond the octagon's corners (11.95 m / cos(pi/8) = 12.93 m from the origin for the
+/// walls' mid-planes): a drone farther out went over the walls and skips them. The walls are
+/// planes within their range of [`WALL_APOTHEM`], so without this bound a drone far outside
+/// could touch the plane of a wall well past that wall's end.
 const WALL_OUTER_RADIUS: f64 = 13.0;
 
 /// A surface the drone may touch: its normal towards the drone and the two tangents of the

@@ -61,8 +61,8 @@ pub struct DroneEnv {
     action: [f64; 4],
     /// Bounds of the constraint signals, from `spec.cost`.
     bounds: Vec<f64>,
-    /// The contact solver's points, kept so a step does not allocate.
-    contact_points: solver::ContactScratch,
+    /// The contact solver's points and buffers, kept so a step does not allocate.
+    contact_scratch: solver::ContactScratch,
 }
 
 impl DroneEnv {
@@ -105,7 +105,7 @@ impl DroneEnv {
             clock: EpisodeClock::default(),
             action: [0.0; 4],
             bounds,
-            contact_points: solver::ContactScratch::default(),
+            contact_scratch: solver::ContactScratch::default(),
         }
     }
 
@@ -260,7 +260,7 @@ impl Env for DroneEnv {
             self.spec.dt,
             self.substeps,
             walls,
-            &mut self.contact_points,
+            &mut self.contact_scratch,
         );
         out.obs.resize(self.spec.obs_dim(), 0.0);
         self.write_observation(&mut out.obs);
