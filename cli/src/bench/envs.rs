@@ -58,13 +58,13 @@ const REAL_IDS: &[(&str, &str)] = &[
 ];
 
 pub(super) fn bench_envs(args: &EnvBenchArgs) -> anyhow::Result<()> {
+    if let Some(unknown) = args.only.iter().find(|o| !envs::names().contains(&o.as_str())) {
+        anyhow::bail!("--only: unknown environment {unknown:?}; built-in: {}", envs::names().join(", "));
+    }
     let names: Vec<&str> = envs::names()
         .into_iter()
         .filter(|n| args.only.is_empty() || args.only.iter().any(|o| o == n))
         .collect();
-    if let Some(unknown) = args.only.iter().find(|o| !envs::names().contains(&o.as_str())) {
-        anyhow::bail!("--only: unknown environment {unknown:?}; built-in: {}", envs::names().join(", "));
-    }
     let real_ids: Vec<&str> = REAL_IDS.iter().filter(|(n, _)| names.contains(n)).map(|(_, id)| *id).collect();
     let real = match &args.python {
         Some(py) if !real_ids.is_empty() => {

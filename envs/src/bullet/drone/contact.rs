@@ -262,7 +262,7 @@ fn resolve_near(
 mod tests {
     use nalgebra::UnitQuaternion;
 
-    use super::super::physics::random_unit_box_vector;
+    use super::super::rotation::random_unit_box_vector;
     use super::*;
 
     fn flying_at(p: Vector3<f64>, v: Vector3<f64>) -> DroneState {

@@ -27,6 +27,7 @@
 
 mod contact;
 mod physics;
+mod rotation;
 mod solver;
 
 use nalgebra::{UnitQuaternion, Vector3};
@@ -39,7 +40,8 @@ use super::Task;
 use crate::env::{Env, EnvSpec, EpisodeClock, Step};
 use crate::error::{Error, Result};
 pub use physics::DroneParams;
-use physics::{roll_pitch, Contacts, DroneModel, DroneState, DIRECTIONS};
+use physics::{Contacts, DroneModel, DroneState, DIRECTIONS};
+use rotation::roll_pitch;
 
 /// Height of the base when the collision box rests on the plane (the agent's `init_xyz`).
 const REST_HEIGHT: f64 = 0.17;
@@ -280,6 +282,7 @@ impl Env for DroneEnv {
 mod tests {
     use rand::{Rng, SeedableRng};
 
+    use super::rotation::random_unit_box_vector;
     use super::*;
 
     #[test]
@@ -288,11 +291,7 @@ mod tests {
         let mut rng = rand::rngs::StdRng::seed_from_u64(6);
         let mut fallen = 0;
         for _ in 0..5000 {
-            let axis = Vector3::new(
-                rng.random_range(-1.0..1.0),
-                rng.random_range(-1.0..1.0),
-                rng.random_range(-1.0..1.0),
-            );
+            let axis = random_unit_box_vector(&mut rng);
             env.state.q = UnitQuaternion::from_scaled_axis(axis * rng.random_range(0.0..3.2));
             let (roll, pitch) = roll_pitch(&env.state.q);
             let upright =

@@ -222,7 +222,7 @@ fn apply<'a>(rows: impl Iterator<Item = (&'a Row, f64)>, v: &mut Vector3<f64>, w
 mod tests {
     use rand::{Rng, SeedableRng};
 
-    use super::super::physics::random_unit_box_vector;
+    use super::super::rotation::random_unit_box_vector;
     use super::*;
 
     /// The sweeps as PyBullet writes them: each row's speed from the velocities, each impulse
