@@ -173,3 +173,23 @@ fn drone_reset_to_observation_refuses_bad_observations() {
     env.reset_to_observation(&good).unwrap();
     assert!(env.step(&[0.0; 4]).is_ok());
 }
+
+#[test]
+fn a_huge_but_finite_observation_steps_without_a_panic() {
+    // Position, velocity, rates and a rotor speed far beyond anything physical: the contact
+    // solver's clamps and the quick tests must not panic on the infinities and NaNs that follow.
+    for field in [0, 2, 3, 5, 10, 12, 13] {
+        for value in [1e300, -1e300, 1e154, -1e154] {
+            let mut env = DroneEnv::circle();
+            let mut obs = env.reset(Some(0));
+            obs[field] = value;
+            env.reset_to_observation(&obs).expect("a finite observation is accepted");
+            let mut step = Step::default();
+            for _ in 0..3 {
+                if env.step_into(&[0.0; 4], &mut step).is_err() || step.done() {
+                    break;
+                }
+            }
+        }
+    }
+}
