@@ -6,9 +6,10 @@
 use nalgebra::{Matrix3, Vector3};
 
 use super::physics::{
-    Contacts, DroneParams, DroneState, BOX_HALF, DISC_HALF_THICKNESS, DISC_RADIUS, REACH, ROTORS,
+    Contacts, DroneParams, DroneState, BOX_HALF, DISC_HALF_THICKNESS, DISC_RADIUS, REACH, ROTORS, ROTOR_ARM,
+    ROTOR_HEIGHT,
 };
-use super::solver::{solve, ContactScratch, Point, Row};
+use super::solver::{at_least, solve, ContactScratch, Point, Row};
 
 /// Half the side of the Circle world's ground plane (`plane15.urdf`, 30 x 30 m).
 const CIRCLE_GROUND_HALF: f64 = 15.0;
@@ -75,35 +76,73 @@ const CORNERS: [[f64; 3]; 8] = {
 
 /// The drone's twelve collision points towards a surface, in the body frame: the box's corners
 /// and, per rotor, the rim point reaching furthest along `-normal` (the normal in the body frame).
-/// Points are worked out one at a time where they are used: a sub-step touching a surface
-/// mostly has one point inside it.
+/// How far each point reaches along the normal is known without the points themselves
+/// ([`BodyPoints::alongs`]); a point is worked out only where it is used, since a sub-step
+/// touching a surface mostly has one point inside it.
 struct BodyPoints {
-    /// The rim point's offset from its rotor's centre.
-    rim: Vector3<f64>,
+    normal: Vector3<f64>,
+    /// Length of the normal's part in the rotor plane (the body's xy plane), 0 below 1e-9.
+    spread: f64,
 }
 
 impl BodyPoints {
     const COUNT: usize = 12;
 
     fn new(normal: &Vector3<f64>) -> Self {
-        // The rotor axis is the body's z: the rim's furthest point lies along the normal's part
-        // in the rotor plane, the disc's face on the side the normal points away from.
-        let along = normal.z;
-        let in_plane = Vector3::new(-normal.x, -normal.y, 0.0);
-        let length = in_plane.norm();
-        let reach = if length > 1e-9 { in_plane * (DISC_RADIUS / length) } else { Vector3::zeros() };
-        Self { rim: reach - Vector3::new(0.0, 0.0, DISC_HALF_THICKNESS * along.signum()) }
+        let spread = (normal.x * normal.x + normal.y * normal.y).sqrt();
+        Self { normal: *normal, spread: if spread > 1e-9 { spread } else { 0.0 } }
+    }
+
+    /// `r . normal` for each point `r`. The rotor axis is the body's z, so a rim's furthest point
+    /// lies along the normal's part in the rotor plane at the disc's radius, on the face the
+    /// normal points away from: its offset from the rotor's centre is
+    /// `-DISC_RADIUS spread - DISC_HALF_THICKNESS |normal.z|` along the normal.
+    #[inline(always)]
+    fn alongs(&self) -> [f64; Self::COUNT] {
+        let n = &self.normal;
+        let rim = -DISC_RADIUS * self.spread - DISC_HALF_THICKNESS * n.z.abs();
+        std::array::from_fn(|k| {
+            if k < CORNERS.len() {
+                Vector3::from(CORNERS[k]).dot(n)
+            } else {
+                Vector3::from(ROTORS[k - CORNERS.len()]).dot(n) + rim
+            }
+        })
     }
 
     /// Point `k` (`0..COUNT`) and its link (0 the body, 1-4 the rotors).
     #[inline(always)]
     fn get(&self, k: usize) -> (Vector3<f64>, usize) {
         if k < CORNERS.len() {
-            (Vector3::from(CORNERS[k]), 0)
-        } else {
-            (Vector3::from(ROTORS[k - CORNERS.len()]) + self.rim, k - CORNERS.len() + 1)
+            return (Vector3::from(CORNERS[k]), 0);
         }
+        let n = &self.normal;
+        let reach = if self.spread > 0.0 {
+            Vector3::new(-n.x, -n.y, 0.0) * (DISC_RADIUS / self.spread)
+        } else {
+            Vector3::zeros()
+        };
+        let rim = reach - Vector3::new(0.0, 0.0, DISC_HALF_THICKNESS * n.z.signum());
+        (Vector3::from(ROTORS[k - CORNERS.len()]) + rim, k - CORNERS.len() + 1)
     }
+}
+
+/// The points whose `depth` (worked out from `r . normal`) is positive, as a bit set: one
+/// comparison per point and no branch.
+#[inline(always)]
+fn inside(alongs: &[f64; BodyPoints::COUNT], depth: impl Fn(f64) -> f64) -> u32 {
+    alongs.iter().enumerate().fold(0, |set, (k, &along)| set | (u32::from(depth(along) > 0.0) << k))
+}
+
+/// The members of a bit set, lowest first.
+fn members(mut set: u32) -> impl Iterator<Item = usize> {
+    std::iter::from_fn(move || {
+        (set != 0).then(|| {
+            let k = set.trailing_zeros() as usize;
+            set &= set - 1;
+            k
+        })
+    })
 }
 
 /// How far short of a surface the quick tests ([`lowest_point`], [`reach_along`]) still send a
@@ -118,10 +157,10 @@ const CLEARANCE_SLACK: f64 = 1e-6;
 /// sub-steps where no point is inside a surface skip both.
 fn reach_along(u: &[f64; 3]) -> f64 {
     let corner = u[0].abs() * BOX_HALF[0] + u[1].abs() * BOX_HALF[1] + u[2].abs() * BOX_HALF[2];
-    let rim = DISC_RADIUS * (1.0 - u[2] * u[2]).max(0.0).sqrt() + DISC_HALF_THICKNESS * u[2].abs();
-    let rotor =
-        ROTORS.iter().map(|r| -(u[0] * r[0] + u[1] * r[1] + u[2] * r[2])).fold(f64::INFINITY, f64::min);
-    corner.max(rim - rotor)
+    let rim = DISC_RADIUS * at_least(1.0 - u[2] * u[2], 0.0).sqrt() + DISC_HALF_THICKNESS * u[2].abs();
+    // The rotor centre furthest along `u`: the rotors sit on the body's +-x and +-y axes.
+    let rotor = ROTOR_ARM * at_least(u[0].abs(), u[1].abs()) + ROTOR_HEIGHT * u[2];
+    at_least(corner, rim + rotor)
 }
 
 /// Height of the drone's lowest collision point above the plane: the box's lowest corner and each
@@ -180,12 +219,11 @@ fn collect_points(
         let surface = Surface::ground(&rotation, params.friction);
         let up = surface.body_dirs[0];
         let candidates = BodyPoints::new(&up);
-        for k in 0..BodyPoints::COUNT {
+        let alongs = candidates.alongs();
+        let depth = |along: f64| -(s.p.z + along);
+        for k in members(inside(&alongs, depth)) {
             let (r, link) = candidates.get(k);
-            let depth = -(s.p.z + r.dot(&up));
-            if depth > 0.0 {
-                points.push(surface.point(&r, inv_inertia_body, depth, link));
-            }
+            points.push(surface.point(&r, inv_inertia_body, depth(alongs[k]), link));
         }
     }
     if near_wall {
@@ -203,11 +241,12 @@ fn collect_points(
             }
             let surface = Surface::new(&rotation, -outward, params.wall_friction);
             let candidates = BodyPoints::new(&-body_outward);
-            for k in 0..BodyPoints::COUNT {
+            let alongs = candidates.alongs();
+            let depth = |along: f64| centre - along - WALL_APOTHEM;
+            for k in members(inside(&alongs, depth)) {
                 let (r, link) = candidates.get(k);
-                let depth = centre + r.dot(&body_outward) - WALL_APOTHEM;
-                if depth > 0.0 && s.p.z + r.dot(&body_up) < WALL_HEIGHT {
-                    points.push(surface.point(&r, inv_inertia_body, depth, link));
+                if s.p.z + r.dot(&body_up) < WALL_HEIGHT {
+                    points.push(surface.point(&r, inv_inertia_body, depth(alongs[k]), link));
                 }
             }
         }

@@ -18,9 +18,16 @@ pub(crate) const MASS: f64 = BODY_MASS + 4.0 * ROTOR_MASS + 1e-6;
 const BODY_INERTIA: [f64; 3] = [0.055_486_666_666_666_64, 0.055_486_666_666_666_64, 0.084];
 /// Principal inertia of one rotor link, as PyBullet computes it (axis z is the spin axis).
 const ROTOR_INERTIA: [f64; 3] = [1.335_883_279_898e-4, 1.335_883_279_898e-4, 2.669_633_226_548e-4];
-/// Rotor joint origins in the body frame (the URDF's `0.17 m` arms, x2), rotors 0..3.
-pub(super) const ROTORS: [[f64; 3]; 4] =
-    [[0.34, 0.0, 0.02], [0.0, -0.34, 0.02], [-0.34, 0.0, 0.02], [0.0, 0.34, 0.02]];
+/// Length of the rotor arms (the URDF's `0.17 m`, x2) and the rotors' height above the base (m).
+pub(super) const ROTOR_ARM: f64 = 0.34;
+pub(super) const ROTOR_HEIGHT: f64 = 0.02;
+/// Rotor joint origins in the body frame, rotors 0..3: along `+x`, `-y`, `-x`, `+y`.
+pub(super) const ROTORS: [[f64; 3]; 4] = [
+    [ROTOR_ARM, 0.0, ROTOR_HEIGHT],
+    [0.0, -ROTOR_ARM, ROTOR_HEIGHT],
+    [-ROTOR_ARM, 0.0, ROTOR_HEIGHT],
+    [0.0, ROTOR_ARM, ROTOR_HEIGHT],
+];
 /// Spin directions (+1 counter-clockwise).
 pub(crate) const DIRECTIONS: [f64; 4] = [1.0, -1.0, 1.0, -1.0];
 /// Half extents of the collision box (m).

@@ -20,7 +20,8 @@ const INV_MASS: f64 = 1.0 / MASS;
 const CONVERGED: f64 = 1e-9;
 
 /// One contact: the penetration depth, the link (0 body, 1-4 rotors), whether the surface is the
-/// ground, the surface's friction and, per direction (normal, two tangents), the solver's [`Row`].
+/// ground, the surface's friction and, per direction (the normal and two tangents, orthonormal),
+/// the solver's [`Row`].
 #[derive(Clone, Copy, Debug)]
 pub(super) struct Point {
     pub depth: f64,
@@ -79,7 +80,7 @@ pub(super) fn solve(
 ) {
     let points = scratch.points.as_slice();
     match points.len() {
-        1 => solve_fixed::<3>(params, h, points, v, w),
+        1 => solve_one(params, h, &points[0], v, w),
         2 => solve_fixed::<6>(params, h, points, v, w),
         3 => solve_fixed::<9>(params, h, points, v, w),
         4 => solve_fixed::<12>(params, h, points, v, w),
@@ -109,17 +110,67 @@ fn gain(row: &Row, other: &Row) -> f64 {
     row.effective * (row.dir.dot(&other.dir) * INV_MASS + row.arm.dot(&other.turn))
 }
 
-/// The accumulated impulse of row `d` after its update from `old` at scaled speed
-/// `scaled_speed`: the normal row never pulls, the friction rows stay within the friction cone
-/// of the point's normal impulse `normal`.
+/// The accumulated impulse of row `d` from its unprojected update `unprojected` (the old impulse
+/// less the row's scaled speed): the normal row never pulls, the friction rows stay within the
+/// friction cone of the point's normal impulse `normal`.
 #[inline(always)]
-fn updated(d: usize, old: f64, scaled_speed: f64, friction: f64, normal: f64) -> f64 {
+fn projected(d: usize, unprojected: f64, friction: f64, normal: f64) -> f64 {
     if d == 0 {
-        (old - scaled_speed).max(0.0)
+        at_least(unprojected, 0.0)
     } else {
         let limit = friction * normal;
-        (old - scaled_speed).clamp(-limit, limit)
+        at_most(at_least(unprojected, -limit), limit)
     }
+}
+
+/// `max(x, low)` as one comparison (a NaN `x` stays NaN): `f64::max`'s NaN rule costs a
+/// sequence of instructions on the sweeps' chain of dependent operations.
+#[inline(always)]
+pub(super) fn at_least(x: f64, low: f64) -> f64 {
+    if x < low {
+        low
+    } else {
+        x
+    }
+}
+
+/// `min(x, high)` as one comparison (see [`at_least`]).
+#[inline(always)]
+pub(super) fn at_most(x: f64, high: f64) -> f64 {
+    if x > high {
+        high
+    } else {
+        x
+    }
+}
+
+/// The sweeps for one point, written out: its three directions are orthonormal, so only the
+/// moment arms couple its rows (`K_ij = a_i . I^-1 a_j` for `i != j`, symmetric), and a row's own
+/// term cancels its old impulse (`effective_i K_ii = 1`). Equal to [`solve_fixed`] up to rounding.
+fn solve_one(params: &DroneParams, h: f64, point: &Point, v: &mut Vector3<f64>, w: &mut Vector3<f64>) {
+    let [normal, first, second] = &point.rows;
+    let s0 = start(params, h, point, 0, v, w);
+    if s0 >= 0.0 {
+        return;
+    }
+    let (s1, s2) = (start(params, h, point, 1, v, w), start(params, h, point, 2, v, w));
+    let (k01, k02, k12) =
+        (normal.arm.dot(&first.turn), normal.arm.dot(&second.turn), first.arm.dot(&second.turn));
+    let (g01, g02) = (normal.effective * k01, normal.effective * k02);
+    let (g10, g12) = (first.effective * k01, first.effective * k12);
+    let (g20, g21) = (second.effective * k02, second.effective * k12);
+    let (mut a, mut b, mut c) = (0.0f64, 0.0f64, 0.0f64);
+    for _ in 0..params.iterations {
+        let a_new = projected(0, -s0 - g01 * b - g02 * c, 0.0, 0.0);
+        let b_new = projected(1, -s1 - g12 * c - g10 * a_new, point.friction, a_new);
+        let c_new = projected(2, -s2 - g20 * a_new - g21 * b_new, point.friction, a_new);
+        let change = at_least(at_least((a_new - a).abs(), (b_new - b).abs()), (c_new - c).abs());
+        (a, b, c) = (a_new, b_new, c_new);
+        if change < CONVERGED {
+            break;
+        }
+    }
+    apply([(normal, a), (first, b), (second, c)].into_iter(), v, w);
 }
 
 /// [`solve_any`] for `N / 3` points, its sums unrolled.
@@ -141,16 +192,19 @@ fn solve_fixed<const N: usize>(
     for _ in 0..params.iterations {
         let mut change: f64 = 0.0;
         for i in 0..N {
-            let mut scaled_speed = starts[i];
-            // From row i on round to row i - 1, which changed last.
-            for k in 0..N {
-                let j = if i + k < N { i + k } else { i + k - N };
-                scaled_speed += gains[i][j] * impulses[j];
-            }
+            // The old impulse less the row's scaled speed: every term but that of row i - 1,
+            // which changed last, then that one, so that a row waits on one product only.
             let old = impulses[i];
-            let total = updated(i % 3, old, scaled_speed, points[i / 3].friction, impulses[i - i % 3]);
+            let mut rest = old - starts[i];
+            for k in 0..N - 1 {
+                let j = if i + k < N { i + k } else { i + k - N };
+                rest -= gains[i][j] * impulses[j];
+            }
+            let last = if i == 0 { N - 1 } else { i - 1 };
+            let unprojected = rest - gains[i][last] * impulses[last];
+            let total = projected(i % 3, unprojected, points[i / 3].friction, impulses[i - i % 3]);
             impulses[i] = total;
-            change = change.max((total - old).abs());
+            change = at_least(change, (total - old).abs());
         }
         if change < CONVERGED {
             break;
@@ -190,17 +244,17 @@ fn solve_any(
                 let gains = &gains[i * n..(i + 1) * n];
                 // The row before changed last: its term comes last, the rest of the sum is ready
                 // before it.
-                let mut scaled_speed = starts[i];
+                let old = impulses[i];
+                let mut unprojected = old - starts[i];
                 for (g, l) in gains[i..].iter().zip(&impulses[i..]) {
-                    scaled_speed += g * l;
+                    unprojected -= g * l;
                 }
                 for (g, l) in gains[..i].iter().zip(&impulses[..i]) {
-                    scaled_speed += g * l;
+                    unprojected -= g * l;
                 }
-                let old = impulses[i];
-                let total = updated(d, old, scaled_speed, point.friction, impulses[3 * k]);
+                let total = projected(d, unprojected, point.friction, impulses[3 * k]);
                 impulses[i] = total;
-                change = change.max((total - old).abs());
+                change = at_least(change, (total - old).abs());
             }
         }
         if change < CONVERGED {
