@@ -1,7 +1,8 @@
 //! The sequential impulses that push the Drone out of what it touches: non-penetration with an
 //! ERP bias, Coulomb friction, no restitution, a fixed number of Gauss-Seidel sweeps over the
-//! contact rows (PyBullet's solver, `numSolverIterations`), stopping early once a sweep no
-//! longer changes an impulse.
+//! contact rows (PyBullet's solver, `numSolverIterations`), stopping early as PyBullet's
+//! multibody solver does: once no row's speed changed by more than its residual threshold in a
+//! sweep.
 //!
 //! The drone is one rigid body, so a row's speed is a linear function of the impulses applied
 //! so far: `speed_i = speed_i(0) + sum_j K_ij lambda_j` with `K_ij = d_i . d_j / m + a_i . I^-1
@@ -16,8 +17,11 @@ use super::physics::{DroneParams, MASS};
 
 /// `1 / m`, for products rather than divisions.
 const INV_MASS: f64 = 1.0 / MASS;
-/// The sweeps stop once no impulse changed by more than this in a sweep (N s).
-const CONVERGED: f64 = 1e-9;
+/// The sweeps stop once the largest squared change of a row's speed in a sweep is at most this
+/// ((m/s)^2): PyBullet's physics server sets `m_leastSquaresResidualThreshold = 1e-7`, and
+/// `btMultiBodyConstraintSolver` takes the residual of a row as its impulse change over its
+/// effective mass (`resolveSingleConstraintRowGeneric`), the largest square over the sweep's rows.
+const RESIDUAL_THRESHOLD: f64 = 1e-7;
 
 /// One contact: the penetration depth, the link (0 body, 1-4 rotors), whether the surface is the
 /// ground, the surface's friction and, per direction (the normal and two tangents, orthonormal),
@@ -33,13 +37,15 @@ pub(super) struct Point {
 
 /// One direction of a contact: the direction `d` (world frame), its moment arm `r x d` in the
 /// body frame (the point's speed along `d` is `v . d + w_b . (r x d)` for the body-frame angular
-/// velocity `w_b`), the body-frame angular velocity change of a unit impulse `I^-1 (r x d)` and
-/// the effective mass `1 / (1/m + (r x d) . I^-1 (r x d))`.
+/// velocity `w_b`), the body-frame angular velocity change of a unit impulse `I^-1 (r x d)`, the
+/// speed change of a unit impulse `1/m + (r x d) . I^-1 (r x d)` and its inverse, the effective
+/// mass.
 #[derive(Clone, Copy, Debug, Default)]
 pub(super) struct Row {
     pub dir: Vector3<f64>,
     pub arm: Vector3<f64>,
     pub turn: Vector3<f64>,
+    pub compliance: f64,
     pub effective: f64,
 }
 
@@ -54,7 +60,8 @@ impl Row {
     ) -> Self {
         let arm = r.cross(body_dir);
         let turn = inv_inertia_body.component_mul(&arm);
-        Self { dir, arm, turn, effective: 1.0 / (1.0 / MASS + arm.dot(&turn)) }
+        let compliance = 1.0 / MASS + arm.dot(&turn);
+        Self { dir, arm, turn, compliance, effective: 1.0 / compliance }
     }
 }
 
@@ -102,6 +109,13 @@ fn start(params: &DroneParams, h: f64, point: &Point, d: usize, v: &Vector3<f64>
 #[inline(always)]
 fn separating(starts: &[f64]) -> bool {
     starts.iter().step_by(3).all(|&s| s >= 0.0)
+}
+
+/// The residual of a row whose impulse changed by `change`: the square of its speed's change.
+#[inline(always)]
+fn squared_speed_change(row: &Row, change: f64) -> f64 {
+    let speed = change * row.compliance;
+    speed * speed
 }
 
 /// `effective_i K_ij`: how much a unit impulse on `other` changes `row`'s scaled speed.
@@ -164,9 +178,12 @@ fn solve_one(params: &DroneParams, h: f64, point: &Point, v: &mut Vector3<f64>, 
         let a_new = projected(0, -s0 - g01 * b - g02 * c, 0.0, 0.0);
         let b_new = projected(1, -s1 - g12 * c - g10 * a_new, point.friction, a_new);
         let c_new = projected(2, -s2 - g20 * a_new - g21 * b_new, point.friction, a_new);
-        let change = at_least(at_least((a_new - a).abs(), (b_new - b).abs()), (c_new - c).abs());
+        let residual = at_least(
+            at_least(squared_speed_change(normal, a_new - a), squared_speed_change(first, b_new - b)),
+            squared_speed_change(second, c_new - c),
+        );
         (a, b, c) = (a_new, b_new, c_new);
-        if change < CONVERGED {
+        if residual <= RESIDUAL_THRESHOLD {
             break;
         }
     }
@@ -187,10 +204,16 @@ fn solve_fixed<const N: usize>(
     if separating(&starts) {
         return;
     }
-    let gains: [[f64; N]; N] = std::array::from_fn(|i| std::array::from_fn(|j| gain(rows[i], rows[j])));
+    // Plain loops: `array::from_fn` leaves its closure out of line here.
+    let mut gains = [[0.0; N]; N];
+    for (i, gains) in gains.iter_mut().enumerate() {
+        for (j, gain_ij) in gains.iter_mut().enumerate() {
+            *gain_ij = gain(rows[i], rows[j]);
+        }
+    }
     let mut impulses = [0.0; N];
     for _ in 0..params.iterations {
-        let mut change: f64 = 0.0;
+        let mut residual: f64 = 0.0;
         for i in 0..N {
             // The old impulse less the row's scaled speed: every term but that of row i - 1,
             // which changed last, then that one, so that a row waits on one product only.
@@ -204,9 +227,9 @@ fn solve_fixed<const N: usize>(
             let unprojected = rest - gains[i][last] * impulses[last];
             let total = projected(i % 3, unprojected, points[i / 3].friction, impulses[i - i % 3]);
             impulses[i] = total;
-            change = at_least(change, (total - old).abs());
+            residual = at_least(residual, squared_speed_change(rows[i], total - old));
         }
-        if change < CONVERGED {
+        if residual <= RESIDUAL_THRESHOLD {
             break;
         }
     }
@@ -236,8 +259,7 @@ fn solve_any(
     impulses.clear();
     impulses.resize(n, 0.0);
     for _ in 0..params.iterations {
-        // Largest impulse change of the sweep: the sweeps stop once they no longer change.
-        let mut change: f64 = 0.0;
+        let mut residual: f64 = 0.0;
         for (k, point) in points.iter().enumerate() {
             for d in 0..3 {
                 let i = 3 * k + d;
@@ -254,10 +276,10 @@ fn solve_any(
                 }
                 let total = projected(d, unprojected, point.friction, impulses[3 * k]);
                 impulses[i] = total;
-                change = at_least(change, (total - old).abs());
+                residual = at_least(residual, squared_speed_change(&point.rows[d], total - old));
             }
         }
-        if change < CONVERGED {
+        if residual <= RESIDUAL_THRESHOLD {
             break;
         }
     }
@@ -284,7 +306,7 @@ mod tests {
     fn reference(params: &DroneParams, h: f64, points: &[Point], v: &mut Vector3<f64>, w: &mut Vector3<f64>) {
         let mut impulse = vec![[0.0f64; 3]; points.len()];
         for _ in 0..params.iterations {
-            let mut change: f64 = 0.0;
+            let mut residual: f64 = 0.0;
             for (point, impulse) in points.iter().zip(impulse.iter_mut()) {
                 let bias = params.erp * point.depth / h;
                 for (d, row) in point.rows.iter().enumerate() {
@@ -299,10 +321,10 @@ mod tests {
                     impulse[d] = total;
                     *v += row.dir * (applied / MASS);
                     *w += row.turn * applied;
-                    change = change.max(applied.abs());
+                    residual = residual.max((applied / row.effective).powi(2));
                 }
             }
-            if change < 1e-9 {
+            if residual <= 1e-7 {
                 break;
             }
         }
@@ -338,7 +360,8 @@ mod tests {
             solve(&params, 1.0 / 60.0, &mut scratch, &mut v, &mut w);
             let (mut v_ref, mut w_ref) = (v0, w0);
             reference(&params, 1.0 / 60.0, &scratch.points, &mut v_ref, &mut w_ref);
-            // Equal up to rounding (and the last sweep either form may stop before, below 1e-9).
+            // Equal up to rounding (both stop at the same sweep unless a residual lies within
+            // rounding of the threshold).
             assert!(
                 (v - v_ref).amax() < 1e-7 && (w - w_ref).amax() < 1e-6,
                 "{count} points: {v:?} {w:?} vs {v_ref:?} {w_ref:?}"
