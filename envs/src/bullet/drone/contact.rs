@@ -365,6 +365,24 @@ mod tests {
     }
 
     #[test]
+    fn the_reaches_along_a_normal_are_those_of_the_points() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+        for _ in 0..2000 {
+            let normal = random_unit_box_vector(&mut rng).normalize();
+            let candidates = BodyPoints::new(&normal);
+            let alongs = candidates.alongs();
+            let offset = rng.random_range(-0.4..0.4);
+            let brute: Vec<usize> =
+                (0..BodyPoints::COUNT).filter(|&k| candidates.get(k).0.dot(&normal) < offset).collect();
+            for (k, along) in alongs.iter().enumerate() {
+                assert!((along - candidates.get(k).0.dot(&normal)).abs() < 1e-12, "{normal:?}, point {k}");
+            }
+            assert_eq!(members(inside(&alongs, |along| offset - along)).collect::<Vec<_>>(), brute);
+        }
+    }
+
+    #[test]
     fn the_circle_ground_ends_at_fifteen_metres() {
         let params = DroneParams::default();
         let inv = Vector3::new(1.0 / 0.057, 1.0 / 0.057, 1.0 / 0.087);
