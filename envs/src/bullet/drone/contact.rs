@@ -9,7 +9,8 @@ use super::physics::{
     Contacts, DroneParams, DroneState, BOX_HALF, DISC_HALF_THICKNESS, DISC_RADIUS, REACH, ROTORS, ROTOR_ARM,
     ROTOR_HEIGHT,
 };
-use super::solver::{at_least, solve, ContactScratch, Point, Row};
+use super::projection::at_least;
+use super::solver::{solve, ContactScratch, Point, Row};
 
 /// Half the side of the Circle world's ground plane (`plane15.urdf`, 30 x 30 m).
 const CIRCLE_GROUND_HALF: f64 = 15.0;

@@ -27,6 +27,7 @@
 
 mod contact;
 mod physics;
+mod projection;
 mod rotation;
 mod solver;
 

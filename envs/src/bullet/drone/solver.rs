@@ -1,8 +1,9 @@
-//! The sequential impulses that push the Drone out of what it touches: non-penetration with an
-//! ERP bias, Coulomb friction, no restitution, a fixed number of Gauss-Seidel sweeps over the
-//! contact rows (PyBullet's solver, `numSolverIterations`), stopping early as PyBullet's
-//! multibody solver does: once no row's speed changed by more than its residual threshold in a
-//! sweep.
+//! The sequential impulses that push the Drone out of what it touches, as PyBullet's multibody
+//! solver (`btMultiBodyConstraintSolver`) runs them: non-penetration with an ERP bias and
+//! PyBullet's linear slop, Coulomb friction in the implicit cone, no restitution; each sweep
+//! solves every point's normal row, then every point's two friction rows together; at most
+//! `numSolverIterations` sweeps, stopping early once no row's speed changed by more than the
+//! residual threshold in a sweep.
 //!
 //! The drone is one rigid body, so a row's speed is a linear function of the impulses applied
 //! so far: `speed_i = speed_i(0) + sum_j K_ij lambda_j` with `K_ij = d_i . d_j / m + a_i . I^-1
@@ -14,6 +15,7 @@
 use nalgebra::Vector3;
 
 use super::physics::{DroneParams, MASS};
+use super::projection::{at_least, cone};
 
 /// `1 / m`, for products rather than divisions.
 const INV_MASS: f64 = 1.0 / MASS;
@@ -22,6 +24,9 @@ const INV_MASS: f64 = 1.0 / MASS;
 /// `btMultiBodyConstraintSolver` takes the residual of a row as its impulse change over its
 /// effective mass (`resolveSingleConstraintRowGeneric`), the largest square over the sweep's rows.
 const RESIDUAL_THRESHOLD: f64 = 1e-7;
+/// PyBullet's linear slop (`m_linearSlop = 0.00001`, set by its physics server), added to a
+/// contact's signed distance before its bias is worked out (m).
+const LINEAR_SLOP: f64 = 1e-5;
 
 /// One contact: the penetration depth, the link (0 body, 1-4 rotors), whether the surface is the
 /// ground, the surface's friction and, per direction (the normal and two tangents, orthonormal),
@@ -99,8 +104,29 @@ pub(super) fn solve(
 #[inline(always)]
 fn start(params: &DroneParams, h: f64, point: &Point, d: usize, v: &Vector3<f64>, w: &Vector3<f64>) -> f64 {
     let row = &point.rows[d];
-    let bias = if d == 0 { params.erp * point.depth / h } else { 0.0 };
+    let bias = if d == 0 { bias(params, h, point.depth) } else { 0.0 };
     row.effective * (v.dot(&row.dir) + w.dot(&row.arm) - bias)
+}
+
+/// The speed a normal row asks for at penetration `depth` (Bullet's
+/// `setupMultiBodyContactConstraint`): the distance with the slop, `slop - depth`, is closed at
+/// once while positive and at the ERP's share per sub-step once negative.
+#[inline(always)]
+fn bias(params: &DroneParams, h: f64, depth: f64) -> f64 {
+    let distance = LINEAR_SLOP - depth;
+    if distance > 0.0 {
+        -distance / h
+    } else {
+        -distance * params.erp / h
+    }
+}
+
+/// The residual of a friction pair whose impulses changed by `change_a`, `change_b`: Bullet
+/// takes the sum of the two rows' speed changes.
+#[inline(always)]
+fn pair_residual(a: &Row, change_a: f64, b: &Row, change_b: f64) -> f64 {
+    let speed = change_a * a.compliance + change_b * b.compliance;
+    speed * speed
 }
 
 /// Whether every point moves away faster than its bias asks (each normal row's scaled speed is
@@ -124,43 +150,11 @@ fn gain(row: &Row, other: &Row) -> f64 {
     row.effective * (row.dir.dot(&other.dir) * INV_MASS + row.arm.dot(&other.turn))
 }
 
-/// The accumulated impulse of row `d` from its unprojected update `unprojected` (the old impulse
-/// less the row's scaled speed): the normal row never pulls, the friction rows stay within the
-/// friction cone of the point's normal impulse `normal`.
-#[inline(always)]
-fn projected(d: usize, unprojected: f64, friction: f64, normal: f64) -> f64 {
-    if d == 0 {
-        at_least(unprojected, 0.0)
-    } else {
-        let limit = friction * normal;
-        at_most(at_least(unprojected, -limit), limit)
-    }
-}
-
-/// `max(x, low)` as one comparison (a NaN `x` stays NaN): `f64::max`'s NaN rule costs a
-/// sequence of instructions on the sweeps' chain of dependent operations.
-#[inline(always)]
-pub(super) fn at_least(x: f64, low: f64) -> f64 {
-    if x < low {
-        low
-    } else {
-        x
-    }
-}
-
-/// `min(x, high)` as one comparison (see [`at_least`]).
-#[inline(always)]
-pub(super) fn at_most(x: f64, high: f64) -> f64 {
-    if x > high {
-        high
-    } else {
-        x
-    }
-}
-
 /// The sweeps for one point, written out: its three directions are orthonormal, so only the
 /// moment arms couple its rows (`K_ij = a_i . I^-1 a_j` for `i != j`, symmetric), and a row's own
 /// term cancels its old impulse (`effective_i K_ii = 1`). Equal to [`solve_fixed`] up to rounding.
+/// The friction pair is worked out from the same impulses, so its two rows do not wait on each
+/// other.
 fn solve_one(params: &DroneParams, h: f64, point: &Point, v: &mut Vector3<f64>, w: &mut Vector3<f64>) {
     let [normal, first, second] = &point.rows;
     let s0 = start(params, h, point, 0, v, w);
@@ -175,12 +169,12 @@ fn solve_one(params: &DroneParams, h: f64, point: &Point, v: &mut Vector3<f64>, 
     let (g20, g21) = (second.effective * k02, second.effective * k12);
     let (mut a, mut b, mut c) = (0.0f64, 0.0f64, 0.0f64);
     for _ in 0..params.iterations {
-        let a_new = projected(0, -s0 - g01 * b - g02 * c, 0.0, 0.0);
-        let b_new = projected(1, -s1 - g12 * c - g10 * a_new, point.friction, a_new);
-        let c_new = projected(2, -s2 - g20 * a_new - g21 * b_new, point.friction, a_new);
+        let a_new = at_least(-s0 - g01 * b - g02 * c, 0.0);
+        let (b_new, c_new) =
+            cone(-s1 - g12 * c - g10 * a_new, -s2 - g21 * b - g20 * a_new, point.friction * a_new);
         let residual = at_least(
-            at_least(squared_speed_change(normal, a_new - a), squared_speed_change(first, b_new - b)),
-            squared_speed_change(second, c_new - c),
+            squared_speed_change(normal, a_new - a),
+            pair_residual(first, b_new - b, second, c_new - c),
         );
         (a, b, c) = (a_new, b_new, c_new);
         if residual <= RESIDUAL_THRESHOLD {
@@ -212,27 +206,7 @@ fn solve_fixed<const N: usize>(
         }
     }
     let mut impulses = [0.0; N];
-    for _ in 0..params.iterations {
-        let mut residual: f64 = 0.0;
-        for i in 0..N {
-            // The old impulse less the row's scaled speed: every term but that of row i - 1,
-            // which changed last, then that one, so that a row waits on one product only.
-            let old = impulses[i];
-            let mut rest = old - starts[i];
-            for k in 0..N - 1 {
-                let j = if i + k < N { i + k } else { i + k - N };
-                rest -= gains[i][j] * impulses[j];
-            }
-            let last = if i == 0 { N - 1 } else { i - 1 };
-            let unprojected = rest - gains[i][last] * impulses[last];
-            let total = projected(i % 3, unprojected, points[i / 3].friction, impulses[i - i % 3]);
-            impulses[i] = total;
-            residual = at_least(residual, squared_speed_change(rows[i], total - old));
-        }
-        if residual <= RESIDUAL_THRESHOLD {
-            break;
-        }
-    }
+    sweeps(params, points, gains.as_flattened(), &starts, &mut impulses);
     apply(rows.into_iter().zip(impulses), v, w);
 }
 
@@ -258,32 +232,45 @@ fn solve_any(
     }
     impulses.clear();
     impulses.resize(n, 0.0);
+    sweeps(params, points, gains, starts, impulses);
+    apply(points.iter().flat_map(|p| &p.rows).zip(impulses.iter().copied()), v, w);
+}
+
+/// The sweeps in PyBullet's order on the impulses (row-major `gains`, `starts` and `impulses` of
+/// the points' rows, three per point): every normal row, then every friction pair from the same
+/// impulses. Inlined, so that the fixed sizes' loops are unrolled.
+#[inline(always)]
+fn sweeps(params: &DroneParams, points: &[Point], gains: &[f64], starts: &[f64], impulses: &mut [f64]) {
+    let n = starts.len();
+    let scaled_speed = |i: usize, impulses: &[f64]| -> f64 {
+        gains[i * n..(i + 1) * n].iter().zip(impulses).fold(starts[i], |sum, (g, l)| sum + g * l)
+    };
     for _ in 0..params.iterations {
         let mut residual: f64 = 0.0;
         for (k, point) in points.iter().enumerate() {
-            for d in 0..3 {
-                let i = 3 * k + d;
-                let gains = &gains[i * n..(i + 1) * n];
-                // The row before changed last: its term comes last, the rest of the sum is ready
-                // before it.
-                let old = impulses[i];
-                let mut unprojected = old - starts[i];
-                for (g, l) in gains[i..].iter().zip(&impulses[i..]) {
-                    unprojected -= g * l;
-                }
-                for (g, l) in gains[..i].iter().zip(&impulses[..i]) {
-                    unprojected -= g * l;
-                }
-                let total = projected(d, unprojected, point.friction, impulses[3 * k]);
-                impulses[i] = total;
-                residual = at_least(residual, squared_speed_change(&point.rows[d], total - old));
-            }
+            let old = impulses[3 * k];
+            let total = at_least(old - scaled_speed(3 * k, impulses), 0.0);
+            impulses[3 * k] = total;
+            residual = at_least(residual, squared_speed_change(&point.rows[0], total - old));
+        }
+        for (k, point) in points.iter().enumerate() {
+            let (a, b) = (3 * k + 1, 3 * k + 2);
+            let (old_a, old_b) = (impulses[a], impulses[b]);
+            let (new_a, new_b) = cone(
+                old_a - scaled_speed(a, impulses),
+                old_b - scaled_speed(b, impulses),
+                point.friction * impulses[3 * k],
+            );
+            (impulses[a], impulses[b]) = (new_a, new_b);
+            residual = at_least(
+                residual,
+                pair_residual(&point.rows[1], new_a - old_a, &point.rows[2], new_b - old_b),
+            );
         }
         if residual <= RESIDUAL_THRESHOLD {
             break;
         }
     }
-    apply(points.iter().flat_map(|p| &p.rows).zip(impulses.iter().copied()), v, w);
 }
 
 /// Applies the accumulated impulses of the rows to the velocities.
@@ -301,28 +288,44 @@ mod tests {
     use super::super::rotation::random_unit_box_vector;
     use super::*;
 
-    /// The sweeps as PyBullet writes them: each row's speed from the velocities, each impulse
-    /// change applied to the velocities at once.
+    /// The sweeps as PyBullet's `btMultiBodyConstraintSolver` writes them: each row's speed from
+    /// the velocities, each impulse change applied to the velocities at once; the normal rows
+    /// first, then each friction pair from the same velocities, clipped by the angle as
+    /// `resolveConeFrictionConstraintRows` does; the slop as `setupMultiBodyContactConstraint`
+    /// adds it.
     fn reference(params: &DroneParams, h: f64, points: &[Point], v: &mut Vector3<f64>, w: &mut Vector3<f64>) {
         let mut impulse = vec![[0.0f64; 3]; points.len()];
+        let speed = |row: &Row, v: &Vector3<f64>, w: &Vector3<f64>| v.dot(&row.dir) + w.dot(&row.arm);
         for _ in 0..params.iterations {
             let mut residual: f64 = 0.0;
             for (point, impulse) in points.iter().zip(impulse.iter_mut()) {
-                let bias = params.erp * point.depth / h;
-                for (d, row) in point.rows.iter().enumerate() {
-                    let speed = v.dot(&row.dir) + w.dot(&row.arm);
-                    let total = if d == 0 {
-                        (impulse[0] + (bias - speed) * row.effective).max(0.0)
-                    } else {
-                        let limit = point.friction * impulse[0];
-                        (impulse[d] - speed * row.effective).clamp(-limit, limit)
-                    };
-                    let applied = total - impulse[d];
-                    impulse[d] = total;
-                    *v += row.dir * (applied / MASS);
-                    *w += row.turn * applied;
-                    residual = residual.max((applied / row.effective).powi(2));
+                let row = &point.rows[0];
+                let distance = -point.depth + 1e-5;
+                let bias = if distance > 0.0 { -distance / h } else { -distance * params.erp / h };
+                let total = (impulse[0] + (bias - speed(row, v, w)) * row.effective).max(0.0);
+                let applied = total - impulse[0];
+                impulse[0] = total;
+                *v += row.dir * (applied / MASS);
+                *w += row.turn * applied;
+                residual = residual.max((applied / row.effective).powi(2));
+            }
+            for (point, impulse) in points.iter().zip(impulse.iter_mut()) {
+                let (ra, rb) = (&point.rows[1], &point.rows[2]);
+                let limit = point.friction * impulse[0];
+                let sum_b = impulse[2] - speed(rb, v, w) * rb.effective;
+                let sum_a = impulse[1] - speed(ra, v, w) * ra.effective;
+                let (mut new_a, mut new_b) = (sum_a, sum_b);
+                if sum_a * sum_a + sum_b * sum_b >= limit * limit {
+                    let angle = sum_a.atan2(sum_b);
+                    let (clip_a, clip_b) = ((limit * angle.sin()).abs(), (limit * angle.cos()).abs());
+                    new_a = sum_a.clamp(-clip_a, clip_a);
+                    new_b = sum_b.clamp(-clip_b, clip_b);
                 }
+                let (da, db) = (new_a - impulse[1], new_b - impulse[2]);
+                (impulse[1], impulse[2]) = (new_a, new_b);
+                *v += ra.dir * (da / MASS) + rb.dir * (db / MASS);
+                *w += ra.turn * da + rb.turn * db;
+                residual = residual.max((da / ra.effective + db / rb.effective).powi(2));
             }
             if residual <= 1e-7 {
                 break;
