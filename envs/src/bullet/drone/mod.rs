@@ -16,8 +16,9 @@
 //! unit tests compare with). The
 //! ground is a plane with Coulomb friction 0.4 under the collision box's corners and the rotor
 //! discs' rims (in Circle the world's 30 x 30 m plane, inside the octagon of 2 m walls whose inner
-//! faces are 11.9 m from the origin, friction 0.25), solved by sequential impulses with PyBullet's
-//! contact ERP 0.9.
+//! faces are 11.9 m from the origin, friction 0.25), solved by sequential impulses as PyBullet's
+//! multibody solver runs them (contact ERP 0.9, linear slop 1e-5, normal rows before friction,
+//! friction in the implicit cone).
 //!
 //! Deviations: a rotor disc that strikes the ground while spinning can kick the real drone into
 //! a fast roll (one recorded DroneRun episode, at step 43), and the real drone bounces off a
