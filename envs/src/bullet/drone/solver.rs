@@ -152,7 +152,8 @@ fn gain(row: &Row, other: &Row) -> f64 {
 
 /// The sweeps for one point, written out: its three directions are orthonormal, so only the
 /// moment arms couple its rows (`K_ij = a_i . I^-1 a_j` for `i != j`, symmetric), and a row's own
-/// term cancels its old impulse (`effective_i K_ii = 1`). Equal to [`solve_fixed`] up to rounding.
+/// term cancels its old impulse (`effective_i K_ii = 1`). Equal to [`sweeps`] on one point up to
+/// rounding (the unit test compares both with PyBullet's form).
 /// The friction pair is worked out from the same impulses, so its two rows do not wait on each
 /// other.
 fn solve_one(params: &DroneParams, h: f64, point: &Point, v: &mut Vector3<f64>, w: &mut Vector3<f64>) {
@@ -238,7 +239,7 @@ fn solve_any(
 
 /// The sweeps in PyBullet's order on the impulses (row-major `gains`, `starts` and `impulses` of
 /// the points' rows, three per point): every normal row, then every friction pair from the same
-/// impulses. Inlined, so that the fixed sizes' loops are unrolled.
+/// impulses. Inlined into each fixed size, where the number of rows is a constant.
 #[inline(always)]
 fn sweeps(params: &DroneParams, points: &[Point], gains: &[f64], starts: &[f64], impulses: &mut [f64]) {
     let n = starts.len();
