@@ -12,16 +12,20 @@ pub(super) fn at_least(x: f64, low: f64) -> f64 {
     }
 }
 
-/// A friction pair's impulses `(a, b)` within the disc of radius `limit` (Bullet's implicit
-/// cone, `resolveConeFrictionConstraintRows`: a pair on or outside the circle goes onto it along
-/// its own direction, which is what Bullet's clip by the angle `atan2(a, b)` does).
-/// Without a branch (whether a pair slides is not predictable): the scale is `min(1, limit /
-/// |(a, b)|)`, the length kept above zero so that a zero pair stays zero.
+/// `min(1, limit / sqrt(squared))`, the factor that brings a friction pair `(a, b)` of squared
+/// length `squared` into the disc of radius `limit`: Bullet's implicit cone
+/// (`resolveConeFrictionConstraintRows`: a pair on or outside the circle goes onto it along its
+/// own direction, which is what Bullet's clip by the angle `atan2(a, b)` does), without a
+/// branch (whether a pair slides is not predictable). The square root and the reciprocal of
+/// `squared` are worked out side by side, not one after the other (`limit / root` is
+/// `limit (1 / squared) root`): this is on the sweeps' chain of dependent operations. The
+/// length is kept within the finite positive numbers so that a zero pair stays zero and a huge
+/// one goes onto the circle.
 #[inline(always)]
-pub(super) fn cone(a: f64, b: f64, limit: f64) -> (f64, f64) {
-    let length = at_least(a * a + b * b, f64::MIN_POSITIVE).sqrt();
-    let scale = at_most(limit / length, 1.0);
-    (a * scale, b * scale)
+pub(super) fn cone_scale(squared: f64, limit: f64) -> f64 {
+    let squared = at_most(at_least(squared, f64::MIN_POSITIVE), f64::MAX);
+    let (root, inverse) = (squared.sqrt(), 1.0 / squared);
+    at_most(limit * inverse * root, 1.0)
 }
 
 /// `min(x, high)` as one comparison (see [`at_least`]).

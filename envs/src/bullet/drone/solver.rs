@@ -7,15 +7,17 @@
 //!
 //! The drone is one rigid body, so a row's speed is a linear function of the impulses applied
 //! so far: `speed_i = speed_i(0) + sum_j K_ij lambda_j` with `K_ij = d_i . d_j / m + a_i . I^-1
-//! a_j` (`d` the row's direction, `a` its moment arm). The sweeps run on the impulses alone
-//! with `K` worked out once, and the velocities change once at the end: the same updates as
-//! applying each impulse change to the velocities in turn, with a much shorter chain of
-//! dependent operations per row, which is what a sweep waits on.
+//! a_j` (`d` the row's direction, `a` its moment arm). The sweeps run on the rows' speeds
+//! alone, each impulse change moving every speed by its column of `K` (worked out once), and
+//! the velocities change once at the end: the same updates as applying each impulse change to
+//! the velocities in turn, with a much shorter chain of dependent operations per row, which is
+//! what a sweep waits on. Where a friction pair's cone factor is on that chain, the products
+//! that do not need it are worked out before it (see [`solve_one`] and [`sweeps`]).
 
 use nalgebra::Vector3;
 
 use super::physics::{DroneParams, MASS};
-use super::projection::{at_least, cone};
+use super::projection::{at_least, cone_scale};
 
 /// `1 / m`, for products rather than divisions.
 const INV_MASS: f64 = 1.0 / MASS;
@@ -74,10 +76,10 @@ impl Row {
 #[derive(Clone, Debug, Default)]
 pub(crate) struct ContactScratch {
     pub(super) points: Vec<Point>,
-    /// `effective_i K_ij`, row-major.
-    gains: Vec<f64>,
-    /// `effective_i (speed_i(0) - bias_i)`.
-    starts: Vec<f64>,
+    /// `effective_i K_ij` by columns (see [`gain_columns`]).
+    columns: Vec<f64>,
+    /// `effective_i (speed_i - bias_i)` after the impulses so far.
+    speeds: Vec<f64>,
     impulses: Vec<f64>,
 }
 
@@ -125,8 +127,7 @@ fn bias(params: &DroneParams, h: f64, depth: f64) -> f64 {
 /// takes the sum of the two rows' speed changes.
 #[inline(always)]
 fn pair_residual(a: &Row, change_a: f64, b: &Row, change_b: f64) -> f64 {
-    let speed = change_a * a.compliance + change_b * b.compliance;
-    speed * speed
+    (change_a * a.compliance + change_b * b.compliance).powi(2)
 }
 
 /// Whether every point moves away faster than its bias asks (each normal row's scaled speed is
@@ -140,26 +141,18 @@ fn separating(starts: &[f64]) -> bool {
 /// The residual of a row whose impulse changed by `change`: the square of its speed's change.
 #[inline(always)]
 fn squared_speed_change(row: &Row, change: f64) -> f64 {
-    let speed = change * row.compliance;
-    speed * speed
-}
-
-/// `effective_i K_ij`: how much a unit impulse on `other` changes `row`'s scaled speed.
-#[inline(always)]
-fn gain(row: &Row, other: &Row) -> f64 {
-    row.effective * (row.dir.dot(&other.dir) * INV_MASS + row.arm.dot(&other.turn))
+    (change * row.compliance).powi(2)
 }
 
 /// The sweeps for one point, written out: its three directions are orthonormal, so only the
 /// moment arms couple its rows (`K_ij = a_i . I^-1 a_j` for `i != j`, symmetric), and a row's own
 /// term cancels its old impulse (`effective_i K_ii = 1`). Equal to [`sweeps`] on one point up to
-/// rounding (the unit test compares both with PyBullet's form).
-/// The friction pair is worked out from the same impulses, so its two rows do not wait on each
-/// other.
+/// rounding (the unit test compares both with PyBullet's form). The friction pair is worked out
+/// from the same impulses, so its two rows do not wait on each other.
 fn solve_one(params: &DroneParams, h: f64, point: &Point, v: &mut Vector3<f64>, w: &mut Vector3<f64>) {
     let [normal, first, second] = &point.rows;
     let s0 = start(params, h, point, 0, v, w);
-    if s0 >= 0.0 {
+    if s0 >= 0.0 || params.iterations == 0 {
         return;
     }
     let (s1, s2) = (start(params, h, point, 1, v, w), start(params, h, point, 2, v, w));
@@ -168,24 +161,35 @@ fn solve_one(params: &DroneParams, h: f64, point: &Point, v: &mut Vector3<f64>, 
     let (g01, g02) = (normal.effective * k01, normal.effective * k02);
     let (g10, g12) = (first.effective * k01, first.effective * k12);
     let (g20, g21) = (second.effective * k02, second.effective * k12);
-    let (mut a, mut b, mut c) = (0.0f64, 0.0f64, 0.0f64);
-    for _ in 0..params.iterations {
-        let a_new = at_least(-s0 - g01 * b - g02 * c, 0.0);
-        let (b_new, c_new) =
-            cone(-s1 - g12 * c - g10 * a_new, -s2 - g21 * b - g20 * a_new, point.friction * a_new);
-        let residual = at_least(
+    // The friction pair is kept as its unclipped impulses `(x, y)` and their cone factor, so
+    // that the next normal impulse and the next unclipped pair need one product by the factor
+    // after it is known (`g01 b + g02 c = scale (g01 x + g02 y)`), not three. The first sweep
+    // starts from zero impulses (and `s0 < 0`), so it is written without its products by zero.
+    let mut a = -s0;
+    let (mut x, mut y) = (-s1 - g10 * a, -s2 - g20 * a);
+    let mut scale = cone_scale(x * x + y * y, point.friction * a);
+    let (mut b, mut c) = (x * scale, y * scale);
+    let mut residual = at_least(squared_speed_change(normal, a), pair_residual(first, b, second, c));
+    for _ in 1..params.iterations {
+        if residual <= RESIDUAL_THRESHOLD {
+            break;
+        }
+        let (on_normal, on_first, on_second) = (g01 * x + g02 * y, g12 * y, g21 * x);
+        let a_new = at_least(-s0 - scale * on_normal, 0.0);
+        x = (-s1 - scale * on_first) - g10 * a_new;
+        y = (-s2 - scale * on_second) - g20 * a_new;
+        scale = cone_scale(x * x + y * y, point.friction * a_new);
+        let (b_new, c_new) = (x * scale, y * scale);
+        residual = at_least(
             squared_speed_change(normal, a_new - a),
             pair_residual(first, b_new - b, second, c_new - c),
         );
         (a, b, c) = (a_new, b_new, c_new);
-        if residual <= RESIDUAL_THRESHOLD {
-            break;
-        }
     }
     apply([(normal, a), (first, b), (second, c)].into_iter(), v, w);
 }
 
-/// [`solve_any`] for `N / 3` points, its sums unrolled.
+/// [`solve_any`] for `N / 3` points, its loops of constant length.
 fn solve_fixed<const N: usize>(
     params: &DroneParams,
     h: f64,
@@ -195,19 +199,14 @@ fn solve_fixed<const N: usize>(
 ) {
     let points = &points[..N / 3];
     let rows: [&Row; N] = std::array::from_fn(|i| &points[i / 3].rows[i % 3]);
-    let starts: [f64; N] = std::array::from_fn(|i| start(params, h, &points[i / 3], i % 3, v, w));
-    if separating(&starts) {
+    let mut speeds: [f64; N] = std::array::from_fn(|i| start(params, h, &points[i / 3], i % 3, v, w));
+    if separating(&speeds) {
         return;
     }
-    // Plain loops: `array::from_fn` leaves its closure out of line here.
-    let mut gains = [[0.0; N]; N];
-    for (i, gains) in gains.iter_mut().enumerate() {
-        for (j, gain_ij) in gains.iter_mut().enumerate() {
-            *gain_ij = gain(rows[i], rows[j]);
-        }
-    }
+    let mut columns = [[0.0; N]; N];
+    gain_columns(N, |i| rows[i], columns.as_flattened_mut());
     let mut impulses = [0.0; N];
-    sweeps(params, points, gains.as_flattened(), &starts, &mut impulses);
+    sweeps(params, points, columns.as_flattened(), &mut speeds, &mut impulses);
     apply(rows.into_iter().zip(impulses), v, w);
 }
 
@@ -219,54 +218,78 @@ fn solve_any(
     v: &mut Vector3<f64>,
     w: &mut Vector3<f64>,
 ) {
-    let ContactScratch { points, gains, starts, impulses } = scratch;
+    let ContactScratch { points, columns, speeds, impulses } = scratch;
     let n = 3 * points.len();
-    gains.clear();
-    starts.clear();
     let (v0, w0) = (*v, *w);
-    starts.extend(points.iter().flat_map(|point| (0..3).map(move |d| start(params, h, point, d, &v0, &w0))));
-    if separating(starts) {
+    speeds.clear();
+    speeds.extend(points.iter().flat_map(|point| (0..3).map(move |d| start(params, h, point, d, &v0, &w0))));
+    if separating(speeds) {
         return;
     }
-    for row in points.iter().flat_map(|p| &p.rows) {
-        gains.extend(points.iter().flat_map(|p| &p.rows).map(|other| gain(row, other)));
-    }
+    columns.resize(n * n, 0.0);
+    gain_columns(n, |i| &points[i / 3].rows[i % 3], columns);
     impulses.clear();
     impulses.resize(n, 0.0);
-    sweeps(params, points, gains, starts, impulses);
+    sweeps(params, points, columns, speeds, impulses);
     apply(points.iter().flat_map(|p| &p.rows).zip(impulses.iter().copied()), v, w);
 }
 
-/// The sweeps in PyBullet's order on the impulses (row-major `gains`, `starts` and `impulses` of
-/// the points' rows, three per point): every normal row, then every friction pair from the same
-/// impulses. Inlined into each fixed size, where the number of rows is a constant.
+/// `effective_i K_ij` for the `n` rows `row(i)`, by columns (`columns[j n + i]`: how much a unit
+/// impulse on row `j` changes row `i`'s scaled speed), each `K_ij = K_ji` worked out once.
 #[inline(always)]
-fn sweeps(params: &DroneParams, points: &[Point], gains: &[f64], starts: &[f64], impulses: &mut [f64]) {
-    let n = starts.len();
-    let scaled_speed = |i: usize, impulses: &[f64]| -> f64 {
-        gains[i * n..(i + 1) * n].iter().zip(impulses).fold(starts[i], |sum, (g, l)| sum + g * l)
+fn gain_columns<'a>(n: usize, row: impl Fn(usize) -> &'a Row, columns: &mut [f64]) {
+    for j in 0..n {
+        let other = row(j);
+        for i in 0..=j {
+            let this = row(i);
+            let k = this.dir.dot(&other.dir) * INV_MASS + this.arm.dot(&other.turn);
+            columns[j * n + i] = this.effective * k;
+            columns[i * n + j] = other.effective * k;
+        }
+    }
+}
+
+/// The sweeps in PyBullet's order (every normal row, then every friction pair from the same
+/// impulses) on the rows' scaled speeds `speeds` (`effective_i (speed_i - bias_i)`, three rows
+/// per point): a row's new impulse is read from its speed, and its change moves every row's
+/// speed by its column of `columns`. Each row waits only on the last change before it, not on a
+/// sum over every impulse. Inlined into each fixed size, where the number of rows is a constant.
+#[inline(always)]
+fn sweeps(params: &DroneParams, points: &[Point], columns: &[f64], speeds: &mut [f64], impulses: &mut [f64]) {
+    let n = speeds.len();
+    let push = |speeds: &mut [f64], j: usize, change: f64| {
+        for (speed, gain) in speeds.iter_mut().zip(&columns[j * n..(j + 1) * n]) {
+            *speed += gain * change;
+        }
     };
     for _ in 0..params.iterations {
         let mut residual: f64 = 0.0;
         for (k, point) in points.iter().enumerate() {
-            let old = impulses[3 * k];
-            let total = at_least(old - scaled_speed(3 * k, impulses), 0.0);
-            impulses[3 * k] = total;
+            let i = 3 * k;
+            let old = impulses[i];
+            let total = at_least(old - speeds[i], 0.0);
+            impulses[i] = total;
             residual = at_least(residual, squared_speed_change(&point.rows[0], total - old));
+            push(speeds, i, total - old);
         }
         for (k, point) in points.iter().enumerate() {
             let (a, b) = (3 * k + 1, 3 * k + 2);
             let (old_a, old_b) = (impulses[a], impulses[b]);
-            let (new_a, new_b) = cone(
-                old_a - scaled_speed(a, impulses),
-                old_b - scaled_speed(b, impulses),
-                point.friction * impulses[3 * k],
-            );
+            let (x, y) = (old_a - speeds[a], old_b - speeds[b]);
+            let scale = cone_scale(x * x + y * y, point.friction * impulses[3 * k]);
+            let (new_a, new_b) = (x * scale, y * scale);
             (impulses[a], impulses[b]) = (new_a, new_b);
             residual = at_least(
                 residual,
                 pair_residual(&point.rows[1], new_a - old_a, &point.rows[2], new_b - old_b),
             );
+            // The pair's changes `scale (x, y) - old` move each speed by `scale (g_a x + g_b y)
+            // - (g_a old_a + g_b old_b)`: all but one product and one sum are known before the
+            // cone's factor.
+            let (column_a, column_b) = (&columns[a * n..(a + 1) * n], &columns[b * n..(b + 1) * n]);
+            for ((speed, g_a), g_b) in speeds.iter_mut().zip(column_a).zip(column_b) {
+                *speed = (*speed - (g_a * old_a + g_b * old_b)) + scale * (g_a * x + g_b * y);
+            }
         }
         if residual <= RESIDUAL_THRESHOLD {
             break;
