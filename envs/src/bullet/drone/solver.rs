@@ -134,8 +134,8 @@ fn pair_residual(a: &Row, change_a: f64, b: &Row, change_b: f64) -> f64 {
 /// at least zero): the first sweep would leave every impulse at zero (no normal impulse, so no
 /// friction either) and stop there, so the sweeps are not needed at all.
 #[inline(always)]
-fn separating(starts: &[f64]) -> bool {
-    starts.iter().step_by(3).all(|&s| s >= 0.0)
+fn separating(speeds: &[f64]) -> bool {
+    speeds.iter().step_by(3).all(|&s| s >= 0.0)
 }
 
 /// The residual of a row whose impulse changed by `change`: the square of its speed's change.
