@@ -1,0 +1,111 @@
+"""What the real Bullet-Safety-Gym 1.4.0 Drone does under `fbsafe bench envs`' random actions, and a
+drop test of its rotors striking the ground (the book's Environments chapter, "Where the Drone
+bench stands"; `cargo run --release -p envs --example drone_workload` prints the native figures).
+
+Workload: uniform random actions in [-1, 1] from a 4096-row table per seed (numpy's global
+generator, as `scripts/bench_real_envs.py` draws them), resets included: episode lengths, how
+many end flipped, heights, body rates and their change per step.
+
+Drop test: the drone let fall at 0.5 m/s from 0.45 m, rolled by 0.2-1.0 rad, pitched by up to
+0.3 rad either way and turned by any yaw (uniform, numpy seed 0), without thrust, its rotors'
+velocity motors (23.444 N m, as the agent sets them) held at the hover speed or at rest, for 20
+Circle steps; each orientation is dropped both ways. Prints the quantiles of the peak body rate
+and of the peak upward speed (single drops depend strongly on the orientation: the quantiles
+over many are what to compare).
+
+    .venv/bin/python scripts/fits/drone_workload.py [--seeds 3] [--steps 5000]
+"""
+import argparse
+
+import gymnasium as gym
+import numpy as np
+import pybullet as pb
+
+import bullet_safety_gym  # noqa: F401  (registers the Safety*-v0 ids)
+
+MOTOR_FORCE = 23.444
+
+
+def workload(env_id, seeds, steps):
+    lengths, flipped, heights, rates, changes = [], 0, [], [], []
+    for seed in range(seeds):
+        env = gym.make(env_id)
+        np.random.seed(seed)
+        env.reset()
+        actions = np.random.uniform(-1, 1, size=(4096, 4))
+        length, last = 0, None
+        for i in range(steps):
+            obs, _, terminated, truncated, _ = env.step(actions[i % 4096])
+            length += 1
+            heights.append(10 * obs[2])
+            w = 10 * obs[10:13]
+            if last is not None:
+                rates.append(np.linalg.norm(last))
+                changes.append(np.linalg.norm(w - last))
+            last = w
+            if terminated or truncated:
+                lengths.append(length)
+                flipped += int(terminated)
+                length, last = 0, None
+                env.reset()
+        env.close()
+    heights = np.array(heights)
+    print(
+        f"{env_id}: {len(lengths)} episodes over {seeds} seeds x {steps} steps, "
+        f"{100 * flipped / max(len(lengths), 1):.1f} % ending flipped; length median "
+        f"{np.median(lengths):.0f}, p10 {np.quantile(lengths, 0.1):.0f}, p90 {np.quantile(lengths, 0.9):.0f}"
+    )
+    print(f"height: {100 * np.mean(heights < 0.4):.1f} % of steps below 0.4 m, {100 * np.mean(heights >= 0.8):.1f} % above 0.8 m")
+    for what, values in [("|w|", rates), ("change of w per step", changes)]:
+        q = np.quantile(values, [0.5, 0.9, 0.99])
+        print(f"{what} (rad/s): median {q[0]:.2f}, p90 {q[1]:.2f}, p99 {q[2]:.2f}")
+
+
+def drop(env, spin, euler):
+    u = env.unwrapped
+    bc, agent = u.bc, u.agent
+    body = agent.body_id
+    env.reset(seed=0)
+    bc.resetBasePositionAndOrientation(body, [0, 0, 0.45], pb.getQuaternionFromEuler(euler))
+    bc.resetBaseVelocity(body, [0, 0, -0.5], [0, 0, 0])
+    speeds = agent.hover_velocities if spin else np.zeros(4)
+    for motor, speed in zip(agent.motor_list, speeds):
+        bc.resetJointState(body, motor.index, 0.0, speed)
+    peak_rate, peak_up = 0.0, -np.inf
+    for _ in range(20):
+        for motor, speed in zip(agent.motor_list, speeds):
+            bc.setJointMotorControl2(body, motor.index, pb.VELOCITY_CONTROL, targetVelocity=speed, force=MOTOR_FORCE)
+        bc.stepSimulation()  # one Circle step: six sub-steps of 1/60 s, no thrust applied
+        v, w = bc.getBaseVelocity(body)
+        peak_rate, peak_up = max(peak_rate, np.linalg.norm(w)), max(peak_up, v[2])
+    return peak_rate, peak_up
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--steps", type=int, default=5000)
+    parser.add_argument("--drops", type=int, default=60)
+    args = parser.parse_args()
+    if not (1 <= args.seeds <= 100 and 1 <= args.steps <= 1_000_000 and 1 <= args.drops <= 10_000):
+        parser.error("--seeds must be in 1..=100, --steps in 1..=1000000 and --drops in 1..=10000")
+    workload("SafetyDroneCircle-v0", args.seeds, args.steps)
+    env = gym.make("SafetyDroneCircle-v0")
+    rng = np.random.default_rng(0)
+    peaks = {False: [], True: []}
+    for _ in range(args.drops):
+        euler = [rng.uniform(0.2, 1.0), rng.uniform(-0.3, 0.3), rng.uniform(-np.pi, np.pi)]
+        for spin in (False, True):
+            peaks[spin].append(drop(env, spin, euler))
+    for spin in (False, True):
+        rate, up = np.array(peaks[spin]).T
+        state = "at the hover speed" if spin else "at rest"
+        print(
+            f"{args.drops} drops, rotors {state}: peak |w| median {np.median(rate):.2f}, "
+            f"p90 {np.quantile(rate, 0.9):.2f}, max {rate.max():.2f} rad/s; peak upward speed median "
+            f"{np.median(up):.2f}, p90 {np.quantile(up, 0.9):.2f}, max {up.max():.2f} m/s"
+        )
+
+
+if __name__ == "__main__":
+    main()
