@@ -10,9 +10,12 @@ use envs::bullet::DroneEnv;
 use envs::{Env, Step};
 use rand::{Rng, SeedableRng};
 
-/// The value below which a share `p` of the sorted values lies.
+/// The value below which a share `p` of the sorted values lies (NaN for none).
 fn quantile(sorted: &[f64], p: f64) -> f64 {
-    sorted[((sorted.len() - 1) as f64 * p) as usize]
+    match sorted.len() {
+        0 => f64::NAN,
+        n => sorted[((n - 1) as f64 * p) as usize],
+    }
 }
 
 fn main() -> Result<(), envs::Error> {
@@ -20,6 +23,10 @@ fn main() -> Result<(), envs::Error> {
     let name = args.next().unwrap_or_else(|| "DroneCircle".to_string());
     let seeds: u64 = args.next().and_then(|s| s.parse().ok()).unwrap_or(4);
     let steps: usize = args.next().and_then(|s| s.parse().ok()).unwrap_or(50_000);
+    if !(1..=1000).contains(&seeds) || !(2..=100_000_000).contains(&steps) {
+        eprintln!("seeds must be in 1..=1000 and steps per seed in 2..=100000000 (got {seeds}, {steps})");
+        std::process::exit(2);
+    }
     let (mut lengths, mut flipped, mut heights, mut rates, mut changes) = (vec![], 0, vec![], vec![], vec![]);
     for seed in 0..seeds {
         let mut env = match name.as_str() {
