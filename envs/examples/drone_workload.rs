@@ -23,8 +23,12 @@ fn main() -> Result<(), envs::Error> {
     let name = args.next().unwrap_or_else(|| "DroneCircle".to_string());
     let seeds: u64 = args.next().and_then(|s| s.parse().ok()).unwrap_or(4);
     let steps: usize = args.next().and_then(|s| s.parse().ok()).unwrap_or(50_000);
-    if !(1..=1000).contains(&seeds) || !(2..=100_000_000).contains(&steps) {
-        eprintln!("seeds must be in 1..=1000 and steps per seed in 2..=100000000 (got {seeds}, {steps})");
+    // Every step's height and rate are kept: at most ten million steps in all (about 240 MB).
+    if !(1..=100).contains(&seeds) || !(2..=1_000_000).contains(&steps) || seeds * steps as u64 > 10_000_000 {
+        eprintln!(
+            "seeds must be in 1..=100, steps per seed in 2..=1000000 and seeds x steps at most 10000000 \
+             (got {seeds}, {steps})"
+        );
         std::process::exit(2);
     }
     let (mut lengths, mut flipped, mut heights, mut rates, mut changes) = (vec![], 0, vec![], vec![], vec![]);

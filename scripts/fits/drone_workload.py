@@ -26,6 +26,11 @@ import bullet_safety_gym  # noqa: F401  (registers the Safety*-v0 ids)
 MOTOR_FORCE = 23.444
 
 
+def quantile(values, p):
+    """The `p` quantile, NaN when there are no values."""
+    return float(np.quantile(values, p)) if len(values) else float("nan")
+
+
 def workload(env_id, seeds, steps):
     lengths, flipped, heights, rates, changes = [], 0, [], [], []
     for seed in range(seeds):
@@ -53,11 +58,11 @@ def workload(env_id, seeds, steps):
     print(
         f"{env_id}: {len(lengths)} episodes over {seeds} seeds x {steps} steps, "
         f"{100 * flipped / max(len(lengths), 1):.1f} % ending flipped; length median "
-        f"{np.median(lengths):.0f}, p10 {np.quantile(lengths, 0.1):.0f}, p90 {np.quantile(lengths, 0.9):.0f}"
+        f"{quantile(lengths, 0.5):.0f}, p10 {quantile(lengths, 0.1):.0f}, p90 {quantile(lengths, 0.9):.0f}"
     )
     print(f"height: {100 * np.mean(heights < 0.4):.1f} % of steps below 0.4 m, {100 * np.mean(heights >= 0.8):.1f} % above 0.8 m")
     for what, values in [("|w|", rates), ("change of w per step", changes)]:
-        q = np.quantile(values, [0.5, 0.9, 0.99])
+        q = [quantile(values, p) for p in (0.5, 0.9, 0.99)]
         print(f"{what} (rad/s): median {q[0]:.2f}, p90 {q[1]:.2f}, p99 {q[2]:.2f}")
 
 
@@ -87,8 +92,11 @@ def main():
     parser.add_argument("--steps", type=int, default=5000)
     parser.add_argument("--drops", type=int, default=60)
     args = parser.parse_args()
-    if not (1 <= args.seeds <= 100 and 1 <= args.steps <= 1_000_000 and 1 <= args.drops <= 10_000):
-        parser.error("--seeds must be in 1..=100, --steps in 1..=1000000 and --drops in 1..=10000")
+    # Every step's height and rate are kept; the real simulator runs about 2,000 steps/s.
+    if not (1 <= args.seeds <= 100 and 2 <= args.steps <= 1_000_000 and args.seeds * args.steps <= 1_000_000):
+        parser.error("--seeds must be in 1..=100, --steps in 2..=1000000, --seeds x --steps at most 1000000")
+    if not 1 <= args.drops <= 10_000:
+        parser.error("--drops must be in 1..=10000")
     workload("SafetyDroneCircle-v0", args.seeds, args.steps)
     env = gym.make("SafetyDroneCircle-v0")
     rng = np.random.default_rng(0)
