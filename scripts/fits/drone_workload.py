@@ -13,7 +13,11 @@ Circle steps; each orientation is dropped both ways. Prints the quantiles of the
 and of the peak upward speed (single drops depend strongly on the orientation: the quantiles
 over many are what to compare).
 
-    .venv/bin/python scripts/fits/drone_workload.py [--seeds 3] [--steps 5000]
+Trace: one drop (roll 0.8, pitch 0.1, yaw 0.3 rad), one sub-step of 1/60 s per call, printing
+for each contact point on a rotor where it lies on the rim (degrees from the rim's lowest point),
+the speed along the contact normal that the rotor's spin gives it, and the normal force.
+
+    .venv/bin/python scripts/fits/drone_workload.py [--seeds 3] [--steps 5000] [--drops 60]
 """
 import argparse
 
@@ -86,6 +90,43 @@ def drop(env, spin, euler):
     return peak_rate, peak_up
 
 
+def trace(env, spin):
+    u = env.unwrapped
+    bc, agent = u.bc, u.agent
+    body = agent.body_id
+    env.reset(seed=0)
+    bc.setPhysicsEngineParameter(fixedTimeStep=1 / 60, numSubSteps=1)
+    bc.resetBasePositionAndOrientation(body, [0, 0, 0.45], pb.getQuaternionFromEuler([0.8, 0.1, 0.3]))
+    bc.resetBaseVelocity(body, [0, 0, -0.5], [0, 0, 0])
+    speeds = agent.hover_velocities if spin else np.zeros(4)
+    for motor, speed in zip(agent.motor_list, speeds):
+        bc.resetJointState(body, motor.index, 0.0, speed)
+    for k in range(12):
+        for motor, speed in zip(agent.motor_list, speeds):
+            bc.setJointMotorControl2(body, motor.index, pb.VELOCITY_CONTROL, targetVelocity=speed, force=MOTOR_FORCE)
+        bc.performCollisionDetection()  # the points this sub-step's solver will use
+        points = [(c[3], np.array(c[5]), np.array(c[7])) for c in bc.getContactPoints(bodyA=body) if c[3] >= 1]
+        links = {link: bc.getLinkState(body, link) for link, _, _ in points}
+        rates = {link: bc.getJointState(body, link)[1] for link, _, _ in points}
+        bc.stepSimulation()
+        forces = [c[9] for c in bc.getContactPoints(bodyA=body) if c[3] >= 1]
+        for (link, on_rotor, normal), force in zip(points, forces):
+            centre, turn = np.array(links[link][0]), links[link][1]
+            axis = np.array(pb.getMatrixFromQuaternion(turn)).reshape(3, 3)[:, 2]
+            rim = on_rotor - centre
+            lowest = axis[2] * axis - np.array([0.0, 0.0, 1.0])
+            lowest /= np.linalg.norm(lowest)
+            angle = np.degrees(np.arccos(np.clip(rim.dot(lowest) / np.linalg.norm(rim), -1, 1)))
+            along = rates[link] * np.cross(axis, rim).dot(normal)
+            rate = np.linalg.norm(bc.getBaseVelocity(body)[1])
+            state = "spinning" if spin else "at rest"
+            print(
+                f"trace, rotors {state}, sub-step {k}: rotor {link - 1}, {angle:.1f} deg from the rim's lowest "
+                f"point, spin speed along the normal {along:.2f} m/s, normal force {force:.1f} N, |w| after {rate:.2f} rad/s"
+            )
+    bc.setPhysicsEngineParameter(fixedTimeStep=u.dt, numSubSteps=u.frame_skip)
+
+
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--seeds", type=int, default=3)
@@ -113,6 +154,8 @@ def main():
             f"p90 {np.quantile(rate, 0.9):.2f}, max {rate.max():.2f} rad/s; peak upward speed median "
             f"{np.median(up):.2f}, p90 {np.quantile(up, 0.9):.2f}, max {up.max():.2f} m/s"
         )
+    for spin in (False, True):
+        trace(env, spin)
 
 
 if __name__ == "__main__":
