@@ -110,6 +110,9 @@ def trace(env, spin):
         rates = {link: bc.getJointState(body, link)[1] for link, _, _ in points}
         bc.stepSimulation()
         forces = [c[9] for c in bc.getContactPoints(bodyA=body) if c[3] >= 1]
+        if len(forces) != len(points):
+            print(f"trace, sub-step {k}: the step's contact points differ from those read before it")
+            continue
         for (link, on_rotor, normal), force in zip(points, forces):
             centre, turn = np.array(links[link][0]), links[link][1]
             axis = np.array(pb.getMatrixFromQuaternion(turn)).reshape(3, 3)[:, 2]
