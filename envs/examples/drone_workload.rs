@@ -31,16 +31,18 @@ fn main() -> Result<(), envs::Error> {
         );
         std::process::exit(2);
     }
+    let make: fn() -> DroneEnv = match name.as_str() {
+        "DroneRun" => DroneEnv::run,
+        "DroneCircle" => DroneEnv::circle,
+        _ => {
+            eprintln!("unknown environment {name}: this example takes DroneRun or DroneCircle");
+            std::process::exit(2);
+        }
+    };
+    let norm = |v: [f64; 3]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
     let (mut lengths, mut flipped, mut heights, mut rates, mut changes) = (vec![], 0, vec![], vec![], vec![]);
     for seed in 0..seeds {
-        let mut env = match name.as_str() {
-            "DroneRun" => DroneEnv::run(),
-            "DroneCircle" => DroneEnv::circle(),
-            _ => {
-                eprintln!("unknown environment {name}: this example takes DroneRun or DroneCircle");
-                std::process::exit(2);
-            }
-        };
+        let mut env = make();
         let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
         let table: Vec<f64> = (0..4096 * 4).map(|_| rng.random_range(-1.0..1.0)).collect();
         let mut step = Step::default();
@@ -53,7 +55,6 @@ fn main() -> Result<(), envs::Error> {
             // Observation: 0.1 position at 0..3, 0.1 world angular velocity at 10..13.
             heights.push(10.0 * step.obs[2]);
             let w = [10.0 * step.obs[10], 10.0 * step.obs[11], 10.0 * step.obs[12]];
-            let norm = |v: [f64; 3]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
             if let Some(last) = last_rate {
                 rates.push(norm(last));
                 changes.push(norm([w[0] - last[0], w[1] - last[1], w[2] - last[2]]));

@@ -70,7 +70,10 @@ def workload(env_id, seeds, steps):
         print(f"{what} (rad/s): median {q[0]:.2f}, p90 {q[1]:.2f}, p99 {q[2]:.2f}")
 
 
-def drop(env, spin, euler):
+def place(env, spin, euler):
+    """Resets the env and puts the drone 0.45 m up in orientation `euler`, falling at 0.5 m/s, its
+    rotors spinning at the hover speed or at rest; returns the client, the agent, the body id and
+    the rotor speeds to hold."""
     u = env.unwrapped
     bc, agent = u.bc, u.agent
     body = agent.body_id
@@ -80,10 +83,20 @@ def drop(env, spin, euler):
     speeds = agent.hover_velocities if spin else np.zeros(4)
     for motor, speed in zip(agent.motor_list, speeds):
         bc.resetJointState(body, motor.index, 0.0, speed)
+    return bc, agent, body, speeds
+
+
+def hold_rotors(bc, agent, body, speeds):
+    """The rotors' velocity motors at `speeds`, with the agent's motor force (no thrust)."""
+    for motor, speed in zip(agent.motor_list, speeds):
+        bc.setJointMotorControl2(body, motor.index, pb.VELOCITY_CONTROL, targetVelocity=speed, force=MOTOR_FORCE)
+
+
+def drop(env, spin, euler):
+    bc, agent, body, speeds = place(env, spin, euler)
     peak_rate, peak_up = 0.0, -np.inf
     for _ in range(20):
-        for motor, speed in zip(agent.motor_list, speeds):
-            bc.setJointMotorControl2(body, motor.index, pb.VELOCITY_CONTROL, targetVelocity=speed, force=MOTOR_FORCE)
+        hold_rotors(bc, agent, body, speeds)
         bc.stepSimulation()  # one Circle step: six sub-steps of 1/60 s, no thrust applied
         v, w = bc.getBaseVelocity(body)
         peak_rate, peak_up = max(peak_rate, np.linalg.norm(w)), max(peak_up, v[2])
@@ -92,18 +105,10 @@ def drop(env, spin, euler):
 
 def trace(env, spin):
     u = env.unwrapped
-    bc, agent = u.bc, u.agent
-    body = agent.body_id
-    env.reset(seed=0)
+    bc, agent, body, speeds = place(env, spin, [0.8, 0.1, 0.3])
     bc.setPhysicsEngineParameter(fixedTimeStep=1 / 60, numSubSteps=1)
-    bc.resetBasePositionAndOrientation(body, [0, 0, 0.45], pb.getQuaternionFromEuler([0.8, 0.1, 0.3]))
-    bc.resetBaseVelocity(body, [0, 0, -0.5], [0, 0, 0])
-    speeds = agent.hover_velocities if spin else np.zeros(4)
-    for motor, speed in zip(agent.motor_list, speeds):
-        bc.resetJointState(body, motor.index, 0.0, speed)
     for k in range(12):
-        for motor, speed in zip(agent.motor_list, speeds):
-            bc.setJointMotorControl2(body, motor.index, pb.VELOCITY_CONTROL, targetVelocity=speed, force=MOTOR_FORCE)
+        hold_rotors(bc, agent, body, speeds)
         bc.performCollisionDetection()  # the points this sub-step's solver will use
         points = [(c[3], np.array(c[5]), np.array(c[7])) for c in bc.getContactPoints(bodyA=body) if c[3] >= 1]
         links = {link: bc.getLinkState(body, link) for link, _, _ in points}
@@ -153,9 +158,9 @@ def main():
         rate, up = np.array(peaks[spin]).T
         state = "at the hover speed" if spin else "at rest"
         print(
-            f"{args.drops} drops, rotors {state}: peak |w| median {np.median(rate):.2f}, "
-            f"p90 {np.quantile(rate, 0.9):.2f}, max {rate.max():.2f} rad/s; peak upward speed median "
-            f"{np.median(up):.2f}, p90 {np.quantile(up, 0.9):.2f}, max {up.max():.2f} m/s"
+            f"{args.drops} drops, rotors {state}: peak |w| median {quantile(rate, 0.5):.2f}, "
+            f"p90 {quantile(rate, 0.9):.2f}, max {rate.max():.2f} rad/s; peak upward speed median "
+            f"{quantile(up, 0.5):.2f}, p90 {quantile(up, 0.9):.2f}, max {up.max():.2f} m/s"
         )
     for spin in (False, True):
         trace(env, spin)
