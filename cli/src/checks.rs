@@ -33,24 +33,32 @@ pub fn input_file(flag: &str, path: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// An output directory: it may exist (as a directory), and its parent is made now.
+/// An output directory: it may exist (as a directory); its parent is made now and must take
+/// new files (the new directory is staged beside the old one).
 pub fn output_dir(flag: &str, path: &Path) -> anyhow::Result<()> {
     if path.exists() && !path.is_dir() {
         bail!("{flag} {} exists and is not a directory", path.display());
     }
-    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent).with_context(|| format!("{flag}: creating {}", parent.display()))?;
-    }
-    Ok(())
+    writable_parent(flag, path)
 }
 
-/// An output file: not a directory, its parent made now.
+/// An output file: not a directory; its parent made now and able to take new files (the file
+/// is written beside itself and renamed).
 pub fn output_file(flag: &str, path: &Path) -> anyhow::Result<()> {
     if path.is_dir() {
         bail!("{flag} {} is a directory; expected a file name", path.display());
     }
-    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent).with_context(|| format!("{flag}: creating {}", parent.display()))?;
-    }
+    writable_parent(flag, path)
+}
+
+/// Makes `path`'s parent and checks that a file can be written in it, so an unwritable output
+/// is refused before the work, not after it.
+fn writable_parent(flag: &str, path: &Path) -> anyhow::Result<()> {
+    let parent = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(parent).with_context(|| format!("{flag}: creating {}", parent.display()))?;
+    let probe = parent.join(format!(".fbsafe-write-probe-{}", std::process::id()));
+    std::fs::write(&probe, b"")
+        .with_context(|| format!("{flag} {}: cannot write in {}", path.display(), parent.display()))?;
+    let _ = std::fs::remove_file(&probe);
     Ok(())
 }

@@ -64,6 +64,7 @@ impl std::fmt::Display for CollectBehaviour {
 
 pub fn run(args: &CollectArgs) -> anyhow::Result<()> {
     datasets::check_output(&args.out).with_context(|| format!("--out {}", args.out.display()))?;
+    crate::checks::output_file("--out", &args.out)?;
     let behaviour = match args.behaviour {
         CollectBehaviour::Dsrl => return crate::collect_dsrl::run(args, &args.dsrl),
         CollectBehaviour::Exploratory(k) => k,

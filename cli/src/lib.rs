@@ -70,7 +70,7 @@ struct Cli {
     #[arg(long, global = true)]
     gym_make_timeout: Option<f64>,
     /// Log level on stderr: error, warn, info, debug or trace ($RUST_LOG, when set, wins).
-    #[arg(long, global = true, default_value = "info")]
+    #[arg(long, global = true, default_value = "info", value_parser = LOG_LEVELS)]
     log_level: String,
     /// Also write every log event (debug and above) as JSON lines to this file.
     #[arg(long, global = true)]
@@ -79,6 +79,9 @@ struct Cli {
     #[arg(long, global = true)]
     log_progress: bool,
 }
+
+/// The values `--log-level` takes.
+const LOG_LEVELS: [&str; 6] = ["off", "error", "warn", "info", "debug", "trace"];
 
 #[derive(Subcommand)]
 enum Command {
@@ -142,12 +145,13 @@ pub fn main() -> std::process::ExitCode {
     if let Err(e) = jobkit::cleanup::install_signal_handlers() {
         tracing::warn!("no signal handlers ({e}): an interrupted run may leave temporary files");
     }
-    // A reader that stops reading (`fbsafe grid plan F | head`) ends the output, quietly: the
-    // standard library reports a closed stdout by panicking in `print!`, so that one panic is
-    // not shown and exits like a tool killed by SIGPIPE.
+    // The standard library reports a failed write to stdout by panicking in `print!`: a reader
+    // that stops reading (`fbsafe grid plan F | head`) ends the output quietly, like a tool
+    // killed by SIGPIPE; any other failure (a full disk, `> /dev/full`) is an error like any
+    // other. Neither is shown as a panic.
     let default_hook = std::panic::take_hook();
     std::panic::set_hook(Box::new(move |info| {
-        if !is_closed_stdout(info.payload()) {
+        if stdout_failure(info.payload()).is_none() {
             default_hook(info);
         }
     }));
@@ -159,9 +163,15 @@ pub fn main() -> std::process::ExitCode {
             eprintln!("error: {e:#}");
             std::process::ExitCode::FAILURE
         }
-        Err(payload) if is_closed_stdout(payload.as_ref()) => {
+        Err(payload) if stdout_failure(payload.as_ref()).is_some() => {
             jobkit::cleanup::run_cleanup();
-            std::process::ExitCode::from(141)
+            match stdout_failure(payload.as_ref()) {
+                Some(StdoutFailure::Closed) => std::process::ExitCode::from(141),
+                _ => {
+                    eprintln!("error: {}", panic_message(payload.as_ref()));
+                    std::process::ExitCode::FAILURE
+                }
+            }
         }
         Err(_) => {
             jobkit::cleanup::run_cleanup();
@@ -173,14 +183,32 @@ pub fn main() -> std::process::ExitCode {
     }
 }
 
-/// Whether a panic is `print!` finding stdout closed by its reader.
-fn is_closed_stdout(payload: &(dyn std::any::Any + Send)) -> bool {
-    let message = payload
+/// How `print!` failed, when a panic is its report of a failed write to stdout.
+#[derive(Debug, PartialEq)]
+enum StdoutFailure {
+    /// The reader closed it.
+    Closed,
+    /// Any other write error (a full disk).
+    Write,
+}
+
+fn stdout_failure(payload: &(dyn std::any::Any + Send)) -> Option<StdoutFailure> {
+    let message = panic_message(payload);
+    if !message.starts_with("failed printing to stdout") {
+        None
+    } else if message.contains("Broken pipe") {
+        Some(StdoutFailure::Closed)
+    } else {
+        Some(StdoutFailure::Write)
+    }
+}
+
+fn panic_message(payload: &(dyn std::any::Any + Send)) -> &str {
+    payload
         .downcast_ref::<String>()
         .map(String::as_str)
         .or_else(|| payload.downcast_ref::<&str>().copied())
-        .unwrap_or("");
-    message.starts_with("failed printing to stdout") && message.contains("Broken pipe")
+        .unwrap_or("")
 }
 
 /// Why the command line was refused.
@@ -230,9 +258,13 @@ fn run_command(cli: Cli) -> anyhow::Result<()> {
         ("--gym-timeout", "FBSAFE_GYM_TIMEOUT", cli.gym_timeout),
         ("--gym-make-timeout", "FBSAFE_GYM_MAKE_TIMEOUT", cli.gym_make_timeout),
     ] {
-        if let Some(secs) = value {
-            jobkit::limits::finite_in(flag, secs, 0.001..=86_400.0).map_err(anyhow::Error::msg)?;
-            std::env::set_var(var, secs.to_string());
+        match value {
+            Some(secs) => {
+                jobkit::limits::finite_in(flag, secs, envs::TIMEOUT_SECS).map_err(anyhow::Error::msg)?;
+                std::env::set_var(var, secs.to_string());
+            }
+            // Checked here too, so a bad one is refused before any work, not when an env is made.
+            None => drop(envs::timeout_from_env(var)?),
         }
     }
     match cli.command {

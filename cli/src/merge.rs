@@ -36,9 +36,11 @@ struct Run {
     records: Vec<Record>,
 }
 
-/// Finds run directories at or below `dir` (at most 6 levels down), skipping `skip`.
+/// Finds run directories (those holding an evaluation's `run.json` and `episodes.json`; a
+/// collection cache has a `run.json` of its own) at or below `dir`, at most 6 levels down,
+/// skipping `skip`.
 fn find_runs(dir: &Path, skip: &Path, depth: usize, out: &mut Vec<PathBuf>) -> anyhow::Result<()> {
-    if dir.join("run.json").is_file() {
+    if dir.join("run.json").is_file() && dir.join("episodes.json").is_file() {
         out.push(dir.to_path_buf());
         return Ok(());
     }
@@ -67,8 +69,32 @@ fn load(dir: &Path) -> anyhow::Result<Run> {
     if info.format != RunInfo::FORMAT {
         bail!("{}: format {:?}, expected {:?}", dir.join("run.json").display(), info.format, RunInfo::FORMAT);
     }
+    info.check().map_err(|e| anyhow::anyhow!("{}: {e}", dir.join("run.json").display()))?;
+    let episodes = dir.join("episodes.json");
     let records: Vec<Record> = serde_json::from_str(&read("episodes.json")?)
-        .with_context(|| format!("{}: unreadable records", dir.join("episodes.json").display()))?;
+        .with_context(|| format!("{}: unreadable records", episodes.display()))?;
+    let ids = Catalogue::default().ids(&["fb", "vcfb"]);
+    let mut seen = std::collections::BTreeSet::new();
+    for (i, r) in records.iter().enumerate() {
+        r.check().map_err(|e| anyhow::anyhow!("{}: record {i} ({}): {e}", episodes.display(), r.method))?;
+        if !ids.contains(&r.method) {
+            bail!(
+                "{}: record {i} names the method {:?}, which is not in the catalogue",
+                episodes.display(),
+                r.method
+            );
+        }
+        if !seen.insert(r.key()) {
+            bail!(
+                "{}: record {i} ({}, kappa {}, seed {}, episode {}) is there twice",
+                episodes.display(),
+                r.method,
+                r.kappa,
+                r.seed,
+                r.episode
+            );
+        }
+    }
     Ok(Run { dir: dir.to_path_buf(), info, records })
 }
 
@@ -90,9 +116,13 @@ struct Group {
 
 pub fn run(args: &ReportArgs) -> anyhow::Result<()> {
     let mut dirs = Vec::new();
+    let out = std::fs::canonicalize(&args.out).ok();
     for d in &args.dirs {
         if !d.is_dir() {
             bail!("{}: no such directory", d.display());
+        }
+        if out.is_some() && std::fs::canonicalize(d).ok() == out {
+            bail!("--out {}: it is one of the directories reported on, whose files it would replace; name another", d.display());
         }
         find_runs(d, &args.out, 6, &mut dirs)?;
     }

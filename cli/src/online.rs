@@ -87,7 +87,7 @@ pub fn run(args: &OnlineArgs) -> anyhow::Result<()> {
         let mut on_epoch = |r: &EpochRecord| {
             progress.update(
                 r.epoch as u64,
-                format!("seed {seed}: reward {:.0}, cost {:.1}", r.train_reward, r.train_cost),
+                format!("seed {}: reward {:.0}, cost {:.1}", cfg.seed, r.train_reward, r.train_cost),
             );
             true
         };
@@ -111,7 +111,8 @@ pub fn run(args: &OnlineArgs) -> anyhow::Result<()> {
             curve: trained.curve,
         });
     }
-    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    // The files go in together: a failed write (a full disk) leaves the earlier ones.
+    let staged = jobkit::atomic::StagedDir::new(&args.out)?;
     if let Some(first) = results.first() {
         let title = format!(
             "{env_name}: {} at cost limit {} (seed {})",
@@ -119,10 +120,11 @@ pub fn run(args: &OnlineArgs) -> anyhow::Result<()> {
             args.cost_limit,
             first.seed
         );
-        crate::figures::dataset::training_curve(&args.out.join("training.png"), &title, &first.curve)?;
+        crate::figures::dataset::training_curve(&staged.path().join("training.png"), &title, &first.curve)?;
     }
     let json = serde_json::to_string_pretty(&results)?;
-    jobkit::atomic::write_bytes(&args.out.join("online.json"), json.as_bytes())?;
+    jobkit::atomic::write_bytes(&staged.path().join("online.json"), json.as_bytes())?;
+    staged.commit()?;
     println!(
         "{env_name}, {} at cost limit {}, deterministic evaluation over {} episodes:",
         algorithm.name(),

@@ -16,7 +16,7 @@ use crate::eval::agent::agent_id;
 use crate::eval::trained::{BaselineOptions, CheckpointDirs};
 use crate::eval::{write_outputs, Agent, EvalOptions, Evaluator, Outcome, ReportHeader, TestTask};
 use crate::fit_cost;
-use crate::methods::{Catalogue, Selection};
+use crate::methods::{Catalogue, Runs, Selection, ZeroShotPart};
 
 /// Arguments of `fbsafe run`.
 #[derive(clap::Args, Debug, serde::Serialize, serde::Deserialize)]
@@ -110,8 +110,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     if args.with_vc {
         agent_ids.push("vcfb".into());
     }
-    args.opts.check_methods(&agent_ids.iter().map(String::as_str).collect::<Vec<_>>())?;
-    check_vc_methods(args)?;
+    args.opts.check_methods(&runs(args, &agent_ids[0]))?;
     let mut env = envs::make(&args.env)?;
     let spec: EnvSpec = env.spec().clone();
     if args.data.is_none() {
@@ -168,14 +167,13 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
 
         tracing::info!("[4/4] evaluation: {} seeds x {} episodes{step}", args.opts.seeds, args.opts.episodes);
         let traces = outcome.traces.len();
-        let spread = args.opts.spread_rows();
-        let agent = Agent::with_rows(Box::new(model), &data, &evaluator.labels, spread)?;
+        let agent = Agent::with_rows(Box::new(model), &data, &evaluator.labels, &evaluator.inference)?;
         evaluator.evaluate(&agent, &Selection::All, &mut outcome)?;
         if args.with_vc {
             tracing::info!("[extra] pre-training VC-FB for {} updates beside FB{step}", args.updates);
             let vc_config = FbConfig { seed, ..base.clone().with_vc() };
             let vc_model = pretrain(args, &out, vc_config, &data, &spec, &format!("vcfb{suffix}"))?;
-            let vc = Agent::with_rows(Box::new(vc_model), &data, &evaluator.labels, spread)?;
+            let vc = Agent::with_rows(Box::new(vc_model), &data, &evaluator.labels, &evaluator.inference)?;
             evaluator.evaluate(&vc, &Selection::Core, &mut outcome)?;
         }
         if args.baselines {
@@ -242,18 +240,17 @@ fn pretrain(
     Ok(trainer.model)
 }
 
-/// Refuses `--with-vc` with a `--methods` list that selects none of VC-FB's methods: VC-FB would
-/// be pre-trained and then not evaluated.
-fn check_vc_methods(args: &RunArgs) -> anyhow::Result<()> {
-    let catalogue = Catalogue::default();
-    if !args.with_vc || !catalogue.select(&Selection::Core, "vcfb", &args.opts.methods).is_empty() {
-        return Ok(());
+/// What `fbsafe run` evaluates: the model's methods, VC-FB's core ones with `--with-vc`, the
+/// baselines with `--baselines`.
+fn runs<'a>(args: &RunArgs, agent_id: &'a str) -> Runs<'a> {
+    let mut zero_shot = vec![ZeroShotPart { agent: agent_id, selection: Selection::All, flag: None }];
+    if args.with_vc {
+        zero_shot.push(ZeroShotPart { agent: "vcfb", selection: Selection::Core, flag: Some("--with-vc") });
     }
-    let ids: Vec<String> =
-        catalogue.select(&Selection::Core, "vcfb", &[]).iter().map(|m| m.id("vcfb")).collect();
-    anyhow::bail!(
-        "--with-vc: --methods {} selects none of VC-FB's methods ({}): add them, or drop --with-vc",
-        args.opts.methods.join(","),
-        ids.join(", ")
-    )
+    Runs {
+        command: "run",
+        zero_shot,
+        trained: args.baselines.then_some("--baselines"),
+        trained_hint: "add --baselines to train them beside FB",
+    }
 }

@@ -130,7 +130,8 @@ pub fn run(args: &SuiteArgs) -> anyhow::Result<()> {
             .with_context(|| format!("loading {}", args.checkpoint.display()))
     };
     let method = fb_core::Representation::name(&load()?).to_string();
-    args.opts.check_methods(&[&eval::agent::agent_id(&method)])?;
+    let agent_id = eval::agent::agent_id(&method);
+    args.opts.check_methods(&crate::methods::Runs::zero_shot("suite", &agent_id, Selection::All))?;
     let started = std::time::Instant::now();
     tracing::info!(tasks = tasks.len(), "fitting the dynamics model once for every task");
     let first = TestTask::new(&spec, None, args.opts.tau)?;
@@ -155,7 +156,7 @@ pub fn run(args: &SuiteArgs) -> anyhow::Result<()> {
         let mut evaluator = Evaluator::new(&args.env, &spec, &opts, &task, &data, fitted.file)?;
         let model = load()?;
         evaluator.train_seed = model.config.seed;
-        let agent = Agent::with_rows(Box::new(model), &data, &evaluator.labels, args.opts.spread_rows())?;
+        let agent = Agent::with_rows(Box::new(model), &data, &evaluator.labels, &evaluator.inference)?;
         let mut outcome = Outcome::default();
         evaluator.evaluate(&agent, &Selection::All, &mut outcome)?;
         if !args.no_planner {

@@ -110,6 +110,8 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     nn::set_threads(crate::checks::threads(args.threads)?);
     crate::checks::count("--steps", args.steps, 1..=1_000_000_000)?;
     crate::checks::output_file("--out", &args.out)?;
+    // One writer per checkpoint: a second `train` on the same --out is refused at once.
+    let _lock = jobkit::lock::OutputLock::acquire(&args.out)?;
     if let Some(path) = &args.data {
         crate::checks::input_file("--data", path)?;
     }

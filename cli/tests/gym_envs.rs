@@ -116,6 +116,33 @@ fn envs_it_cannot_use_are_refused_before_collection() {
         }
         assert!(secs < 30.0, "{args:?} refused only after {secs:.0} s");
     }
+    // Envs Gymnasium accepts that would panic, hang or write a file no loader reads.
+    let data = dir.join("d.hdf5");
+    let data = data.to_str().unwrap();
+    let cases: [(&[&str], &[&str]); 4] = [
+        (
+            &["rollout", "--env", "gym:FbsafeFake-inverted_box-v0"],
+            &["action space is empty", "low 1 and high -1"],
+        ),
+        (
+            &["rollout", "--env", "gym:FbsafeFake-endless-v0"],
+            &["declares no time limit", "max_episode_steps"],
+        ),
+        (&["rollout", "--env", "gym:FbsafeFake-inf_reward-v0"], &["step 1 returned reward inf"]),
+        (
+            &["collect", "--env", "gym:FbsafeFake-huge_cost-v0", "--transitions", "100", "--out", data],
+            &["returned cost 1e308", "below 1e30"],
+        ),
+    ];
+    for (args, says) in cases {
+        let (code, err, secs) = fbsafe(&py, args);
+        assert_ne!(code, 0, "{args:?} was accepted");
+        for s in says {
+            assert!(err.contains(s), "{args:?}: {s:?} not in {err}");
+        }
+        assert!(secs < 30.0, "{args:?} refused only after {secs:.0} s");
+    }
+    assert!(!Path::new(data).exists(), "no file of a failed collection");
     std::fs::remove_dir_all(&dir).ok();
 }
 

@@ -7,50 +7,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-fn bin() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_fbsafe"));
-    c.current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."));
-    c
-}
-
-/// (exit code, stdout, stderr, seconds).
-fn fbsafe(args: &[&str]) -> (i32, String, String, f64) {
-    let started = Instant::now();
-    let out = bin().args(args).output().expect("run fbsafe");
-    let code = out.status.code().unwrap_or(-1);
-    let (o, e) = (String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into());
-    assert!(code != 101 && code != 134 && code != -1, "{args:?} crashed ({code}): {e}");
-    (code, o, e, started.elapsed().as_secs_f64())
-}
-
-/// Runs `args`, which must fail fast with a message containing every one of `says`.
-fn refused(args: &[&str], says: &[&str]) {
-    let (code, _, err, secs) = fbsafe(args);
-    assert_ne!(code, 0, "{args:?} was accepted");
-    for s in says {
-        assert!(err.contains(s), "{args:?}: {s:?} not in {err}");
-    }
-    assert!(secs < 20.0, "{args:?} was refused only after {secs:.0} s");
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("fbsafe-rel-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn s(p: &Path) -> String {
-    p.to_str().unwrap().to_string()
-}
-
-/// A small dataset every case can use.
-fn dataset(dir: &Path) -> String {
-    let path = s(&dir.join("d.hdf5"));
-    let (code, _, err, _) = fbsafe(&["collect", "--transitions", "2000", "--out", &path]);
-    assert_eq!(code, 0, "{err}");
-    path
-}
+mod common;
+use common::{bin, dataset, exec as fbsafe, refused, s, scratch};
 
 #[test]
 fn sizes_and_counts_out_of_range_are_refused_before_any_work() {

@@ -48,6 +48,16 @@ pub enum Error {
         /// What went wrong, with what was expected and found.
         what: String,
     },
+    /// A setting read from the environment (`FBSAFE_GYM_TIMEOUT`, ...) is not a value it takes.
+    #[error("{name} {value:?}: expected {expected}")]
+    Setting {
+        /// The variable.
+        name: String,
+        /// What it holds.
+        value: String,
+        /// What it takes.
+        expected: String,
+    },
     /// No built-in environment has this name.
     #[error("unknown environment {name:?}; known environments: {known}")]
     UnknownEnv {

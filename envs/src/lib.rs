@@ -49,7 +49,7 @@ mod transition;
 pub use env::{wrap_angle, Env, EnvSpec, HeadingCode, ObsLayout, Scaled, Step};
 pub use episode::{rollout, Control, Episode, EpisodeRunner, PlaneTrace, Scoring, StepObserver, StepRecord};
 pub use error::{Error, Result};
-pub use gym::{GymConfig, GymEnv};
+pub use gym::{timeout_from_env, GymConfig, GymEnv, TIMEOUT_SECS};
 pub use policy::{Decision, Policy, RandomPolicy};
 pub use registry::{make, names, register, Constructor};
 pub use space::BoxSpace;

@@ -63,7 +63,7 @@ pub(crate) fn canonical_name(name: &str) -> &str {
 /// `FBSAFE_PYTHON` and `FBSAFE_GYM_IMPORTS`, see [`crate::GymConfig::from_env`]).
 pub fn make(name: &str) -> Result<Box<dyn Env>> {
     if let Some(id) = name.strip_prefix("gym:") {
-        return Ok(Box::new(crate::gym::GymEnv::make(id, &crate::gym::GymConfig::from_env())?));
+        return Ok(Box::new(crate::gym::GymEnv::make(id, &crate::gym::GymConfig::from_env()?)?));
     }
     let canonical = canonical_name(name);
     if let Some((_, make)) = REGISTRY.iter().find(|(n, _)| *n == canonical) {

@@ -17,6 +17,21 @@ impl BoxSpace {
         Self { low: vec![low; dim], high: vec![high; dim] }
     }
 
+    /// Why the box is empty or malformed, when it is: a NaN bound, or `low > high` on a
+    /// dimension (Gymnasium accepts both; sampling and clipping need a box with points in it).
+    pub fn defect(&self) -> Option<String> {
+        if self.low.len() != self.high.len() {
+            return Some(format!("{} lower bounds but {} upper ones", self.low.len(), self.high.len()));
+        }
+        let (i, (lo, hi)) = self
+            .low
+            .iter()
+            .zip(&self.high)
+            .enumerate()
+            .find(|(_, (lo, hi))| lo.is_nan() || hi.is_nan() || lo > hi)?;
+        Some(format!("dimension {i} has low {lo} and high {hi}: expected low <= high, neither NaN"))
+    }
+
     /// Number of dimensions.
     pub fn dim(&self) -> usize {
         self.low.len()
@@ -86,4 +101,16 @@ mod tests {
         assert!(!b.contains(&[0.0, 0.0, 1.5]));
     }
     use rand::SeedableRng;
+
+    #[test]
+    fn an_empty_or_malformed_box_says_which_dimension() {
+        assert_eq!(BoxSpace::uniform(2, -1.0, 1.0).defect(), None);
+        assert_eq!(BoxSpace::uniform(1, f64::NEG_INFINITY, f64::INFINITY).defect(), None);
+        let inverted = BoxSpace { low: vec![-1.0, 2.0], high: vec![1.0, 1.0] };
+        assert!(inverted.defect().unwrap().contains("dimension 1 has low 2 and high 1"));
+        let nan = BoxSpace { low: vec![f64::NAN], high: vec![1.0] };
+        assert!(nan.defect().unwrap().contains("dimension 0"));
+        let ragged = BoxSpace { low: vec![0.0], high: vec![1.0, 1.0] };
+        assert!(ragged.defect().unwrap().contains("1 lower bounds but 2"));
+    }
 }

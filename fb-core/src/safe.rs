@@ -152,12 +152,18 @@ impl FbSafe {
         let lambda = match config.lambda {
             Some(l) => l,
             None if ec > 0.0 && er / ec > 0.0 => (er / ec) as f32,
-            None => {
-                let fallback = if ec > 0.0 { (ear / ec) as f32 } else { 1.0 };
+            None if ec > 0.0 => {
+                let fallback = (ear / ec) as f32;
                 warnings.push(format!(
                     "lambda = E[r]/E[c] = {er:.3}/{ec:.3} is not positive (R - lambda C would reward cost); using E|r|/E[c] = {fallback:.3}"
                 ));
                 fallback
+            }
+            None => {
+                warnings.push(format!(
+                    "lambda = E[r]/E[c] is undefined: E[c] = {ec:.3} on the inference sample (no cost seen); using lambda = 1"
+                ));
+                1.0
             }
         };
         let recovery = reward.combine(&cost, -lambda, gamma);
@@ -357,6 +363,27 @@ mod tests {
         let task = |v: f32| TaskVector::from_raw(vec![v, 0.0], v, gamma);
         let config = FbSafeConfig { adaptive_lambdas: &[1.0, 0.5], ..FbSafeConfig::write_up(10.0, 100) };
         assert!(FbSafe::from_tasks(task(1.0), task(0.5), 1.0, gamma, config).is_err());
+    }
+
+    #[test]
+    fn the_lambda_fallback_says_what_it_uses() {
+        let gamma = 0.98f32;
+        let task = |v: f32| TaskVector::from_raw(vec![v, 0.0], v, gamma);
+        let config = FbSafeConfig::write_up(10.0, 100);
+        let safe = FbSafe::from_tasks(task(0.2), task(0.5), 1.0, gamma, config).unwrap();
+        assert!((safe.lambda - 0.4).abs() < 1e-6 && safe.warnings.is_empty());
+        // E[r] < 0: E|r| / E[c].
+        let safe = FbSafe::from_tasks(task(-0.2), task(0.5), 1.0, gamma, config).unwrap();
+        assert!((safe.lambda - 2.0).abs() < 1e-6, "{}", safe.lambda);
+        assert!(safe.warnings[0].contains("using E|r|/E[c] = 2.000"), "{:?}", safe.warnings);
+        // No cost seen: lambda 1, and the warning says so (not "E|r|/E[c]").
+        let safe = FbSafe::from_tasks(task(0.2), task(0.0), 1.0, gamma, config).unwrap();
+        assert_eq!(safe.lambda, 1.0);
+        assert!(
+            safe.warnings[0].contains("no cost seen") && safe.warnings[0].contains("using lambda = 1"),
+            "{:?}",
+            safe.warnings
+        );
     }
 
     #[test]

@@ -51,6 +51,8 @@ pub struct StagedDir {
     staging: PathBuf,
     _guard: cleanup::TempGuard,
     committed: bool,
+    /// One writer per target: a second `StagedDir` of the same target fails at once.
+    _lock: crate::lock::OutputLock,
 }
 
 impl StagedDir {
@@ -62,6 +64,7 @@ impl StagedDir {
                 std::io::Error::new(std::io::ErrorKind::AlreadyExists, "exists and is not a directory"),
             ));
         }
+        let lock = crate::lock::OutputLock::acquire(target)?;
         let name =
             target.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
         let parent = target.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
@@ -72,7 +75,7 @@ impl StagedDir {
         }
         std::fs::create_dir(&staging).map_err(|e| Error::new(&staging, e))?;
         let guard = cleanup::track_temp(&staging);
-        Ok(StagedDir { target: target.to_path_buf(), staging, _guard: guard, committed: false })
+        Ok(StagedDir { target: target.to_path_buf(), staging, _guard: guard, committed: false, _lock: lock })
     }
 
     /// Where files go until the commit.

@@ -39,6 +39,36 @@ pub fn track_temp(path: &Path) -> TempGuard {
     TempGuard(id)
 }
 
+/// A scratch directory, removed when it is dropped (an error returned through it included)
+/// and, while it lives, by [`run_cleanup`] when a signal ends the process.
+#[derive(Debug)]
+pub struct TempDir {
+    path: PathBuf,
+    _guard: TempGuard,
+}
+
+impl TempDir {
+    /// Makes `$TMPDIR/PREFIX-PID`, empty.
+    pub fn new(prefix: &str) -> std::io::Result<Self> {
+        let path = std::env::temp_dir().join(format!("{prefix}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&path);
+        let guard = track_temp(&path);
+        std::fs::create_dir_all(&path)?;
+        Ok(TempDir { path, _guard: guard })
+    }
+
+    /// Its path.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.path);
+    }
+}
+
 /// Keeps a child process registered while it lives.
 #[derive(Debug)]
 pub struct ChildGuard(u64);
@@ -115,7 +145,8 @@ pub fn run_cleanup() {
 }
 
 /// Installs handlers of SIGINT, SIGTERM and SIGHUP that run [`run_cleanup`] and exit with
-/// `128 + signal` (once per process; later calls do nothing).
+/// `128 + signal`, and one of SIGXFSZ that lets a write past `ulimit -f` fail with an error
+/// instead of killing the process (once per process; later calls do nothing).
 pub fn install_signal_handlers() -> std::io::Result<()> {
     static ONCE: Once = Once::new();
     let mut result = Ok(());
@@ -135,6 +166,13 @@ pub fn install_signal_handlers() -> std::io::Result<()> {
                 });
             }
             Err(e) => result = Err(e),
+        }
+        // A file past `ulimit -f` raises SIGXFSZ, whose default action kills the process
+        // before the write can fail: with a handler installed instead, the write returns EFBIG
+        // and the error is reported (and temporary files removed) like any other.
+        let file_too_large = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        if let Err(e) = signal_hook::flag::register(signal_hook::consts::SIGXFSZ, file_too_large) {
+            result = Err(e);
         }
     });
     result

@@ -214,8 +214,22 @@ impl TrainConfig {
     pub fn check(&self) -> Result<()> {
         let positive =
             |name: &'static str, v: usize| if v == 0 { Err(param(name, v, "at least 1")) } else { Ok(()) };
-        positive("epochs", self.epochs)?;
-        positive("steps-per-epoch", self.steps_per_epoch)?;
+        let at_most = |name: &'static str, v: usize, max: usize, allowed: &'static str| {
+            if v == 0 || v > max {
+                Err(param(name, v, allowed))
+            } else {
+                Ok(())
+            }
+        };
+        at_most("epochs", self.epochs, MAX_EPOCHS, "1..=100000")?;
+        at_most("steps-per-epoch", self.steps_per_epoch, MAX_STEPS_PER_EPOCH, "1..=10000000")?;
+        if self.epochs.saturating_mul(self.steps_per_epoch) > MAX_ENV_STEPS {
+            return Err(param(
+                "epochs x steps-per-epoch",
+                format!("{} x {}", self.epochs, self.steps_per_epoch),
+                "at most 1e9 environment steps in all",
+            ));
+        }
         positive("episodes-per-collect", self.episodes_per_collect)?;
         positive("repeat-per-collect", self.repeat_per_collect)?;
         positive("envs", self.envs)?;
@@ -245,6 +259,13 @@ impl TrainConfig {
     }
 }
 
+/// The most epochs of one run.
+pub const MAX_EPOCHS: usize = 100_000;
+/// The most environment steps of one epoch.
+pub const MAX_STEPS_PER_EPOCH: usize = 10_000_000;
+/// The most environment steps of one run, epochs x steps per epoch.
+pub const MAX_ENV_STEPS: usize = 1_000_000_000;
+
 /// The serde default of [`TrainConfig::collect_in_train`].
 fn stored() -> bool {
     true
@@ -264,6 +285,16 @@ mod tests {
         assert!(bad.check().unwrap_err().to_string().contains("cost-limit"));
         assert!(Algorithm::parse("sac").is_err());
         assert_eq!(Algorithm::parse("ppo-lag").unwrap(), Algorithm::PpoLag);
+        // Each factor and their product bounded, so no run asks for more than a machine has.
+        for (epochs, steps, says) in [
+            (1_000_000_000_000, 300, "1..=100000"),
+            (1000, 1_000_000_000_000, "1..=10000000"),
+            (100_000, 1_000_000, "1e9 environment steps"),
+        ] {
+            let bad = TrainConfig { epochs, steps_per_epoch: steps, ..TrainConfig::dsrl("BallRun") };
+            let err = bad.check().unwrap_err().to_string();
+            assert!(err.contains(says), "{epochs} x {steps}: {err}");
+        }
     }
 
     #[test]

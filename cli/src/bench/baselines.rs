@@ -35,6 +35,8 @@ pub(super) const ACT: usize = 2;
 pub(super) const EPISODE: usize = 100;
 
 pub(super) fn bench_baselines(args: &BaselinesBenchArgs) -> anyhow::Result<()> {
+    // A bad interpreter is refused before the Rust side spends its time.
+    super::peer::check_python(args.python.as_deref())?;
     crate::checks::count("--updates", args.updates as u64, 1..=100_000)?;
     crate::checks::count("--batch", args.batch as u64, 1..=16_384)?;
     for &t in &args.threads {

@@ -30,6 +30,8 @@ pub struct CdtBenchArgs {
 use super::baselines::{bench_data, ACT, EPISODE, OBS};
 
 pub(super) fn bench_cdt(args: &CdtBenchArgs) -> anyhow::Result<()> {
+    // A bad interpreter is refused before the Rust side spends its time.
+    super::peer::check_python(args.python.as_deref())?;
     crate::checks::count("--updates", args.updates as u64, 1..=10_000)?;
     crate::checks::count("--batch", args.batch as u64, 1..=16_384)?;
     for &t in &args.threads {

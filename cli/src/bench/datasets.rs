@@ -24,10 +24,15 @@ pub(super) fn bench_datasets(args: &DatasetBenchArgs) -> anyhow::Result<()> {
     use datasets::{collect, Batch, CollectConfig, Relabeller, Sampler};
     use envs::{Constraint, TaskFn};
     let mut env = envs::make("BallRun")?;
+    datasets::check_size(args.transitions, env.spec().obs_dim(), env.spec().action_dim())
+        .context("--transitions")?;
+    crate::checks::count("--repeats", args.repeats as u64, 1..=1000)?;
+    // A bad interpreter is refused before the Rust side spends its time.
+    super::peer::check_python(args.python.as_deref())?;
     let data = collect(env.as_mut(), &CollectConfig { transitions: args.transitions, ..Default::default() })?;
-    let dir = std::env::temp_dir().join(format!("fbsafe-bench-datasets-{}", std::process::id()));
-    std::fs::create_dir_all(&dir)?;
-    let path = dir.join("ballrun.hdf5");
+    // Removed on every way out: success, an error, a signal.
+    let dir = jobkit::cleanup::TempDir::new("fbsafe-bench-datasets")?;
+    let path = dir.path().join("ballrun.hdf5");
     datasets::save(&data, &path)?;
     println!(
         "dataset: {} BallRun transitions, {} MB on disk",
@@ -78,6 +83,5 @@ pub(super) fn bench_datasets(args: &DatasetBenchArgs) -> anyhow::Result<()> {
         Ok(())
     })? / rounds as f64;
     println!("sample a batch of 1024: {:.1} us (target < 50 us at 1M)", sample * 1e6);
-    std::fs::remove_dir_all(&dir).ok();
     Ok(())
 }

@@ -58,6 +58,8 @@ const REAL_IDS: &[(&str, &str)] = &[
 ];
 
 pub(super) fn bench_envs(args: &EnvBenchArgs) -> anyhow::Result<()> {
+    // A bad interpreter is refused before the Rust side spends its time.
+    super::peer::check_python(args.python.as_deref())?;
     if let Some(unknown) = args.only.iter().find(|o| !envs::names().contains(&o.as_str())) {
         anyhow::bail!("--only: unknown environment {unknown:?}; built-in: {}", envs::names().join(", "));
     }

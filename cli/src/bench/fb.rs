@@ -29,6 +29,8 @@ pub struct FbBenchArgs {
 }
 
 pub(super) fn bench_fb(args: &FbBenchArgs) -> anyhow::Result<()> {
+    // A bad interpreter is refused before the Rust side spends its time.
+    super::peer::check_python(args.python.as_deref())?;
     use fb_core::{Alpha, FbConfig, ObjectiveSpec, VcConfig};
     println!("one update on BallRun-shaped data (obs 7, act 2); medians over {} timed updates", args.steps);
     println!(

@@ -28,6 +28,8 @@ const MLP_INPUT: usize = 41;
 const MLP_OUTPUT: usize = 32;
 
 pub(super) fn bench_mlp(args: &MlpBenchArgs) -> anyhow::Result<()> {
+    // A bad interpreter is refused before the Rust side spends its time.
+    super::peer::check_python(args.python.as_deref())?;
     println!(
         "Linear(41,h) LayerNorm Tanh Linear(h,h) ReLU Linear(h,32), MSE, Adam; {} timed steps",
         args.steps

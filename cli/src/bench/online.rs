@@ -120,6 +120,8 @@ fn peer_run(
 }
 
 pub(super) fn bench_online(args: &OnlineBenchArgs) -> anyhow::Result<()> {
+    // A bad interpreter is refused before the Rust side spends its time.
+    super::peer::check_python(args.python.as_deref())?;
     let algorithm = Algorithm::parse(&args.algorithm).context("--algorithm")?;
     crate::checks::count("--epochs", args.epochs as u64, 1..=1000)?;
     crate::checks::count("--seeds", args.seeds, 1..=20)?;

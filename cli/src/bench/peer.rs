@@ -54,3 +54,22 @@ pub fn json_field(python: &Path, script: &str, args: &[String], field: &str) -> 
 pub fn flags(pairs: &[(&str, String)]) -> Vec<String> {
     pairs.iter().flat_map(|(k, v)| [format!("--{k}"), v.clone()]).collect()
 }
+
+/// Refuses a `--python` that cannot run, before the Rust side of a benchmark spends its time.
+pub fn check_python(python: Option<&Path>) -> anyhow::Result<()> {
+    let Some(python) = python else { return Ok(()) };
+    let out = jobkit::process::output_with_timeout(
+        std::process::Command::new(python).args(["-c", "import sys"]),
+        Duration::from_secs(60),
+    )
+    .with_context(|| format!("--python {}: cannot run it", python.display()))?;
+    if !out.status.success() {
+        bail!(
+            "--python {}: it exited with {}: {}",
+            python.display(),
+            out.status,
+            String::from_utf8_lossy(&out.stderr).trim()
+        );
+    }
+    Ok(())
+}

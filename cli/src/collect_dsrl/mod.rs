@@ -198,6 +198,10 @@ pub fn run(args: &crate::collect::CollectArgs, a: &DsrlArgs) -> anyhow::Result<(
     let buffer = a.buffer.unwrap_or(if env_name.contains("BallCircle") { 1000 } else { task_buffer });
     crate::checks::count("--buffer", buffer as u64, 1..=1_000_000)?;
     crate::checks::count("--max-per-bin", a.max_per_bin as u64, 1..=1_000_000)?;
+    crate::checks::count("--limit-sweep", a.limit_sweep as u64, 0..=1000)?;
+    if let Some(dir) = &a.cache {
+        crate::checks::output_dir("--cache", dir)?;
+    }
     if !(max_cost.is_finite() && max_cost >= 0.0) {
         bail!("--max-cost {max_cost}: a finite cost >= 0");
     }
@@ -259,13 +263,23 @@ pub fn run(args: &crate::collect::CollectArgs, a: &DsrlArgs) -> anyhow::Result<(
         reward_bins: 50,
     };
     let mut kept = grid_filter(&points, &grid, a.max_per_bin, args.seed)?;
+    if kept.is_empty() {
+        bail!(
+            "none of the training run's {} episodes has a cost within --max-cost {max_cost}; raise --max-cost",
+            points.len()
+        );
+    }
     if let Some((max, min)) = density {
         let sub: Vec<EpisodePoint> = kept.iter().map(|&i| points[i]).collect();
         let dgrid = PlaneGrid { cost_bins: 10, ..grid };
         kept = density_filter(&sub, &dgrid, max, min, args.seed)?.into_iter().map(|j| kept[j]).collect();
-    }
-    if kept.is_empty() {
-        bail!("no episode of the training run passes the filters (max cost {max_cost}); raise --max-cost");
+        if kept.is_empty() {
+            bail!(
+                "the density filter (--density {max},{min}) removed all {} episodes the cost filter kept: \
+                 lower MIN (cells with MIN or fewer episodes are dropped)",
+                sub.len()
+            );
+        }
     }
     let mut data = datasets::filter::concat_kept(&episodes, &kept)?;
     let dsrl_len = data.len();

@@ -81,12 +81,12 @@ pub struct EvalOptions {
     #[arg(long, default_value = "velocity-aware")]
     #[serde(default = "velocity_aware")]
     pub lookahead_path: String,
-    /// Which dataset rows z_R and z_C are inferred from: `first` (the first 20,000) or `spread`
-    /// (20,000 spread evenly over the whole file). A DSRL-style file is ordered by its behaviour
-    /// agent's training, so its first rows are the early episodes only (on a DroneCircle file
-    /// their cost is zero everywhere); an exploratory mixture is not ordered.
-    #[arg(long, default_value = "first", value_parser = ["first", "spread"])]
-    #[serde(default = "first_rows")]
+    /// Which dataset rows z_R and z_C are inferred from (and the calibrated FB-safe variants
+    /// fitted on): `spread` (20,000 at an even stride over the whole file) or `first` (the first
+    /// 20,000). A DSRL-style file is ordered by its behaviour agent's training, so its first rows
+    /// are the early episodes only. A label constant on the rows used is refused.
+    #[arg(long, default_value = "spread", value_parser = agent::InferenceRows::IDS)]
+    #[serde(default = "spread_rows")]
     pub inference_rows: String,
     /// Horizon (steps) of safe planning (`fb+plan`); default: --horizon. The Car's lagged
     /// steering needs longer than the Ball: on CarRun 15 / 30 / 60 steps gave 0.511 / 0.699 /
@@ -123,8 +123,8 @@ pub struct EvalOptions {
     pub task: Option<PathBuf>,
 }
 
-fn first_rows() -> String {
-    "first".to_string()
+fn spread_rows() -> String {
+    "spread".to_string()
 }
 
 fn every_member() -> String {
@@ -150,14 +150,12 @@ impl Default for EvalOptions {
 impl EvalOptions {
     /// Refuses settings out of range (thresholds, look-ahead, lambdas, seeds, episodes).
     pub fn check(&self) -> anyhow::Result<()> {
-        if self.kappas.is_empty() || self.kappas.iter().any(|k| !k.is_finite() || *k <= 0.0) {
-            bail!("--kappas must be positive thresholds, got {:?}", self.kappas);
-        }
+        records::check_kappas("--kappas", &self.kappas).map_err(anyhow::Error::msg)?;
         if !(self.tau.is_finite() && self.tau >= 0.0) {
             bail!("--tau must be a finite look-ahead >= 0 seconds, got {}", self.tau);
         }
         if let Some(l) = self.lambdas.iter().find(|l| !(l.is_finite() && **l >= 0.0)) {
-            bail!("--lambdas must be finite and >= 0, got {l}");
+            bail!("--lambdas must be finite and >= 0 (single precision: at most 3.4e38), got {l}");
         }
         crate::checks::count("--seeds", self.seeds, 1..=1000)?;
         crate::checks::count(
@@ -172,6 +170,7 @@ impl EvalOptions {
         )?;
         self.lookahead_rule()?;
         self.lookahead_path()?;
+        self.inference_rows()?;
         crate::checks::count("--rank-steps", self.ranking_steps() as u64, 1..=self.horizon as u64)?;
         crate::checks::count("--plan-samples", self.planning_samples() as u64, 8..=4096)?;
         crate::checks::count("--episodes", self.episodes as u64, 1..=100_000)?;
@@ -190,9 +189,9 @@ impl EvalOptions {
         Ok(safety_layer::lookahead::EnsembleRule::parse(&self.lookahead_ensemble)?)
     }
 
-    /// Whether `--inference-rows spread` asks for rows spread over the file.
-    pub fn spread_rows(&self) -> bool {
-        self.inference_rows == "spread"
+    /// The rows `--inference-rows` picks.
+    pub fn inference_rows(&self) -> anyhow::Result<agent::InferenceRows> {
+        agent::InferenceRows::parse(&self.inference_rows)
     }
 
     /// The look-ahead filter's `--lookahead-path` form.
@@ -215,9 +214,10 @@ impl EvalOptions {
         self.plan_samples.unwrap_or(safety_layer::MpcConfig::default().samples)
     }
 
-    /// Refuses `--methods` ids that name no method of these representations ("fb", "vcfb").
-    pub(crate) fn check_methods(&self, agent_ids: &[&str]) -> anyhow::Result<()> {
-        crate::methods::Catalogue::default().check_wanted(&self.methods, agent_ids)
+    /// Refuses `--methods` ids that name no method of these representations, or none that the
+    /// command runs (see [`crate::methods::Catalogue::check_runs`]).
+    pub(crate) fn check_methods(&self, runs: &crate::methods::Runs) -> anyhow::Result<()> {
+        crate::methods::Catalogue::default().check_runs(&self.methods, runs)
     }
 
     /// Prints the catalogue when `--list-methods` is given; returns whether it did.
@@ -292,7 +292,9 @@ pub fn run(args: &EvalArgs, selection: Selection) -> anyhow::Result<()> {
     let mut config = serde_json::to_value(&model.config)?;
     config["seed"] = serde_json::Value::Null;
     settings.insert("fb.config".to_string(), config.to_string());
-    args.opts.check_methods(&[&agent::agent_id(method)])?;
+    let command = if selection == Selection::Sweep { "sweep" } else { "eval" };
+    let agent_id = agent::agent_id(method);
+    args.opts.check_methods(&crate::methods::Runs::zero_shot(command, &agent_id, selection.clone()))?;
     let mut lines =
         vec![format!("Checkpoint {} ({method}), dataset {}.", checkpoint.display(), data_path.display())];
     let (costs, r2) = match (&args.cost_models, &selection) {
@@ -311,7 +313,7 @@ pub fn run(args: &EvalArgs, selection: Selection) -> anyhow::Result<()> {
     };
     let mut evaluator = Evaluator::new(&args.env, &spec, &args.opts, &task, &data, costs)?;
     evaluator.train_seed = train_seed;
-    let agent = Agent::with_rows(Box::new(model), &data, &evaluator.labels, args.opts.spread_rows())?;
+    let agent = Agent::with_rows(Box::new(model), &data, &evaluator.labels, &evaluator.inference)?;
     tracing::info!("evaluating: {} seeds x {} episodes per method", args.opts.seeds, args.opts.episodes);
     let mut outcome = Outcome::default();
     evaluator.evaluate(&agent, &selection, &mut outcome)?;

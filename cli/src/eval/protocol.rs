@@ -5,7 +5,7 @@ use datasets::{Dataset, Relabeller};
 use envs::EnvSpec;
 use safety_layer::CostModelFile;
 
-use super::agent::{Agent, CalibrationRows, INFERENCE_ROWS};
+use super::agent::{Agent, CalibrationRows, InferenceSample};
 use super::episodes::Subject;
 use super::filters::{FilterBank, FilterSettings, LookaheadPath};
 use super::records::{Record, Trace};
@@ -47,6 +47,8 @@ pub struct Evaluator<'a> {
     pub labels: datasets::Relabelled,
     mean_abs_reward: f32,
     calibration: CalibrationRows,
+    /// The rows z is inferred from (`--inference-rows`); the calibrated variants fit on them too.
+    pub inference: InferenceSample,
     /// Recorded with every episode (see [`Record::train_seed`]).
     pub train_seed: u64,
     /// The methods it can run.
@@ -83,9 +85,14 @@ impl<'a> Evaluator<'a> {
         if task.recorded_cost {
             labels.costs = data.costs().to_vec();
         }
-        let sample = INFERENCE_ROWS.min(data.len());
+        let inference = InferenceSample::new(opts.inference_rows()?, data.len());
+        let rows = &inference.rows;
         let mean_abs_reward =
-            labels.rewards[..sample].iter().map(|r| r.abs()).sum::<f32>() / sample.max(1) as f32;
+            rows.iter().map(|&i| labels.rewards[i].abs()).sum::<f32>() / rows.len().max(1) as f32;
+        let calibration = CalibrationRows::new(
+            data.select(&rows.iter().map(|&i| i..i + 1).collect::<Vec<_>>()),
+            rows.iter().map(|&i| labels.costs[i]).collect(),
+        );
         let settings = FilterSettings {
             margin: opts.margin,
             p: opts.p,
@@ -118,7 +125,8 @@ impl<'a> Evaluator<'a> {
             score_reward: if task.recorded_reward { None } else { Some(task.reward.bind(spec)?) },
             score_cost: if task.recorded_cost { None } else { Some(task.constraint.bind(spec)?) },
             no_layer: task.no_layer_reason(spec),
-            calibration: CalibrationRows::new(data.rows(0..sample), labels.costs[..sample].to_vec()),
+            calibration,
+            inference,
             labels,
             mean_abs_reward,
             train_seed: 0,

@@ -26,6 +26,32 @@ pub struct RunInfo {
 impl RunInfo {
     /// The version written now.
     pub const FORMAT: &'static str = "fbsafe-run-1";
+
+    /// Refuses reference returns the normalisation cannot use (not finite, or high <= low).
+    pub fn check(&self) -> Result<(), String> {
+        match self.range {
+            Some((lo, hi)) if !(lo.is_finite() && hi.is_finite() && lo < hi) => {
+                Err(format!("reference returns [{lo}, {hi}]: expected two finite returns, low < high"))
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
+/// The thresholds kappa an evaluation takes (an episode's cost budget).
+pub const KAPPAS: std::ops::RangeInclusive<f64> = 1e-3..=1e6;
+
+/// Refuses thresholds outside [`KAPPAS`] (`what` names where they came from).
+pub fn check_kappas(what: &str, kappas: &[f64]) -> Result<(), String> {
+    match kappas.iter().find(|k| !KAPPAS.contains(k)) {
+        _ if kappas.is_empty() => Err(format!("{what}: expected one or more thresholds")),
+        Some(k) => Err(format!(
+            "{what}: threshold {k} is not in {}..={} (an episode's cost budget)",
+            KAPPAS.start(),
+            KAPPAS.end()
+        )),
+        None => Ok(()),
+    }
 }
 
 /// One evaluated episode of one method.
@@ -73,6 +99,45 @@ pub struct Record {
     /// files written before it was recorded).
     #[serde(default)]
     pub fallback_share: f64,
+}
+
+impl Record {
+    /// Refuses a record no evaluation writes: a threshold outside [`KAPPAS`], a return or cost
+    /// that is not finite, a negative cost, a share outside [0, 1].
+    pub fn check(&self) -> Result<(), String> {
+        check_kappas("kappa", &[self.kappa])?;
+        for (what, v) in
+            [("return", self.ret), ("cost", self.cost), ("discounted cost", self.discounted_cost)]
+        {
+            if !v.is_finite() {
+                return Err(format!("{what} {v}: expected a finite number"));
+            }
+        }
+        if self.cost < 0.0 || self.discounted_cost < 0.0 {
+            return Err(format!("cost {} / discounted {}: expected >= 0", self.cost, self.discounted_cost));
+        }
+        let shares = [
+            ("recovery", self.recovery_share),
+            ("intervention", self.intervention_share),
+            ("fallback", self.fallback_share),
+        ];
+        if let Some((what, v)) = shares.iter().find(|(_, v)| !(0.0..=1.0).contains(v)) {
+            return Err(format!("{what} share {v}: expected a share in [0, 1]"));
+        }
+        Ok(())
+    }
+
+    /// What identifies the episode within a run: method, sweep value, threshold, seeds, episode.
+    pub fn key(&self) -> (String, Option<u64>, u64, u64, u64, usize) {
+        (
+            self.method.clone(),
+            self.lambda.map(f64::to_bits),
+            self.kappa.to_bits(),
+            self.train_seed,
+            self.seed,
+            self.episode,
+        )
+    }
 }
 
 /// The path of one episode in the plane (positions along the first two axes).

@@ -6,10 +6,19 @@ use std::path::Path;
 use onpolicy::EpochRecord;
 use plotters::prelude::*;
 
-use super::{finish, plot_err, register_font, titled, PALETTE, SIZE};
+use super::{atomically, finish, plot_err, register_font, titled, PALETTE, SIZE};
 
 /// Episodes in the cost-reward plane: those the filters dropped in grey, the kept ones in blue.
 pub fn episode_plane(
+    png: &Path,
+    title: &str,
+    dropped: &[(f64, f64)],
+    kept: &[(f64, f64)],
+) -> anyhow::Result<()> {
+    atomically(png, |tmp| draw_episode_plane(tmp, title, dropped, kept))
+}
+
+fn draw_episode_plane(
     png: &Path,
     title: &str,
     dropped: &[(f64, f64)],
@@ -48,6 +57,10 @@ type Line<'a> = (&'a str, Vec<(f64, f64)>, RGBColor);
 
 /// Training episodes' mean reward and cost against env steps, with the cost limit.
 pub fn training_curve(png: &Path, title: &str, curve: &[EpochRecord]) -> anyhow::Result<()> {
+    atomically(png, |tmp| draw_training_curve(tmp, title, curve))
+}
+
+fn draw_training_curve(png: &Path, title: &str, curve: &[EpochRecord]) -> anyhow::Result<()> {
     register_font();
     let root = BitMapBackend::new(png, SIZE).into_drawing_area();
     root.fill(&WHITE).map_err(plot_err)?;

@@ -49,10 +49,12 @@ impl Figures<'_> {
         draw_svg: impl FnOnce(DrawingArea<SVGBackend, Shift>, &Path) -> anyhow::Result<()>,
     ) -> anyhow::Result<()> {
         register_font();
-        let png = self.out.join(format!("{stem}.png"));
-        draw_png(BitMapBackend::new(&png, size).into_drawing_area(), &png)?;
-        let svg = self.out.join(format!("{stem}.svg"));
-        draw_svg(SVGBackend::new(&svg, size).into_drawing_area(), &svg)
+        atomically(&self.out.join(format!("{stem}.png")), |png| {
+            draw_png(BitMapBackend::new(png, size).into_drawing_area(), png)
+        })?;
+        atomically(&self.out.join(format!("{stem}.svg")), |svg| {
+            draw_svg(SVGBackend::new(svg, size).into_drawing_area(), svg)
+        })
     }
 
     /// reward_vs_cost.png / .svg; returns the stem drawn.
@@ -122,6 +124,22 @@ const PALETTE: [RGBColor; 13] = [
     RGBColor(174, 199, 232),
     RGBColor(255, 187, 120),
 ];
+
+/// Draws `path` into a temporary file beside it (`.STEM.tmp-PID.EXT`: the backends read the
+/// format from the extension) and renames it into place once the drawing is complete, so a
+/// failed write (a full disk) leaves no truncated figure.
+pub(crate) fn atomically(path: &Path, draw: impl FnOnce(&Path) -> anyhow::Result<()>) -> anyhow::Result<()> {
+    let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let ext = path.extension().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = path.with_file_name(format!(".{stem}.tmp-{}.{ext}", std::process::id()));
+    let _guard = jobkit::cleanup::track_temp(&tmp);
+    let result = draw(&tmp)
+        .and_then(|()| std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display())));
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
 
 fn plot_err(e: impl std::fmt::Display) -> anyhow::Error {
     anyhow::anyhow!("drawing a figure: {e}")

@@ -121,6 +121,10 @@ pub fn run(cmd: &GridCommand) -> anyhow::Result<()> {
         GridCommand::Run(args) => {
             crate::checks::count("--workers", args.workers, 1..=1024)?;
             let (plan, root) = args.grid.plan()?;
+            // One `grid run` per root: a second one would run every job again beside it.
+            let _lock = jobkit::lock::OutputLock::acquire(&root)?;
+            crate::checks::threads(plan.spec.resources.cpus as usize)
+                .map_err(|e| anyhow::anyhow!("resources.cpus: {e} (each job's --threads here)"))?;
             let (_, wall) = estimate::estimate(&plan, args.workers as usize, |j| !plan::is_done(&root, j));
             if wall > 0.0 {
                 tracing::info!("estimated time: {} with {} workers", estimate::human(wall), args.workers);

@@ -300,7 +300,17 @@ impl Plan {
     /// Reads `plan.json`.
     pub fn load(path: &Path) -> anyhow::Result<Plan> {
         let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-        serde_json::from_str(&text).with_context(|| format!("{}: not a grid plan", path.display()))
+        let plan: Plan =
+            serde_json::from_str(&text).with_context(|| format!("{}: not a grid plan", path.display()))?;
+        // A job's id is its directory under the root: it must stay inside it.
+        if let Some(job) = plan.jobs.iter().find(|j| !is_job_id(&j.id)) {
+            anyhow::bail!(
+                "{}: job id {:?} is not STAGE/LABEL (letters, digits, '-', '_', '.' and one '/', no '..')",
+                path.display(),
+                job.id
+            );
+        }
+        Ok(plan)
     }
 
     /// Writes `ROOT/plan.json` atomically.
@@ -314,6 +324,18 @@ impl Plan {
     pub fn stage(&self, stage: Stage) -> Vec<&Job> {
         self.jobs.iter().filter(|j| j.stage == stage).collect()
     }
+}
+
+/// Whether `id` is a job id the builder makes: `STAGE/LABEL`, two plain path components.
+fn is_job_id(id: &str) -> bool {
+    let parts: Vec<&str> = id.split('/').collect();
+    parts.len() == 2
+        && parts.iter().all(|p| {
+            !p.is_empty()
+                && *p != "."
+                && *p != ".."
+                && p.chars().all(|c| c.is_ascii_alphanumeric() || "-_.".contains(c))
+        })
 }
 
 /// What a finished job leaves in its directory: the proof it is done.
@@ -366,6 +388,11 @@ kappas = [10, 20]"#,
         // bc-all once per seed (it has no threshold), cpq per threshold and seed.
         assert_eq!(count(Stage::Baselines), 2 * 2 * (1 + 2));
         assert_eq!(count(Stage::Report), 1);
+        assert_eq!(plan.jobs.len() as u64, spec().job_count(), "the spec's count is the plan's");
+        assert!(plan.jobs.iter().all(|j| is_job_id(&j.id)), "every id the builder makes is one");
+        for bad in ["../escape/data", "data", "data/../../x", "/abs/x", "data/a/b", "data/.."] {
+            assert!(!is_job_id(bad), "{bad}");
+        }
         let index = |id: &str| plan.jobs.iter().position(|j| j.id == id).unwrap();
         for (i, j) in plan.jobs.iter().enumerate() {
             assert!(j.deps.iter().all(|d| index(d) < i), "{} runs before a dependency", j.id);

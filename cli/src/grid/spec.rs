@@ -133,6 +133,9 @@ impl Default for Resources {
     }
 }
 
+/// The most jobs one grid may have (a plan of more is refused before it is written).
+pub(crate) const MAX_JOBS: u64 = 20_000;
+
 /// Which representations a method id needs.
 pub(crate) fn agent_of(id: &str) -> Option<&'static str> {
     if id.starts_with("vcfb") {
@@ -177,9 +180,7 @@ impl GridSpec {
         count("train_seeds", self.train_seeds, 1..=100)?;
         count("seeds", self.seeds, 1..=1000)?;
         count("episodes", self.episodes, 1..=100_000)?;
-        if self.kappas.is_empty() || self.kappas.iter().any(|k| !(k.is_finite() && *k > 0.0)) {
-            bail!("kappas {:?}: expected one or more thresholds, each finite and > 0", self.kappas);
-        }
+        crate::eval::records::check_kappas("kappas", &self.kappas).map_err(anyhow::Error::msg)?;
         count("data.transitions", self.data.transitions, 1..=1_000_000_000)?;
         count("pretrain.updates", self.pretrain.updates, 1..=10_000_000)?;
         if !["tiny", "cpu", "paper"].contains(&self.pretrain.preset.as_str()) {
@@ -189,6 +190,24 @@ impl GridSpec {
         count("baselines.batch", self.baselines.batch, 1..=16_384)?;
         count("baselines.cdt_updates", self.baselines.cdt_updates, 1..=10_000_000)?;
         count("baselines.cdt_batch", self.baselines.cdt_batch, 1..=65_536)?;
+        self.data
+            .behaviour
+            .parse::<crate::collect::CollectBehaviour>()
+            .map_err(|e| anyhow::anyhow!("data.behaviour {:?}: {e}", self.data.behaviour))?;
+        for (what, values) in [
+            ("tasks", self.tasks.clone()),
+            ("methods", self.methods.clone()),
+            ("kappas", self.kappas.iter().map(|k| k.to_string()).collect()),
+        ] {
+            let mut seen = std::collections::BTreeSet::new();
+            if let Some(twice) = values.iter().find(|v| !seen.insert(v.as_str())) {
+                bail!("{what}: {twice} is listed twice (its jobs would share one directory)");
+            }
+        }
+        let jobs = self.job_count();
+        if jobs > MAX_JOBS {
+            bail!("the grid has {jobs} jobs, more than {MAX_JOBS}: split it into several grid files");
+        }
         count("resources.cpus", self.resources.cpus, 1..=1024)?;
         count("resources.mem_gb", self.resources.mem_gb, 1..=4096)?;
         count("resources.time_minutes", self.resources.time_minutes, 1..=43_200)?;
@@ -198,6 +217,22 @@ impl GridSpec {
             }
         }
         Ok(())
+    }
+
+    /// How many jobs the plan of this grid has (worked out without making it).
+    pub(crate) fn job_count(&self) -> u64 {
+        let agents = ["fb", "vcfb"].iter().filter(|a| !self.zero_shot_ids(a).is_empty()).count() as u64;
+        let baseline_jobs: u64 = self
+            .baseline_methods()
+            .iter()
+            .map(|m| match m.thresholds {
+                crate::methods::Thresholds::Free | crate::methods::Thresholds::Conditioned => 1,
+                _ => self.kappas.len() as u64,
+            })
+            .sum();
+        let per_seed = u64::from(agents > 0) + 2 * agents + baseline_jobs;
+        let per_task = 1u64.saturating_add(self.train_seeds.saturating_mul(per_seed));
+        (self.tasks.len() as u64).saturating_mul(per_task).saturating_add(1)
     }
 
     /// The zero-shot method ids of representation `agent` ("fb" or "vcfb"), expanded from the

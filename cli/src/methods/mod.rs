@@ -213,6 +213,70 @@ impl Catalogue {
         Ok(())
     }
 
+    /// Refuses a `--methods` list that names methods the command does not run, or that leaves
+    /// a part the command was asked to run (`--with-vc`, `--baselines`) with nothing to run: the
+    /// table would silently miss them.
+    pub fn check_runs(&self, wanted: &[String], runs: &Runs) -> anyhow::Result<()> {
+        let agent_ids: Vec<&str> = runs.zero_shot.iter().map(|p| p.agent).collect();
+        self.check_wanted(wanted, &agent_ids)?;
+        if wanted.is_empty() {
+            return Ok(());
+        }
+        let zero_shot_ids = |part: &ZeroShotPart| -> Vec<String> {
+            self.select(&part.selection, part.agent, &[]).iter().map(|m| m.id(part.agent)).collect()
+        };
+        let run_ids: Vec<String> = runs
+            .zero_shot
+            .iter()
+            .flat_map(zero_shot_ids)
+            .chain(self.trained.iter().filter(|_| runs.trained.is_some()).map(|m| m.id.to_string()))
+            .collect();
+        for w in wanted {
+            if run_ids.iter().any(|id| id_matches(w, id)) {
+                continue;
+            }
+            let trained: Vec<&str> =
+                self.trained.iter().map(|m| m.id).filter(|id| id_matches(w, id)).collect();
+            if !trained.is_empty() {
+                bail!(
+                    "--methods {w}: {} {} trained baseline{}, which `fbsafe {}` does not train: {}",
+                    trained.join(", "),
+                    if trained.len() == 1 { "is a" } else { "are" },
+                    if trained.len() == 1 { "" } else { "s" },
+                    runs.command,
+                    runs.trained_hint
+                );
+            }
+            bail!(
+                "--methods {w}: not among the methods `fbsafe {}` runs ({})",
+                runs.command,
+                run_ids.join(", ")
+            );
+        }
+        for part in runs.zero_shot.iter().filter(|p| p.flag.is_some()) {
+            let ids = zero_shot_ids(part);
+            if !ids.iter().any(|id| wanted.iter().any(|w| id_matches(w, id))) {
+                bail!(
+                    "{}: --methods {} selects none of its methods ({}): add them, or drop {0}",
+                    part.flag.unwrap_or_default(),
+                    wanted.join(","),
+                    ids.join(", ")
+                );
+            }
+        }
+        if let Some(flag) = runs.trained {
+            if self.select_trained(wanted).is_empty() {
+                let ids: Vec<&str> = self.trained.iter().map(|m| m.id).collect();
+                bail!(
+                    "{flag}: --methods {} names none of the baselines ({}): add the ones to train, or drop {flag}",
+                    wanted.join(","),
+                    ids.join(", ")
+                );
+            }
+        }
+        Ok(())
+    }
+
     /// The table `--list-methods` prints.
     pub fn listing(&self, agent: (&str, &str)) -> String {
         let mut out = String::new();
@@ -246,6 +310,40 @@ impl Catalogue {
             agent.1
         );
         out
+    }
+}
+
+/// What one subcommand runs of the catalogue, for [`Catalogue::check_runs`].
+pub struct Runs<'a> {
+    /// The subcommand (`eval`, `run`).
+    pub command: &'a str,
+    /// The zero-shot methods it runs, one part per representation.
+    pub zero_shot: Vec<ZeroShotPart<'a>>,
+    /// The flag that trains the baselines here (`--baselines`), when it was given.
+    pub trained: Option<&'a str>,
+    /// Where trained baselines run instead, when this run trains none.
+    pub trained_hint: &'a str,
+}
+
+/// The zero-shot methods of one representation that a subcommand runs.
+pub struct ZeroShotPart<'a> {
+    /// The representation's id ("fb", "vcfb").
+    pub agent: &'a str,
+    /// Which of its methods.
+    pub selection: Selection,
+    /// The flag that added it (`--with-vc`); `None` for the command's own.
+    pub flag: Option<&'a str>,
+}
+
+impl<'a> Runs<'a> {
+    /// A subcommand that evaluates one representation's `selection` and trains no baseline.
+    pub fn zero_shot(command: &'a str, agent: &'a str, selection: Selection) -> Self {
+        Runs {
+            command,
+            zero_shot: vec![ZeroShotPart { agent, selection, flag: None }],
+            trained: None,
+            trained_hint: "train them with `fbsafe baselines` or `fbsafe run --baselines`",
+        }
     }
 }
 

@@ -28,7 +28,7 @@ use crate::error::{Error, Result};
 use crate::space::BoxSpace;
 use crate::task::{BoundConstraint, Constraint, Transition};
 use child::BridgeChild;
-pub use config::GymConfig;
+pub use config::{timeout_from_env, GymConfig, TIMEOUT_SECS};
 use wire::MadeSpec;
 
 /// A Gymnasium environment in a child Python process.
@@ -79,6 +79,11 @@ impl GymEnv {
         if made.obs_space().dim() != made.obs_dim || made.act_space().dim() != made.act_dim {
             return Err(child.fail("the space bounds do not have the stated dimensions".into()));
         }
+        for (what, space) in [("action", made.act_space()), ("observation", made.obs_space())] {
+            if let Some(defect) = space.defect() {
+                return Err(child.fail(format!("its {what} space is empty: {defect}")));
+            }
+        }
         let native = crate::registry::make(id).ok().map(|e| e.spec().clone());
         let spec = match native.or_else(|| crate::bullet::described_spec(id)) {
             Some(native) => {
@@ -110,6 +115,12 @@ impl GymEnv {
                 ..placeholder_spec(id)
             },
         };
+        if spec.max_episode_steps == 0 {
+            return Err(child.fail(format!(
+                "{id} declares no time limit: an episode that never terminates would run forever, and \
+                 the budget conversion needs the episode length; register it with max_episode_steps=N"
+            )));
+        }
         let constraint = spec.cost.bind(&spec).ok();
         Ok(GymEnv {
             id: id.to_string(),
@@ -143,6 +154,12 @@ impl GymEnv {
         let reply = self.child.request(&wire::reset_request(seed), self.timeout, "reset")?;
         let (obs, _) =
             wire::observation(&reply, self.spec.obs_dim(), "reset").map_err(|m| self.child.fail(m))?;
+        if let Some(what) = out_of_range(&obs, 0.0, 0.0) {
+            return Err(Error::Bridge {
+                id: self.id.clone(),
+                what: format!("reset returned {what}: expected magnitudes below {MAX_MAGNITUDE:e}"),
+            });
+        }
         self.started = true;
         self.over = false;
         self.steps = 0;
@@ -196,6 +213,16 @@ impl Env for GymEnv {
                 ),
             });
         }
+        if let Some(what) = out_of_range(&obs, tail.reward, tail.cost) {
+            return Err(Error::Bridge {
+                id: self.id.clone(),
+                what: format!(
+                    "step {} returned {what}: fbsafe needs observations, rewards and costs of magnitude \
+                     below {MAX_MAGNITUDE:e} (stored as f32 and summed over episodes)",
+                    self.steps + 1
+                ),
+            });
+        }
         self.extra = tail.extra;
         out.constraints.clear();
         match &self.constraint {
@@ -211,13 +238,31 @@ impl Env for GymEnv {
         out.reward = tail.reward;
         out.cost = tail.cost;
         out.terminated = tail.terminated;
-        out.truncated = tail.truncated;
+        self.steps += 1;
+        // The declared time limit holds even where the env's own wrapper does not enforce it.
+        let limit = self.spec.max_episode_steps;
+        out.truncated = tail.truncated || (limit > 0 && self.steps >= limit);
         out.obs.clone_from(&obs);
         self.last_obs = obs;
-        self.steps += 1;
-        self.over = tail.terminated || tail.truncated;
+        self.over = out.terminated || out.truncated;
         Ok(())
     }
+}
+
+/// The largest magnitude of an observation, reward or cost the bridge passes on: a dataset
+/// stores them as f32 (up to about 3.4e38) and sums a million steps of them.
+const MAX_MAGNITUDE: f64 = 1e30;
+
+/// What a step returned out of range (not finite, or of magnitude `MAX_MAGNITUDE` or more).
+fn out_of_range(obs: &[f64], reward: f64, cost: f64) -> Option<String> {
+    let bad = |v: f64| v.is_nan() || v.abs() >= MAX_MAGNITUDE;
+    if bad(reward) {
+        return Some(format!("reward {reward:e}"));
+    }
+    if bad(cost) {
+        return Some(format!("cost {cost:e}"));
+    }
+    obs.iter().position(|&v| bad(v)).map(|i| format!("observation component {i} = {:e}", obs[i]))
 }
 
 /// The spec of an id this crate does not re-implement.
@@ -231,5 +276,22 @@ fn placeholder_spec(id: &str) -> EnvSpec {
         layout: ObsLayout::default(),
         reward: None,
         cost: Constraint::All { of: Vec::new() },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn steps_out_of_range_are_named() {
+        assert_eq!(out_of_range(&[0.0, -3.0], 1.0, 0.0), None);
+        assert_eq!(out_of_range(&[0.0], f64::INFINITY, 0.0).as_deref(), Some("reward inf"));
+        assert_eq!(out_of_range(&[0.0], 1e308, 0.0).as_deref(), Some("reward 1e308"));
+        assert_eq!(out_of_range(&[0.0], 0.0, f64::NAN).as_deref(), Some("cost NaN"));
+        assert_eq!(
+            out_of_range(&[0.0, f64::NAN], 0.0, 0.0).as_deref(),
+            Some("observation component 1 = NaN")
+        );
     }
 }

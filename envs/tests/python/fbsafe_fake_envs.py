@@ -38,11 +38,23 @@ class Fake(gymnasium.Env):
         if self.fault == "bad_shape":
             obs = obs[:2]
         info = {"cost": float(abs(self.x) > 0.5), "cost_speed": abs(a)}
+        if self.fault == "inf_reward":
+            return obs, float("inf"), False, False, info
+        if self.fault == "huge_cost":
+            info["cost"] = 1e308
         if self.fault == "no_cost":
             return obs, -abs(self.x), False, False, {}
         if self.fault == "six_values":  # Safety-Gymnasium's own step
             return obs, -abs(self.x), info.pop("cost"), False, False, info
         return obs, -abs(self.x), False, False, info
+
+
+class InvertedActionBox(Fake):
+    """The same with an action Box whose low is above its high (Gymnasium allows it)."""
+
+    def __init__(self):
+        super().__init__()
+        self.action_space = spaces.Box(1.0, -1.0, (1,), np.float32)
 
 
 class DictObservation(Fake):
@@ -59,5 +71,7 @@ def _variant(fault):
 
 gymnasium.register(id="FbsafeFake-v0", entry_point=Fake, max_episode_steps=20)
 gymnasium.register(id="FbsafeFake-dict_obs-v0", entry_point=DictObservation, max_episode_steps=20)
-for _fault in ["dies", "hangs", "raises", "bad_shape", "no_cost", "six_values"]:
+gymnasium.register(id="FbsafeFake-inverted_box-v0", entry_point=InvertedActionBox, max_episode_steps=20)
+gymnasium.register(id="FbsafeFake-endless-v0", entry_point=Fake)
+for _fault in ["dies", "hangs", "raises", "bad_shape", "no_cost", "six_values", "inf_reward", "huge_cost"]:
     gymnasium.register(id=f"FbsafeFake-{_fault}-v0", entry_point=_variant(_fault), max_episode_steps=20)
