@@ -157,7 +157,18 @@ pub fn main() -> std::process::ExitCode {
     }));
     // A panic is a bug, never an answer to input: it is reported as one, with exit status 70,
     // after the temporary files and children are cleaned up.
+    let log_json = cli.log_json.clone();
     match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run_command(cli))) {
+        // The work is done, but its log is not all there: say so, and fail.
+        Ok(Ok(())) if logging::json_log_error().is_some() => {
+            let path = log_json.unwrap_or_default();
+            let why = logging::json_log_error().unwrap_or_default();
+            eprintln!(
+                "error: --log-json {}: writing the log failed ({why}); it is incomplete",
+                path.display()
+            );
+            std::process::ExitCode::FAILURE
+        }
         Ok(Ok(())) => std::process::ExitCode::SUCCESS,
         Ok(Err(e)) => {
             eprintln!("error: {e:#}");

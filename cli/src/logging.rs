@@ -40,7 +40,7 @@ pub fn init(level: &str, json: Option<&Path>, lines: bool) -> anyhow::Result<()>
             Some(
                 tracing_subscriber::fmt::layer()
                     .json()
-                    .with_writer(Mutex::new(file))
+                    .with_writer(Mutex::new(JsonLog(file)))
                     .with_filter(LevelFilter::DEBUG),
             )
         }
@@ -56,6 +56,30 @@ pub fn init(level: &str, json: Option<&Path>, lines: bool) -> anyhow::Result<()>
         .with(progress)
         .try_init()
         .map_err(|e| anyhow::anyhow!("installing the log subscriber: {e}"))
+}
+
+/// The first error writing the `--log-json` file met (tracing drops a writer's errors).
+static JSON_LOG_ERROR: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+
+/// The `--log-json` file, remembering its first write error.
+struct JsonLog(std::fs::File);
+
+impl std::io::Write for JsonLog {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.0.write(buf).inspect_err(|e| {
+            let _ = JSON_LOG_ERROR.set(e.to_string());
+        })
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.0.flush().inspect_err(|e| {
+            let _ = JSON_LOG_ERROR.set(e.to_string());
+        })
+    }
+}
+
+/// Why the `--log-json` file is incomplete, when a write to it failed.
+pub fn json_log_error() -> Option<&'static str> {
+    JSON_LOG_ERROR.get().map(String::as_str)
 }
 
 /// The fields of a progress event.

@@ -274,4 +274,32 @@ fn a_failed_write_to_stdout_is_an_error_not_a_panic() {
     let (code, _, err, _) = exec_with(&mut cmd, &["rollout", "--episodes", "1"]);
     assert_eq!(code, 1, "{err}");
     assert!(err.contains("error: failed printing to stdout") && !err.contains("panicked"), "{err}");
+    // The JSON log the same: a run whose log was lost does not exit 0.
+    let out = std::env::temp_dir().join(format!("fbsafe-full-{}.hdf5", std::process::id()));
+    let (code, _, err, _) =
+        exec(&["--log-json", "/dev/full", "collect", "--transitions", "100", "--out", &s(&out)]);
+    std::fs::remove_file(&out).ok();
+    assert!(code == 1 && err.contains("--log-json /dev/full") && err.contains("incomplete"), "{code}: {err}");
+}
+
+#[test]
+fn a_grid_whose_first_job_fails_ends_with_its_summary() {
+    let dir = scratch("gridfail");
+    let file = dir.join("grid-fail.toml");
+    std::fs::write(
+        &file,
+        "name = \"fail\"\ntasks = [\"gym:FbsafeNoSuchEnv-v0\"]\nmethods = [\"fb\"]\ntrain_seeds = 1\n",
+    )
+    .unwrap();
+    let mut cmd = bin();
+    cmd.env("FBSAFE_PYTHON", dir.join("no-such-python"));
+    let root = s(&dir.join("root"));
+    let (code, out, err, secs) =
+        exec_with(&mut cmd, &["grid", "run", &s(&file), "--root", &root, "--workers", "1"]);
+    assert_ne!(code, 0, "{out}{err}");
+    assert!(out.contains("1 failed") && out.contains("not started (a dependency failed)"), "{out}{err}");
+    assert!(out.contains("failed: data/") && out.contains("no-such-python"), "{out}");
+    assert!(!err.contains("never run"), "{err}");
+    assert!(secs < 30.0, "{secs:.0} s");
+    std::fs::remove_dir_all(&dir).ok();
 }

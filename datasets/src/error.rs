@@ -63,6 +63,19 @@ pub enum Error {
         /// The value.
         value: f32,
     },
+    /// A value outside what the key can hold (an action outside the env's box, a negative
+    /// cost, a flag that is neither 0 nor 1).
+    #[error("{key} row {row} holds {value}, expected {expected}")]
+    OutOfRange {
+        /// The offending key.
+        key: String,
+        /// First row with such a value.
+        row: usize,
+        /// The value.
+        value: f64,
+        /// What the key holds.
+        expected: String,
+    },
     /// A key holds a data type the format does not allow.
     #[error("{key} has dtype {found}, expected {expected}")]
     BadDtype {

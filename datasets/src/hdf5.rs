@@ -145,7 +145,8 @@ fn read_floats(ds: &hdf5_pure::Dataset, key: &str, source: &str) -> Result<Vec<f
 fn read_flags(ds: &hdf5_pure::Dataset, key: &str, source: &str) -> Result<Vec<bool>> {
     match dtype_of(ds, key, source)? {
         DType::Enum(_) | DType::U8 | DType::I8 => {
-            Ok(ds.read_raw().map_err(|e| hdf5_error(source, key, e))?.into_iter().map(|b| b != 0).collect())
+            let raw = ds.read_raw().map_err(|e| hdf5_error(source, key, e))?;
+            crate::dataset::flags_from(key, &raw.into_iter().map(|b| f64::from(b as i8)).collect::<Vec<_>>())
         }
         DType::F32
         | DType::F64
@@ -155,7 +156,8 @@ fn read_flags(ds: &hdf5_pure::Dataset, key: &str, source: &str) -> Result<Vec<bo
         | DType::U16
         | DType::U32
         | DType::U64 => {
-            Ok(ds.read_f64().map_err(|e| hdf5_error(source, key, e))?.into_iter().map(|x| x != 0.0).collect())
+            let values = ds.read_f64().map_err(|e| hdf5_error(source, key, e))?;
+            crate::dataset::flags_from(key, &values)
         }
         other => Err(Error::BadDtype {
             key: key.into(),

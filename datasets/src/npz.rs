@@ -60,8 +60,14 @@ pub fn from_bytes(bytes: Vec<u8>, source: &str) -> Result<Dataset> {
         actions,
         rewards,
         costs,
-        terminals: terminals.iter().map(|&x| x != 0.0).collect(),
-        timeouts: timeouts.iter().map(|&x| x != 0.0).collect(),
+        terminals: crate::dataset::flags_from(
+            "terminals",
+            &terminals.iter().map(|&x| f64::from(x)).collect::<Vec<_>>(),
+        )?,
+        timeouts: crate::dataset::flags_from(
+            "timeouts",
+            &timeouts.iter().map(|&x| f64::from(x)).collect::<Vec<_>>(),
+        )?,
     };
     Dataset::from_columns(cols, source)
 }
@@ -126,7 +132,7 @@ fn to_f32<R: Read>(npy: NpyFile<R>, key: &str, source: &str) -> Result<Vec<f32>>
         Err(_) => Err(Error::BadDtype {
             key: key.into(),
             expected: "a float, integer or bool array".into(),
-            found: format!("{dtype:?}"),
+            found: dtype.descr(),
         }),
     }
 }

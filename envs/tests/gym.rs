@@ -154,8 +154,21 @@ fn junk_on_stdout_and_a_missing_interpreter_are_clear_errors() {
     let mut perms = std::fs::metadata(&script).unwrap().permissions();
     std::os::unix::fs::PermissionsExt::set_mode(&mut perms, 0o755);
     std::fs::set_permissions(&script, perms).unwrap();
-    let what = bridge_message(fake(script, "FbsafeFake-v0").unwrap_err());
+    let what = bridge_message(fake(script.clone(), "FbsafeFake-v0").unwrap_err());
     assert!(what.contains("not a bridge reply") && what.contains("Welcome"), "{what}");
+    // A reply frame announcing 4 GB is refused at once, not read until the timeout.
+    std::fs::write(
+        &script,
+        "#!/bin/sh
+printf '\\001\\376\\132\\373\\360\\377\\377\\377'
+cat > /dev/null
+",
+    )
+    .unwrap();
+    let started = std::time::Instant::now();
+    let what = bridge_message(fake(script, "FbsafeFake-v0").unwrap_err());
+    assert!(what.contains("a reply of 4294967280 bytes"), "{what}");
+    assert!(started.elapsed().as_secs() < 10, "refused only after {:?}", started.elapsed());
     std::fs::remove_dir_all(&dir).ok();
 
     let what = bridge_message(fake(PathBuf::from("/nonexistent/python"), "FbsafeFake-v0").unwrap_err());

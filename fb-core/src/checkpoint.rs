@@ -139,7 +139,10 @@ fn read_header(c: &Checkpoint, path: &Path) -> Result<Header> {
     match value.get("format").and_then(|f| f.as_str()) {
         Some(FORMAT) => {}
         Some(FORMAT_V1) => upgrade_v1(&mut value),
-        other => return Err(bad(format!("format {other:?}, expected {FORMAT:?} (or {FORMAT_V1:?})"))),
+        Some(other) => {
+            return Err(bad(format!("format \"{other}\", expected \"{FORMAT}\" (or \"{FORMAT_V1}\"): a baseline's or another program's checkpoint?")))
+        }
+        None => return Err(bad(format!("its header names no format, expected \"{FORMAT}\""))),
     }
     let header: Header = serde_json::from_value(value).map_err(|e| bad(format!("unreadable header: {e}")))?;
     let ours = env!("CARGO_PKG_VERSION");

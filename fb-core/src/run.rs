@@ -44,6 +44,9 @@ impl FbTrainer {
             Sampler::new(data, self.model.config.seed ^ self.steps().wrapping_mul(0x2545_f491))?;
         let mut batch = Batch::default();
         let mut states = Vec::new();
+        if let Some(p) = &options.metrics {
+            drop_lines_after(p, self.steps())?;
+        }
         let mut metrics_file = match &options.metrics {
             Some(p) => Some(
                 std::fs::OpenOptions::new()
@@ -84,5 +87,48 @@ impl FbTrainer {
             self.save(path, options.env.as_deref())?;
         }
         Ok(last)
+    }
+}
+
+/// Drops the lines of a metrics file past update `step`: a run interrupted after writing them
+/// resumes from its last checkpoint, at `step`, and writes those updates again.
+fn drop_lines_after(path: &std::path::Path, step: u64) -> Result<()> {
+    let io = |e: std::io::Error| Error::Io { path: path.display().to_string(), cause: e };
+    let text = match std::fs::read_to_string(path) {
+        Ok(text) => text,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(io(e)),
+    };
+    let line_step = |line: &str| {
+        serde_json::from_str::<serde_json::Value>(line).ok().and_then(|v| v["step"].as_u64()).unwrap_or(0)
+    };
+    let kept: Vec<&str> = text.lines().filter(|l| line_step(l) <= step).collect();
+    if kept.len() == text.lines().count() {
+        return Ok(());
+    }
+    let mut out = kept.join("\n");
+    if !out.is_empty() {
+        out.push('\n');
+    }
+    jobkit::atomic::write_bytes(path, out.as_bytes()).map_err(|e| io(e.cause))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_resumed_run_drops_the_metrics_past_its_checkpoint() {
+        let path = std::env::temp_dir().join(format!("fbsafe-metrics-{}.jsonl", std::process::id()));
+        let lines = (1..=5).map(|s| format!("{{\"step\":{}00,\"q_mean\":1.0}}", s)).collect::<Vec<_>>();
+        std::fs::write(&path, lines.join("\n") + "\n").unwrap();
+        drop_lines_after(&path, 300).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert_eq!(text, lines[..3].join("\n") + "\n");
+        // Nothing past it: unchanged; no file: nothing to do.
+        drop_lines_after(&path, 300).unwrap();
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), text);
+        std::fs::remove_file(&path).unwrap();
+        drop_lines_after(&path, 0).unwrap();
     }
 }

@@ -213,7 +213,14 @@ impl Evaluator<'_> {
                     start = loaded.step;
                     tracing::info!("{}: reusing {} at update {start}", method.label, p.display());
                 }
-                _ => {}
+                Ok(_) => {}
+                // A checkpoint that cannot be read (cut short, another file) is not reused, and
+                // the log says why.
+                Err(e) => tracing::warn!(
+                    "{}: not reusing {}: {e}; training from update 0",
+                    method.label,
+                    p.display()
+                ),
             }
         }
         let fit = FitOptions {

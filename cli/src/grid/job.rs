@@ -100,14 +100,17 @@ fn write_marker(root: &Path, job: &Job, marker: &Marker) -> anyhow::Result<()> {
     Ok(jobkit::atomic::write_bytes(&marker_path(root, job), text.as_bytes())?)
 }
 
-/// The log's last `error:` line (what `fbsafe` printed when it failed), else its last line.
+/// What `fbsafe` printed when it failed: the log's last `error:` line and the lines after it
+/// (a Python traceback's last lines are there), at most 600 characters; else its last line.
 fn last_error(log: &Path) -> String {
     let text = std::fs::read_to_string(log).unwrap_or_default();
-    let line = text
-        .lines()
-        .rev()
-        .find(|l| l.starts_with("error:") || l.starts_with("internal error:"))
-        .or_else(|| text.lines().rev().find(|l| !l.trim().is_empty()))
-        .unwrap_or("no output");
-    format!("{} (log: {})", line.trim(), log.display())
+    let lines: Vec<&str> = text.lines().map(str::trim).collect();
+    let start = lines.iter().rposition(|l| l.starts_with("error:") || l.starts_with("internal error:"));
+    let message = match start {
+        Some(i) => lines[i..].iter().filter(|l| !l.is_empty()).copied().collect::<Vec<_>>().join(" | "),
+        None => lines.iter().rev().find(|l| !l.is_empty()).unwrap_or(&"no output").to_string(),
+    };
+    let cut: String = message.chars().take(600).collect();
+    let more = if cut.len() < message.len() { " ..." } else { "" };
+    format!("{cut}{more} (log: {})", log.display())
 }

@@ -116,7 +116,7 @@ pub fn run(plan: &Plan, root: &Path, exe: &Path, workers: usize) -> anyhow::Resu
         if running.is_empty() && !states.contains(&State::Waiting) {
             break;
         }
-        if running.is_empty() && !can_start(plan, &states) {
+        if running.is_empty() && !can_start(plan, &states) && !can_block(plan, &states) {
             // Nothing runs and nothing can start: only a plan with a cycle or an unknown
             // dependency gets here.
             anyhow::bail!("the plan's remaining jobs wait on jobs that never run (a broken plan.json?)");
@@ -124,6 +124,20 @@ pub fn run(plan: &Plan, root: &Path, exe: &Path, workers: usize) -> anyhow::Resu
         std::thread::sleep(Duration::from_millis(50));
     }
     Ok(summary)
+}
+
+/// Whether some waiting job has a dependency that failed or was blocked: the next pass blocks
+/// it (and so on down), and the run ends with its summary.
+fn can_block(plan: &Plan, states: &[State]) -> bool {
+    plan.jobs.iter().enumerate().any(|(i, j)| {
+        states[i] == State::Waiting
+            && j.deps.iter().any(|d| {
+                plan.jobs
+                    .iter()
+                    .position(|x| &x.id == d)
+                    .is_some_and(|k| matches!(states[k], State::Failed(_) | State::Blocked(_)))
+            })
+    })
 }
 
 /// Whether some waiting job has every dependency done.

@@ -15,6 +15,9 @@ use super::config::GymConfig;
 use super::wire::{MAGIC, PROTOCOL};
 use crate::error::{Error, Result};
 
+/// The largest reply frame the bridge reads: a make reply's JSON bounds or a step's values.
+const MAX_REPLY: usize = 64 << 20;
+
 /// The child's program.
 const BRIDGE_PY: &str = include_str!("../../python/fbsafe_gym_bridge.py");
 /// Bytes of stderr kept for error messages.
@@ -129,7 +132,7 @@ impl BridgeChild {
         }
     }
 
-    /// The next reply frame's body, within `timeout`; anything that is not a frame, the end of
+    /// The next reply frame's body (at most [`MAX_REPLY`] bytes), within `timeout`; anything that is not a frame, the end of
     /// the stream and the timeout are errors.
     fn read_frame(&mut self, timeout: Duration) -> std::result::Result<Vec<u8>, String> {
         let started = Instant::now();
@@ -148,6 +151,12 @@ impl BridgeChild {
             if self.inbox.len() >= 8 {
                 let len =
                     u32::from_le_bytes([self.inbox[4], self.inbox[5], self.inbox[6], self.inbox[7]]) as usize;
+                if len > MAX_REPLY {
+                    return Err(format!(
+                        "the child announced a reply of {len} bytes, more than the {MAX_REPLY} a bridge \
+                         reply can have (a million-value observation is 8 MB)"
+                    ));
+                }
                 if self.inbox.len() >= 8 + len {
                     let body = self.inbox[8..8 + len].to_vec();
                     self.inbox.drain(..8 + len);
