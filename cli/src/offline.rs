@@ -71,8 +71,10 @@ pub fn run(args: &BaselinesArgs) -> anyhow::Result<()> {
     let data =
         datasets::load_for(data_path, &spec).with_context(|| format!("loading {}", data_path.display()))?;
     let mut evaluator = Evaluator::new(&args.env, &spec, &args.opts, &task, &data, CostModelFile::default())?;
-    let staged = jobkit::atomic::StagedDir::new(&args.out)?;
-    let dirs = CheckpointDirs { out: staged.path(), earlier: Some(&args.out) };
+    let mut staged = jobkit::atomic::StagedDir::new(&args.out)?;
+    staged.replaces(crate::eval::report::REPORT_FILES);
+    let resume = staged.resume_dir()?;
+    let dirs = CheckpointDirs { out: staged.path(), earlier: Some(&args.out), resume: Some(&resume) };
     let mut outcome = Outcome::default();
     for t in 0..args.train_seeds {
         evaluator.train_seed = args.seed + t;

@@ -75,6 +75,9 @@ pub fn run(args: &OnlineArgs) -> anyhow::Result<()> {
     };
     base.check().map_err(anyhow::Error::msg)?;
     crate::checks::output_dir("--out", &args.out)?;
+    // The files go in together (a failed write, a full disk, leaves the earlier ones), and a
+    // second writer of --out is refused before any training.
+    let staged = jobkit::atomic::StagedDir::new(&args.out)?;
     let env_name = args.env.as_str();
     envs::make(env_name).with_context(|| format!("--env {env_name}"))?;
     nn::set_threads(crate::checks::threads(args.threads)?);
@@ -111,8 +114,6 @@ pub fn run(args: &OnlineArgs) -> anyhow::Result<()> {
             curve: trained.curve,
         });
     }
-    // The files go in together: a failed write (a full disk) leaves the earlier ones.
-    let staged = jobkit::atomic::StagedDir::new(&args.out)?;
     if let Some(first) = results.first() {
         let title = format!(
             "{env_name}: {} at cost limit {} (seed {})",

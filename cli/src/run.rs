@@ -118,7 +118,8 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     }
     // Everything is written into a staging directory beside --out and moved into place at the
     // end: an interrupted run leaves the earlier one as it was.
-    let staged = jobkit::atomic::StagedDir::new(&args.out)?;
+    let mut staged = jobkit::atomic::StagedDir::new(&args.out)?;
+    staged.replaces(crate::eval::report::REPORT_FILES);
     let out = staged.path().to_path_buf();
     let task = TestTask::new(&spec, args.opts.task.as_deref(), args.opts.tau)?;
     let started = std::time::Instant::now();
@@ -179,7 +180,8 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         if args.baselines {
             tracing::info!("[extra] the offline baselines on the same data{step}");
             let trained = Catalogue::default().select_trained(&args.opts.methods);
-            let dirs = CheckpointDirs { out: &out, earlier: Some(&args.out) };
+            let resume = staged.resume_dir()?;
+            let dirs = CheckpointDirs { out: &out, earlier: Some(&args.out), resume: Some(&resume) };
             evaluator.evaluate_trained(&trained, &args.training, &dirs, &mut outcome)?;
         }
         // One pre-training seed's trajectories are enough for the figure.

@@ -133,6 +133,10 @@ fn records_and_plans_no_command_writes_are_refused_naming_the_file() {
     let data = dataset(&dir);
     let ckpt = checkpoint(&dir, &data);
     let run = dir.join("eval");
+    // An earlier run's figure of a method this one does not evaluate, and a file of the user's.
+    std::fs::create_dir_all(&run).unwrap();
+    std::fs::write(run.join("lambda_sweep.png"), "an earlier run's").unwrap();
+    std::fs::write(run.join("notes.txt"), "mine").unwrap();
     let (code, _, err, _) = exec(&[
         "eval",
         "--checkpoint",
@@ -151,6 +155,12 @@ fn records_and_plans_no_command_writes_are_refused_naming_the_file() {
         &s(&run),
     ]);
     assert_eq!(code, 0, "{err}");
+    assert!(
+        !run.join("lambda_sweep.png").exists(),
+        "the earlier run's figure is not kept beside the new report"
+    );
+    assert!(run.join("notes.txt").exists(), "the user's file is");
+    std::fs::remove_file(run.join("notes.txt")).unwrap();
     let report = |d: &Path| ["report".to_string(), s(d), "--out".into(), s(&dir.join("merged"))];
     let edit = |name: &str, file: &str, change: &Edit| {
         let copy = dir.join(name);
@@ -301,5 +311,69 @@ fn a_grid_whose_first_job_fails_ends_with_its_summary() {
     assert!(out.contains("failed: data/") && out.contains("no-such-python"), "{out}");
     assert!(!err.contains("never run"), "{err}");
     assert!(secs < 30.0, "{secs:.0} s");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_file_past_the_size_limit_is_a_write_error_that_leaves_nothing() {
+    let dir = scratch("xfsz");
+    let out = dir.join("big.hdf5");
+    // `ulimit -f 64` (64 blocks of 1 KiB for sh): SIGXFSZ killed the process before.
+    let mut cmd = Command::new("sh");
+    cmd.current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/..")).args([
+        "-c",
+        "ulimit -f 64 && exec \"$0\" \"$@\"",
+        env!("CARGO_BIN_EXE_fbsafe"),
+    ]);
+    let (code, _, err, _) = exec_with(&mut cmd, &["collect", "--transitions", "100000", "--out", &s(&out)]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("File too large"), "{err}");
+    let left: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn an_interrupted_baselines_run_keeps_its_finished_checkpoints_for_the_rerun() {
+    let dir = scratch("resume");
+    let data = dataset(&dir);
+    let run = |out: &str| {
+        let args = [
+            "baselines",
+            "--data",
+            &data,
+            "--methods",
+            "bc-all",
+            "--baseline-updates",
+            "40",
+            "--kappas",
+            "10",
+            "--seeds",
+            "1",
+            "--episodes",
+            "1",
+            "--threads",
+            "1",
+            "--out",
+            out,
+        ];
+        let (code, _, err, _) = exec(&args);
+        assert_eq!(code, 0, "{err}");
+        err
+    };
+    let first = s(&dir.join("a"));
+    run(&first);
+    let name = "bc-all-seed0.safetensors";
+    assert!(dir.join("a/baselines").join(name).exists());
+    assert!(!dir.join(".a.resume").exists(), "a committed run leaves no resume directory");
+    // What an interrupted run of `b` leaves beside it: its finished checkpoint.
+    std::fs::create_dir_all(dir.join(".b.resume")).unwrap();
+    std::fs::copy(dir.join("a/baselines").join(name), dir.join(".b.resume").join(name)).unwrap();
+    let log = run(&s(&dir.join("b")));
+    assert!(log.contains("reusing") && log.contains(".b.resume") && log.contains("at update 40"), "{log}");
+    assert!(dir.join("b/baselines").join(name).exists() && !dir.join(".b.resume").exists());
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -53,6 +53,9 @@ pub struct StagedDir {
     committed: bool,
     /// One writer per target: a second `StagedDir` of the same target fails at once.
     _lock: crate::lock::OutputLock,
+    /// Names of the command's own outputs: the old directory's files of these names are an
+    /// earlier run's, dropped by the commit instead of carried over.
+    replaced: Vec<String>,
 }
 
 impl StagedDir {
@@ -75,7 +78,14 @@ impl StagedDir {
         }
         std::fs::create_dir(&staging).map_err(|e| Error::new(&staging, e))?;
         let guard = cleanup::track_temp(&staging);
-        Ok(StagedDir { target: target.to_path_buf(), staging, _guard: guard, committed: false, _lock: lock })
+        Ok(StagedDir {
+            target: target.to_path_buf(),
+            staging,
+            _guard: guard,
+            committed: false,
+            _lock: lock,
+            replaced: Vec::new(),
+        })
     }
 
     /// Where files go until the commit.
@@ -88,6 +98,28 @@ impl StagedDir {
         &self.target
     }
 
+    /// Declares the files (by name) the command writes, whether or not this run writes each:
+    /// the old directory's files of these names are outputs of an earlier run, which the commit
+    /// drops instead of carrying over beside the new ones (an earlier run's figure of a method
+    /// this run did not evaluate). Every other file of the old directory is carried over.
+    pub fn replaces(&mut self, names: &[&str]) {
+        self.replaced.extend(names.iter().map(|n| n.to_string()));
+    }
+
+    /// A directory beside the target (`.NAME.resume`) for work that should survive an
+    /// interruption (finished checkpoints a rerun reuses): unlike the staging directory it is
+    /// kept when the run is abandoned or killed, and removed by a successful commit. Made now.
+    pub fn resume_dir(&self) -> Result<PathBuf, Error> {
+        let dir = self.resume_path();
+        std::fs::create_dir_all(&dir).map_err(|e| Error::new(&dir, e))?;
+        Ok(dir)
+    }
+
+    fn resume_path(&self) -> PathBuf {
+        let name = self.target.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        self.target.with_file_name(format!(".{name}.resume"))
+    }
+
     /// Replaces the target with the staged directory: files of the old one that the new one
     /// does not have are moved over (inputs and the user's own files survive), the old one is
     /// renamed aside, the new one renamed into place, then the old one removed.
@@ -96,7 +128,8 @@ impl StagedDir {
             let entries = std::fs::read_dir(&self.target).map_err(|e| Error::new(&self.target, e))?;
             for entry in entries.flatten() {
                 let staged = self.staging.join(entry.file_name());
-                if !staged.exists() {
+                let earlier_output = self.replaced.iter().any(|n| *n == *entry.file_name().to_string_lossy());
+                if !staged.exists() && !earlier_output {
                     std::fs::rename(entry.path(), &staged).map_err(|e| Error::new(&entry.path(), e))?;
                 }
             }
@@ -118,6 +151,10 @@ impl StagedDir {
             return Err(Error::new(&self.target, e));
         }
         self.committed = true;
+        let resume = self.resume_path();
+        if resume.is_dir() {
+            std::fs::remove_dir_all(&resume).map_err(|e| Error::new(&resume, e))?;
+        }
         if had_old {
             std::fs::remove_dir_all(&old).map_err(|e| Error::new(&old, e))?;
         }
@@ -185,6 +222,31 @@ mod tests {
             "other files are kept"
         );
         assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1, "the old directory is gone");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn an_earlier_runs_outputs_are_dropped_and_the_resume_directory_goes_with_the_commit() {
+        let dir = scratch("replaced");
+        let target = dir.join("run");
+        std::fs::create_dir_all(&target).unwrap();
+        for f in ["report.md", "sweep.png", "data.hdf5"] {
+            std::fs::write(target.join(f), "old").unwrap();
+        }
+        let mut staged = StagedDir::new(&target).unwrap();
+        staged.replaces(&["report.md", "sweep.png"]);
+        let resume = staged.resume_dir().unwrap();
+        std::fs::write(resume.join("ckpt"), "kept while the run lives").unwrap();
+        drop(staged);
+        assert!(resume.join("ckpt").exists(), "an abandoned run keeps its resume directory");
+        let mut staged = StagedDir::new(&target).unwrap();
+        staged.replaces(&["report.md", "sweep.png"]);
+        std::fs::write(staged.path().join("report.md"), "new").unwrap();
+        staged.commit().unwrap();
+        assert_eq!(std::fs::read_to_string(target.join("report.md")).unwrap(), "new");
+        assert!(!target.join("sweep.png").exists(), "the earlier run's figure is not carried over");
+        assert!(target.join("data.hdf5").exists(), "an input is");
+        assert!(!resume.exists(), "the commit removes the resume directory");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

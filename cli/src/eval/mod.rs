@@ -277,6 +277,10 @@ pub fn run(args: &EvalArgs, selection: Selection) -> anyhow::Result<()> {
     if let Some(p) = &args.cost_models {
         crate::checks::input_file("--cost-models", p)?;
     }
+    // The report's files go in together, staged from the start: an interrupted write leaves
+    // the earlier ones, and a second writer of --out is refused before any work.
+    let mut staged = jobkit::atomic::StagedDir::new(&args.out)?;
+    staged.replaces(crate::eval::report::REPORT_FILES);
     let started = std::time::Instant::now();
     let spec = envs::make(&args.env)?.spec().clone();
     let task = TestTask::new(&spec, args.opts.task.as_deref(), args.opts.tau)?;
@@ -319,8 +323,6 @@ pub fn run(args: &EvalArgs, selection: Selection) -> anyhow::Result<()> {
     evaluator.evaluate(&agent, &selection, &mut outcome)?;
     let header =
         ReportHeader { lines, task: &task, r2: &r2, secs: started.elapsed().as_secs_f64(), settings };
-    // The report's files go in together: an interrupted write leaves the earlier ones.
-    let staged = jobkit::atomic::StagedDir::new(&args.out)?;
     let report = write_outputs(staged.path(), &args.env, &spec, &args.opts, &header, &outcome)?;
     staged.commit()?;
     print!("{report}");

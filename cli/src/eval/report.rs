@@ -112,6 +112,22 @@ pub struct ReportHeader<'a> {
     pub settings: std::collections::BTreeMap<String, String>,
 }
 
+/// Every file [`write_outputs`] may write: a new report replaces all of them (see
+/// [`jobkit::atomic::StagedDir::replaces`]), so no earlier run's figure or trace stays beside it.
+pub const REPORT_FILES: &[&str] = &[
+    "report.md",
+    "run.json",
+    "episodes.csv",
+    "episodes.json",
+    "trajectories.json",
+    "reward_vs_cost.png",
+    "reward_vs_cost.svg",
+    "lambda_sweep.png",
+    "lambda_sweep.svg",
+    "trajectories.png",
+    "trajectories.svg",
+];
+
 /// Writes report.md, episodes.csv, episodes.json, trajectories.json and the figures into `out`
 /// and returns the report.
 pub fn write_outputs(

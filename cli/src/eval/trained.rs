@@ -56,6 +56,10 @@ pub struct CheckpointDirs<'p> {
     pub out: &'p Path,
     /// An earlier run's directory whose finished checkpoints of the same settings are reused.
     pub earlier: Option<&'p Path>,
+    /// Where checkpoints are written while training ([`jobkit::atomic::StagedDir::resume_dir`]):
+    /// it outlives an interrupted run, so a rerun continues from them; each finished one is
+    /// copied into `out`.
+    pub resume: Option<&'p Path>,
 }
 
 impl Evaluator<'_> {
@@ -203,33 +207,36 @@ impl Evaluator<'_> {
             kappa: (method.thresholds == Thresholds::Each).then_some(kappa),
             ..Default::default()
         };
-        let earlier: Option<PathBuf> =
-            dirs.earlier.map(|d| d.join("baselines").join(name)).filter(|p| p.exists());
+        // An interrupted run's checkpoint first (it is the newer), then the earlier run's.
+        let candidates: Vec<PathBuf> =
+            [dirs.resume.map(|d| d.join(name)), dirs.earlier.map(|d| d.join("baselines").join(name))]
+                .into_iter()
+                .flatten()
+                .filter(|p| p.exists())
+                .collect();
         let mut start = 0;
-        if let Some(p) = &earlier {
+        for p in &candidates {
             match checkpoint::read_header(p) {
                 Ok(h) if same_settings(&h, &header) && h.step <= updates => {
                     let loaded = checkpoint::load_into(model.as_mut(), p, obs, act)?;
                     start = loaded.step;
                     tracing::info!("{}: reusing {} at update {start}", method.label, p.display());
+                    break;
                 }
                 Ok(_) => {}
                 // A checkpoint that cannot be read (cut short, another file) is not reused, and
                 // the log says why.
-                Err(e) => tracing::warn!(
-                    "{}: not reusing {}: {e}; training from update 0",
-                    method.label,
-                    p.display()
-                ),
+                Err(e) => tracing::warn!("{}: not reusing {}: {e}", method.label, p.display()),
             }
         }
+        let written = dirs.resume.map_or_else(|| path.to_path_buf(), |d| d.join(name));
         let fit = FitOptions {
             steps: updates,
             batch,
             seed: self.train_seed,
             reward_scale,
             cost_scale,
-            checkpoint: Some(path.to_path_buf()),
+            checkpoint: Some(written.clone()),
             checkpoint_every: 5_000,
             header,
             ..Default::default()
@@ -248,6 +255,10 @@ impl Evaluator<'_> {
         }
         let report = baselines::fit_from(model.as_mut(), data, &fit, start)?;
         tracing::info!("{} trained in {:.0} s; last {:?}", method.label, report.secs, report.last);
+        if written != path {
+            std::fs::copy(&written, path)
+                .with_context(|| format!("copying {} to {}", written.display(), path.display()))?;
+        }
         Ok(model)
     }
 }
