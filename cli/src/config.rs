@@ -56,6 +56,38 @@ pub fn apply<T: Serialize + DeserializeOwned>(
     Ok(())
 }
 
+/// The command line with the flags that have no default filled in from the `--config` file
+/// (string values), where the file has them and the command line does not: clap refuses a
+/// missing required flag before the file is read, so `out = "runs/x.hdf5"` would otherwise not
+/// count. Called when clap found one missing. A file that cannot be read is left for [`apply`]
+/// to report.
+pub fn with_required_from_file(
+    command: &clap::Command,
+    args: Vec<std::ffi::OsString>,
+) -> Vec<std::ffi::OsString> {
+    let text: Vec<String> = args.iter().map(|a| a.to_string_lossy().into_owned()).collect();
+    let path = text.iter().enumerate().find_map(|(i, a)| match a.strip_prefix("--config=") {
+        Some(p) => Some(p.to_string()),
+        None if a == "--config" => text.get(i + 1).cloned(),
+        None => None,
+    });
+    let Some(path) = path else { return args };
+    let Some(sub) = text.iter().skip(1).find_map(|a| command.find_subcommand(a)) else { return args };
+    let Ok(file) = std::fs::read_to_string(&path).map(|t| t.parse::<toml::Table>()) else { return args };
+    let Ok(file) = file else { return args };
+    let mut filled = args;
+    for arg in sub.get_arguments().filter(|a| a.get_default_values().is_empty()) {
+        let Some(long) = arg.get_long() else { continue };
+        let given = text.iter().any(|a| a == &format!("--{long}") || a.starts_with(&format!("--{long}=")));
+        let value = file.get(long).or_else(|| file.get(&long.replace('-', "_")));
+        if let (false, Some(toml::Value::String(v))) = (given, value) {
+            filled.push(format!("--{long}").into());
+            filled.push(v.into());
+        }
+    }
+    filled
+}
+
 /// Serde through `Display` / `FromStr`, for argument types clap parses from strings.
 pub mod as_str {
     use std::fmt::Display;

@@ -230,7 +230,14 @@ enum Parse {
 
 /// The command line, with the `--config` file's keys filled in.
 fn parse(args: impl IntoIterator<Item = std::ffi::OsString>) -> Result<Cli, Parse> {
-    let matches = Cli::command().try_get_matches_from(args).map_err(Parse::Clap)?;
+    let args: Vec<std::ffi::OsString> = args.into_iter().collect();
+    let matches = match Cli::command().try_get_matches_from(&args) {
+        Err(e) if e.kind() == clap::error::ErrorKind::MissingRequiredArgument => {
+            let filled = config::with_required_from_file(&Cli::command(), args);
+            Cli::command().try_get_matches_from(filled).map_err(Parse::Clap)?
+        }
+        other => other.map_err(Parse::Clap)?,
+    };
     let mut cli = Cli::from_arg_matches(&matches).map_err(Parse::Clap)?;
     if let Some(path) = cli.config.clone() {
         apply_config(&mut cli, &matches, &path).map_err(Parse::Config)?;
@@ -346,6 +353,31 @@ fn describe(f: &envs::TaskFn) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_config_file_supplies_flags_clap_requires() {
+        let dir = std::env::temp_dir().join(format!("fbsafe-config-required-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("collect.toml");
+        std::fs::write(&file, "out = \"runs/from-file.hdf5\"\ntransitions = 500\n").unwrap();
+        let argv = |extra: &[&str]| {
+            let mut a: Vec<std::ffi::OsString> =
+                ["fbsafe", "collect", "--config", file.to_str().unwrap()].map(Into::into).to_vec();
+            a.extend(extra.iter().map(Into::into));
+            a
+        };
+        let Ok(Cli { command: Command::Collect(args), .. }) = parse(argv(&[])) else { panic!("not parsed") };
+        assert_eq!((args.out.to_str(), args.transitions), (Some("runs/from-file.hdf5"), 500));
+        // The command line still wins.
+        let Ok(Cli { command: Command::Collect(args), .. }) = parse(argv(&["--out", "x.npz"])) else {
+            panic!()
+        };
+        assert_eq!(args.out.to_str(), Some("x.npz"));
+        // Without the key the flag is still required.
+        std::fs::write(&file, "transitions = 500\n").unwrap();
+        assert!(matches!(parse(argv(&[])), Err(Parse::Clap(_))));
+        std::fs::remove_dir_all(&dir).ok();
+    }
 
     #[test]
     fn every_experiment_file_is_a_valid_run() {

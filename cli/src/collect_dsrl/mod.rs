@@ -293,8 +293,12 @@ pub fn run(args: &crate::collect::CollectArgs, a: &DsrlArgs) -> anyhow::Result<(
         };
         data.append(&datasets::collect(env.as_mut(), &cfg)?)?;
     }
-    datasets::save(&data, &args.out).with_context(|| format!("writing {}", args.out.display()))?;
-    write_figures(&args.out, env_name, &points, &kept, &meta.curve)?;
+    // The figures first, the dataset last: a failed write (a full disk) leaves neither.
+    let figures = write_figures(&args.out, env_name, &points, &kept, &meta.curve)?;
+    if let Err(e) = datasets::save(&data, &args.out) {
+        figures.iter().for_each(|f| drop(std::fs::remove_file(f)));
+        return Err(e).with_context(|| format!("writing {}", args.out.display()));
+    }
     let sources = Sources { meta: &meta, own, merged: &merged };
     report(env_name, &points, &kept, &sources, published, dsrl_len, data.len(), &args.out);
     Ok(())
@@ -306,7 +310,7 @@ fn write_figures(
     points: &[EpisodePoint],
     kept: &[usize],
     curve: &[EpochRecord],
-) -> anyhow::Result<()> {
+) -> anyhow::Result<Vec<PathBuf>> {
     let stem = out.with_extension("");
     let mut is_kept = vec![false; points.len()];
     kept.iter().for_each(|&i| is_kept[i] = true);
@@ -321,11 +325,13 @@ fn write_figures(
         &dropped,
         &kept_pts,
     )?;
+    let mut written = vec![plane];
     if !curve.is_empty() {
         let png = PathBuf::from(format!("{}-training.png", stem.display()));
         crate::figures::dataset::training_curve(&png, &format!("{env}: behaviour agent's training"), curve)?;
+        written.push(png);
     }
-    Ok(())
+    Ok(written)
 }
 
 /// Where the episodes came from: this run (its cache meta and the episodes its buffer held)

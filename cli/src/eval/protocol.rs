@@ -85,6 +85,19 @@ impl<'a> Evaluator<'a> {
         if task.recorded_cost {
             labels.costs = data.costs().to_vec();
         }
+        for (what, values) in [("reward", &labels.rewards), ("cost", &labels.costs)] {
+            if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+                let source = opts
+                    .task
+                    .as_ref()
+                    .map_or_else(|| "the env's task".to_string(), |p| p.display().to_string());
+                anyhow::bail!(
+                    "{source}: the test-time {what} of dataset row {i} is {} (past single precision's 3.4e38? \
+                     scale the task down)",
+                    values[i]
+                );
+            }
+        }
         let inference = InferenceSample::new(opts.inference_rows()?, data.len());
         let rows = &inference.rows;
         let mean_abs_reward =
