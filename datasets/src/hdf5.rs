@@ -42,7 +42,9 @@ pub fn from_bytes(bytes: Vec<u8>, source: &str) -> Result<Dataset> {
         }
     }
     let open = |key: &str| -> Result<hdf5_pure::Dataset> {
-        file.dataset(key).map_err(|e| corrupt(format!("{key}: {e}")))
+        let ds = file.dataset(key).map_err(|e| corrupt(format!("{key}: {e}")))?;
+        check_chunks(&ds, key).map_err(corrupt)?;
+        Ok(ds)
     };
     let shape = |ds: &hdf5_pure::Dataset, key: &str| -> Result<Vec<usize>> {
         let s = ds.shape().map_err(|e| corrupt(format!("{key}: {e}")))?;
@@ -109,6 +111,26 @@ pub fn from_bytes(bytes: Vec<u8>, source: &str) -> Result<Dataset> {
         timeouts,
     };
     Dataset::from_columns(cols, source)
+}
+
+/// Refuses a chunked dataset some of whose chunks were never written: HDF5 reads them as the
+/// fill value, so a small file declaring millions of rows would load as that many zero rows.
+/// Checked from the chunk index alone, before any data is read; an index this reader cannot
+/// enumerate is not checked.
+fn check_chunks(ds: &hdf5_pure::Dataset, key: &str) -> std::result::Result<(), String> {
+    let (Ok(Some(chunk)), Ok(shape)) = (ds.chunk_shape(), ds.shape()) else { return Ok(()) };
+    let Ok(written) = ds.chunks() else { return Ok(()) };
+    let expected: u64 =
+        shape.iter().zip(&chunk).map(|(&d, &c)| if c == 0 { 1 } else { d.div_ceil(c) }).product();
+    if (written.len() as u64) < expected {
+        return Err(format!(
+            "{key}: {} of its {expected} chunks were never written (it declares {} rows the file does not \
+             hold: an interrupted or truncated write?)",
+            expected - written.len() as u64,
+            shape.first().copied().unwrap_or(0)
+        ));
+    }
+    Ok(())
 }
 
 fn hdf5_error(source: &str, key: &str, e: hdf5_pure::Error) -> Error {

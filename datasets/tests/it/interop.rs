@@ -70,6 +70,31 @@ with h5py.File(sys.argv[1], "w") as f:
 }
 
 #[test]
+fn a_file_declaring_rows_it_never_wrote_is_refused_before_reading() {
+    let Some(py) = python() else { return };
+    let dir = temp_dir("h5py-unwritten");
+    let path = dir.join("declared.hdf5");
+    // 1e8 chunked rows declared, one chunk of each key written: a few KB on disk.
+    let code = r#"
+import sys, h5py, numpy as np
+n = 100_000_000
+with h5py.File(sys.argv[1], "w") as f:
+    for k, w in [("observations", 7), ("next_observations", 7), ("actions", 2)]:
+        d = f.create_dataset(k, shape=(n, w), dtype=np.float32, chunks=(1024, w), compression="gzip")
+        d[0:1024] = 0.5
+    for k in ["rewards", "costs", "terminals", "timeouts"]:
+        d = f.create_dataset(k, shape=(n,), dtype=np.float32, chunks=(1024,), compression="gzip")
+        d[0:1024] = 0.0
+"#;
+    run_python(&py, code, &path);
+    assert!(std::fs::metadata(&path).unwrap().len() < 1 << 20);
+    let started = std::time::Instant::now();
+    let e = datasets::load(&path).unwrap_err().to_string();
+    assert!(e.contains("chunks were never written") && e.contains("100000000 rows"), "{e}");
+    assert!(started.elapsed().as_secs() < 5, "refused only after {:?}", started.elapsed());
+}
+
+#[test]
 fn rust_file_loads_in_h5py() {
     let Some(py) = python() else { return };
     let dir = temp_dir("h5py-read");
