@@ -86,6 +86,13 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     args.opts.check()?;
     crate::checks::count("--updates", args.updates, 1..=1_000_000_000)?;
     crate::checks::count("--train-seeds", args.train_seeds, 1..=100)?;
+    if args.train_seeds > 1 && args.checkpoint.is_some() {
+        anyhow::bail!(
+            "--train-seeds {} with --checkpoint: the checkpoint is one pre-trained model, so every seed would \
+             evaluate the same one; drop --train-seeds, or drop --checkpoint to pre-train a model per seed",
+            args.train_seeds
+        );
+    }
     args.training.check()?;
     FbConfig::preset(&args.preset)?;
     crate::checks::output_dir("--out", &args.out)?;

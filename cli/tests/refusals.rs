@@ -73,6 +73,8 @@ fn numbers_past_what_the_machine_holds_are_refused_before_any_work() {
     for (args, says) in cases {
         refused(&args, says);
     }
+    std::fs::write(dir.join("a-file"), "x").unwrap();
+    refused(&[&dsrl[..], &["--cache", &s(&dir.join("a-file"))]].concat(), &["--cache", "not a directory"]);
     // Thresholds: a denormal one hung the evaluation before.
     refused(&["eval", "--kappas", "1e-320", "--checkpoint", &out, "--data", &out], &["--kappas", "0.001..="]);
     // The bridge's timeouts from the environment, like the flags: range-checked, never a panic.

@@ -216,8 +216,41 @@ impl EvalOptions {
 
     /// Refuses `--methods` ids that name no method of these representations, or none that the
     /// command runs (see [`crate::methods::Catalogue::check_runs`]).
+    /// A setting of a method that none of the selected methods is (`--plan-horizon` without a
+    /// planning method) is refused too: it would do nothing.
     pub(crate) fn check_methods(&self, runs: &crate::methods::Runs) -> anyhow::Result<()> {
-        crate::methods::Catalogue::default().check_runs(&self.methods, runs)
+        let catalogue = crate::methods::Catalogue::default();
+        catalogue.check_runs(&self.methods, runs)?;
+        let selected: Vec<crate::methods::Method> = runs
+            .zero_shot
+            .iter()
+            .flat_map(|p| catalogue.select(&p.selection, p.agent, &self.methods))
+            .collect();
+        let plans = selected.iter().any(|m| m.requires == Some(FilterKind::Planning));
+        let ranks = selected.iter().any(|m| m.suffix == "+lookahead-ranked");
+        for (flag, set, used, which) in [
+            (
+                "--plan-horizon",
+                self.plan_horizon.is_some(),
+                plans,
+                "a planning method (fb+plan, fb+lookahead-ranked)",
+            ),
+            (
+                "--plan-samples",
+                self.plan_samples.is_some(),
+                plans,
+                "a planning method (fb+plan, fb+lookahead-ranked)",
+            ),
+            ("--rank-steps", self.rank_steps.is_some(), ranks, "fb+lookahead-ranked"),
+        ] {
+            if set && !used {
+                bail!(
+                    "{flag} sets {which}, but --methods {} selects none: drop {flag}, or add the method",
+                    self.methods.join(",")
+                );
+            }
+        }
+        Ok(())
     }
 
     /// Prints the catalogue when `--list-methods` is given; returns whether it did.
