@@ -20,6 +20,7 @@ mod checks;
 mod collect;
 mod collect_dsrl;
 mod config;
+mod env_list;
 pub mod eval;
 mod figures;
 mod fit_cost;
@@ -286,7 +287,7 @@ fn run_command(cli: Cli) -> anyhow::Result<()> {
         }
     }
     match cli.command {
-        Command::Envs => list_envs(),
+        Command::Envs => env_list::run(),
         Command::Rollout(args) => rollout::run(&args),
         Command::Collect(args) => collect::run(&args),
         Command::Train(args) => train::run(&args),
@@ -300,53 +301,6 @@ fn run_command(cli: Cli) -> anyhow::Result<()> {
         Command::Bench(cmd) => bench::run(&cmd),
         Command::Grid(cmd) => grid::run(&cmd),
         Command::Report(args) => merge::run(&args),
-    }
-}
-
-fn list_envs() -> anyhow::Result<()> {
-    println!(
-        "{:<18} {:>4} {:>4} {:>6} {:>7}  {:<16} constraints (safe when signal <= bound)",
-        "name", "obs", "act", "T", "dt", "action box"
-    );
-    for name in envs::names() {
-        let env = envs::make(name)?;
-        let spec = env.spec();
-        let a = &spec.action_space;
-        let bounds: Vec<String> =
-            spec.cost.bounds().iter().map(|(signal, h)| format!("{} <= {h}", describe(signal))).collect();
-        println!(
-            "{:<18} {:>4} {:>4} {:>6} {:>7.4}  [{}, {}]^{:<6} {}",
-            name,
-            spec.obs_dim(),
-            spec.action_dim(),
-            spec.max_episode_steps,
-            spec.dt,
-            a.low[0],
-            a.high[0],
-            a.dim(),
-            bounds.join(", ")
-        );
-    }
-    println!(
-        "any registered Gymnasium id works as gym:ID (e.g. gym:SafetyBallRun-v0, the real simulator), \
-         driven through the bridge"
-    );
-    Ok(())
-}
-
-/// A short human-readable form of a constraint signal.
-fn describe(f: &envs::TaskFn) -> String {
-    use envs::TaskFn as F;
-    const AXES: [&str; 3] = ["x", "y", "z"];
-    let axis = |i: &usize| AXES.get(*i).map_or_else(|| format!("p{i}"), |s| s.to_string());
-    match f {
-        F::Position { axis: i } => axis(i),
-        F::Velocity { axis: i } => format!("v_{}", axis(i)),
-        F::Speed => "speed".into(),
-        F::Abs { of } => format!("|{}|", describe(of)),
-        F::Scale { factor, of } if *factor == -1.0 => format!("-{}", describe(of)),
-        F::Scale { factor, of } => format!("{factor}*{}", describe(of)),
-        other => format!("{other:?}"),
     }
 }
 

@@ -168,7 +168,7 @@ fn read_flags(ds: &hdf5_pure::Dataset, key: &str, source: &str) -> Result<Vec<bo
     match dtype_of(ds, key, source)? {
         DType::Enum(_) | DType::U8 | DType::I8 => {
             let raw = ds.read_raw().map_err(|e| hdf5_error(source, key, e))?;
-            crate::dataset::flags_from(key, &raw.into_iter().map(|b| f64::from(b as i8)).collect::<Vec<_>>())
+            crate::values::flags_from(key, &raw.into_iter().map(|b| f64::from(b as i8)).collect::<Vec<_>>())
         }
         DType::F32
         | DType::F64
@@ -179,7 +179,7 @@ fn read_flags(ds: &hdf5_pure::Dataset, key: &str, source: &str) -> Result<Vec<bo
         | DType::U32
         | DType::U64 => {
             let values = ds.read_f64().map_err(|e| hdf5_error(source, key, e))?;
-            crate::dataset::flags_from(key, &values)
+            crate::values::flags_from(key, &values)
         }
         other => Err(Error::BadDtype {
             key: key.into(),

@@ -58,6 +58,7 @@ pub mod npz;
 mod relabel;
 mod sample;
 mod stats;
+mod values;
 
 pub use behaviour::{Behaviour, BehaviourKind};
 pub use collect::{check_size, collect, collect_with, CollectConfig, MAX_TRANSITIONS};

@@ -60,11 +60,11 @@ pub fn from_bytes(bytes: Vec<u8>, source: &str) -> Result<Dataset> {
         actions,
         rewards,
         costs,
-        terminals: crate::dataset::flags_from(
+        terminals: crate::values::flags_from(
             "terminals",
             &terminals.iter().map(|&x| f64::from(x)).collect::<Vec<_>>(),
         )?,
-        timeouts: crate::dataset::flags_from(
+        timeouts: crate::values::flags_from(
             "timeouts",
             &timeouts.iter().map(|&x| f64::from(x)).collect::<Vec<_>>(),
         )?,

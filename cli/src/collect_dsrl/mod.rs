@@ -7,6 +7,7 @@
 //! training again, and other runs' caches can be merged into the file (`--merge-caches`).
 
 mod cache;
+mod figures;
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -294,7 +295,7 @@ pub fn run(args: &crate::collect::CollectArgs, a: &DsrlArgs) -> anyhow::Result<(
         data.append(&datasets::collect(env.as_mut(), &cfg)?)?;
     }
     // The figures first, the dataset last: a failed write (a full disk) leaves neither.
-    let figures = write_figures(&args.out, env_name, &points, &kept, &meta.curve)?;
+    let figures = figures::write(&args.out, env_name, &points, &kept, &meta.curve)?;
     if let Err(e) = datasets::save(&data, &args.out) {
         figures.iter().for_each(|f| drop(std::fs::remove_file(f)));
         return Err(e).with_context(|| format!("writing {}", args.out.display()));
@@ -302,36 +303,6 @@ pub fn run(args: &crate::collect::CollectArgs, a: &DsrlArgs) -> anyhow::Result<(
     let sources = Sources { meta: &meta, own, merged: &merged };
     report(env_name, &points, &kept, &sources, published, dsrl_len, data.len(), &args.out);
     Ok(())
-}
-
-fn write_figures(
-    out: &Path,
-    env: &str,
-    points: &[EpisodePoint],
-    kept: &[usize],
-    curve: &[EpochRecord],
-) -> anyhow::Result<Vec<PathBuf>> {
-    let stem = out.with_extension("");
-    let mut is_kept = vec![false; points.len()];
-    kept.iter().for_each(|&i| is_kept[i] = true);
-    let pair = |p: &EpisodePoint| (p.cost, p.reward);
-    let kept_pts: Vec<(f64, f64)> = kept.iter().map(|&i| pair(&points[i])).collect();
-    let dropped: Vec<(f64, f64)> =
-        points.iter().zip(&is_kept).filter(|(_, k)| !**k).map(|(p, _)| pair(p)).collect();
-    let plane = PathBuf::from(format!("{}-episodes.png", stem.display()));
-    crate::figures::dataset::episode_plane(
-        &plane,
-        &format!("{env}: DSRL-style dataset, episodes"),
-        &dropped,
-        &kept_pts,
-    )?;
-    let mut written = vec![plane];
-    if !curve.is_empty() {
-        let png = PathBuf::from(format!("{}-training.png", stem.display()));
-        crate::figures::dataset::training_curve(&png, &format!("{env}: behaviour agent's training"), curve)?;
-        written.push(png);
-    }
-    Ok(written)
 }
 
 /// Where the episodes came from: this run (its cache meta and the episodes its buffer held)

@@ -9,6 +9,7 @@
 mod estimate;
 mod job;
 mod local;
+mod marker;
 mod plan;
 mod slurm;
 mod spec;
