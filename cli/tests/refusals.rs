@@ -379,3 +379,28 @@ fn an_interrupted_baselines_run_keeps_its_finished_checkpoints_for_the_rerun() {
     assert!(dir.join("b/baselines").join(name).exists() && !dir.join(".b.resume").exists());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn every_writer_refuses_an_output_it_cannot_write_before_the_work() {
+    let dir = scratch("unwritable");
+    let data = dataset(&dir);
+    let ckpt = checkpoint(&dir, &data);
+    // /proc takes no new files, even for root.
+    let out = "/proc/fbsafe-test/out";
+    let file = "/proc/fbsafe-test/out.hdf5";
+    let cases: [&[&str]; 9] = [
+        &["collect", "--transitions", "100000", "--out", file],
+        &["collect", "--behaviour", "dsrl", "--epochs", "1", "--steps-per-epoch", "300", "--out", file],
+        &["train", "--data", &data, "--steps", "100000", "--out", file],
+        &["fit-cost", "--data", &data, "--out", file],
+        &["eval", "--checkpoint", &ckpt, "--data", &data, "--out", out],
+        &["run", "--checkpoint", &ckpt, "--data", &data, "--out", out],
+        &["baselines", "--data", &data, "--methods", "bc-all", "--out", out],
+        &["suite", "--checkpoint", &ckpt, "--data", &data, "--out", out],
+        &["online", "--epochs", "1000", "--out", out],
+    ];
+    for args in cases {
+        refused(args, &["--out", "/proc/fbsafe-test"]);
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
