@@ -145,6 +145,9 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
             data
         }
     };
+    // Labels z cannot be inferred from are refused now, not after pre-training.
+    Evaluator::new(&args.env, &spec, &args.opts, &task, &data, safety_layer::CostModelFile::default())?
+        .inference_labels_vary()?;
     let base = FbConfig::preset(&args.preset)?;
     let name = trained_by;
     let mut outcome = Outcome::default();

@@ -101,6 +101,10 @@ fn a_label_constant_on_every_inference_row_is_refused_with_what_would_help() {
     let args =
         ["eval", "--checkpoint", &ckpt, "--data", &data, "--task", &s(&task), "--out", &s(&dir.join("e"))];
     refused(&args, &["test-time cost is 0 on every one of the 2000 inference rows", "every row of the file"]);
+    // `run` says so before pre-training (a million updates would take hours).
+    let run =
+        ["run", "--data", &data, "--task", &s(&task), "--updates", "1000000", "--out", &s(&dir.join("r"))];
+    refused(&run, &["test-time cost is 0 on every one of the 2000 inference rows"]);
     std::fs::remove_dir_all(&dir).ok();
 }
 

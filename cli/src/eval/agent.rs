@@ -48,8 +48,7 @@ impl Agent {
             .collect();
         let rewards: Vec<f32> = rows.iter().map(|&i| labels.rewards[i]).collect();
         let costs: Vec<f32> = rows.iter().map(|&i| labels.costs[i]).collect();
-        sample.check_varies("reward", &rewards, &labels.rewards)?;
-        sample.check_varies("cost", &costs, &labels.costs)?;
+        sample.check_labels(labels)?;
         // One pass of B over the rows serves both task vectors and both fits.
         let b = model.embed_backward(&next)?;
         let (d, gamma) = (model.z_dim(), model.gamma());
@@ -123,6 +122,16 @@ impl InferenceSample {
             InferenceRows::First => (0..sample).collect(),
         };
         InferenceSample { kind, rows }
+    }
+
+    /// Refuses labels (reward or cost) that are constant on these rows: a task vector inferred
+    /// from them would be inferred from nothing. Cheap, so a command checks before pre-training.
+    pub fn check_labels(&self, labels: &Relabelled) -> anyhow::Result<()> {
+        for (label, all) in [("reward", &labels.rewards), ("cost", &labels.costs)] {
+            let picked: Vec<f32> = self.rows.iter().map(|&i| all[i]).collect();
+            self.check_varies(label, &picked, all)?;
+        }
+        Ok(())
     }
 
     /// Refuses a `label` constant on the sample (`picked`), saying whether the whole file's

@@ -147,6 +147,12 @@ impl<'a> Evaluator<'a> {
         })
     }
 
+    /// Refuses a test-time reward or cost that is constant on the inference rows (see
+    /// [`InferenceSample::check_labels`]), before any model is trained or loaded.
+    pub fn inference_labels_vary(&self) -> anyhow::Result<()> {
+        self.inference.check_labels(&self.labels)
+    }
+
     /// Evaluates `selection`'s methods of `agent`, appending to `out`. The (method, threshold,
     /// sweep value) runs are independent, each with its own policy and env, so they run on
     /// [`nn::threads`] workers; the records come out in the serial order, equal to a serial run's.
