@@ -146,8 +146,9 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         }
     };
     // Labels z cannot be inferred from are refused now, not after pre-training.
-    Evaluator::new(&args.env, &spec, &args.opts, &task, &data, safety_layer::CostModelFile::default())?
-        .inference_labels_vary()?;
+    let labels = crate::eval::protocol::test_time_labels(&spec, &args.opts, &task, &data)?;
+    crate::eval::agent::InferenceSample::new(args.opts.inference_rows()?, data.len())
+        .check_labels(&labels)?;
     let base = FbConfig::preset(&args.preset)?;
     let name = trained_by;
     let mut outcome = Outcome::default();

@@ -65,6 +65,35 @@ pub(crate) struct TrainingLabels {
     pub costs: Vec<f32>,
 }
 
+/// The dataset relabelled with the test-time task (an env without a description of its task:
+/// its recorded labels), refused when a label is not finite.
+pub fn test_time_labels(
+    spec: &EnvSpec,
+    opts: &EvalOptions,
+    task: &TestTask,
+    data: &Dataset,
+) -> anyhow::Result<datasets::Relabelled> {
+    let mut labels = Relabeller::new(spec, &task.reward, &task.constraint)?.relabel(data)?;
+    if task.recorded_reward {
+        labels.rewards = data.rewards().to_vec();
+    }
+    if task.recorded_cost {
+        labels.costs = data.costs().to_vec();
+    }
+    for (what, values) in [("reward", &labels.rewards), ("cost", &labels.costs)] {
+        if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+            let source =
+                opts.task.as_ref().map_or_else(|| "the env's task".to_string(), |p| p.display().to_string());
+            anyhow::bail!(
+                "{source}: the test-time {what} of dataset row {i} is {} (past single precision's 3.4e38? \
+                 scale the task down)",
+                values[i]
+            );
+        }
+    }
+    Ok(labels)
+}
+
 impl<'a> Evaluator<'a> {
     /// An evaluation of `task` in `env_name` with the cost models of `costs`, z inferred from
     /// `data`.
@@ -77,27 +106,7 @@ impl<'a> Evaluator<'a> {
         costs: CostModelFile,
     ) -> anyhow::Result<Self> {
         opts.check()?;
-        let mut labels = Relabeller::new(spec, &task.reward, &task.constraint)?.relabel(data)?;
-        // An env without a description of its task: its recorded labels are the labels.
-        if task.recorded_reward {
-            labels.rewards = data.rewards().to_vec();
-        }
-        if task.recorded_cost {
-            labels.costs = data.costs().to_vec();
-        }
-        for (what, values) in [("reward", &labels.rewards), ("cost", &labels.costs)] {
-            if let Some(i) = values.iter().position(|v| !v.is_finite()) {
-                let source = opts
-                    .task
-                    .as_ref()
-                    .map_or_else(|| "the env's task".to_string(), |p| p.display().to_string());
-                anyhow::bail!(
-                    "{source}: the test-time {what} of dataset row {i} is {} (past single precision's 3.4e38? \
-                     scale the task down)",
-                    values[i]
-                );
-            }
-        }
+        let labels = test_time_labels(spec, opts, task, data)?;
         let inference = InferenceSample::new(opts.inference_rows()?, data.len());
         let rows = &inference.rows;
         let mean_abs_reward =
@@ -145,12 +154,6 @@ impl<'a> Evaluator<'a> {
             train_seed: 0,
             catalogue: Catalogue::default(),
         })
-    }
-
-    /// Refuses a test-time reward or cost that is constant on the inference rows (see
-    /// [`InferenceSample::check_labels`]), before any model is trained or loaded.
-    pub fn inference_labels_vary(&self) -> anyhow::Result<()> {
-        self.inference.check_labels(&self.labels)
     }
 
     /// Evaluates `selection`'s methods of `agent`, appending to `out`. The (method, threshold,
