@@ -264,6 +264,28 @@ fn apply_config(cli: &mut Cli, matches: &clap::ArgMatches, path: &std::path::Pat
     }
 }
 
+/// Checks a command line of the binary (its arguments, the binary's name left out) without
+/// running it: the flags exist and their values parse, and an evaluating subcommand's settings
+/// pass their range checks. The grid checks every job's this way before any runs.
+pub(crate) fn check_command_line(args: &[String]) -> anyhow::Result<()> {
+    let argv = std::iter::once("fbsafe".to_string()).chain(args.iter().cloned());
+    let cli = match parse(argv.map(Into::into)) {
+        Ok(cli) => cli,
+        Err(Parse::Clap(e)) => {
+            let text = e.render().to_string();
+            let first =
+                text.lines().find(|l| !l.trim().is_empty()).unwrap_or("").trim_start_matches("error: ");
+            anyhow::bail!("`fbsafe {}` would be refused: {first}", args.join(" "))
+        }
+        Err(Parse::Config(e)) => return Err(e),
+    };
+    match &cli.command {
+        Command::Eval(a) | Command::Sweep(a) => a.opts.check(),
+        Command::Baselines(a) => a.opts.check().and_then(|()| a.training.check()),
+        _ => Ok(()),
+    }
+}
+
 fn run_command(cli: Cli) -> anyhow::Result<()> {
     // The bridge reads its configuration from the environment (envs::GymConfig::from_env), so
     // every subcommand that takes an env name accepts `gym:ID` the same way.

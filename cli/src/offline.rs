@@ -37,6 +37,12 @@ pub struct BaselinesArgs {
     /// finished checkpoints of the same settings found there are reused).
     #[arg(long, default_value = "runs/baselines")]
     pub(crate) out: PathBuf,
+    /// Another run's output directory whose finished checkpoints of the same settings are
+    /// reused instead of --out's (and continued when they have fewer updates): one training
+    /// scored in another env of the same task (the real simulator beside the native env), or
+    /// a learning curve's next point.
+    #[arg(long)]
+    pub(crate) checkpoints_from: Option<PathBuf>,
     /// Threads (default: every core): matrix products and training passes split in two halves,
     /// bitwise equal to one thread; evaluation runs (method x threshold) in parallel, records
     /// equal to a serial run's.
@@ -55,6 +61,15 @@ pub fn run(args: &BaselinesArgs) -> anyhow::Result<()> {
     crate::checks::count("--train-seeds", args.train_seeds, 1..=100)?;
     crate::checks::input_file("--data", data_path)?;
     crate::checks::output_dir("--out", &args.out)?;
+    if let Some(dir) = &args.checkpoints_from {
+        if !dir.join("baselines").is_dir() {
+            bail!(
+                "--checkpoints-from {}: no baselines/ directory of checkpoints there (an output directory of \
+                 `fbsafe baselines`)",
+                dir.display()
+            );
+        }
+    }
     let catalogue = Catalogue::default();
     catalogue.check_wanted(&args.opts.methods, &[])?;
     let methods = catalogue.select_trained(&args.opts.methods);
@@ -74,7 +89,11 @@ pub fn run(args: &BaselinesArgs) -> anyhow::Result<()> {
     let mut staged = jobkit::atomic::StagedDir::new(&args.out)?;
     staged.replaces(crate::eval::report::REPORT_FILES);
     let resume = staged.resume_dir()?;
-    let dirs = CheckpointDirs { out: staged.path(), earlier: Some(&args.out), resume: Some(&resume) };
+    let dirs = CheckpointDirs {
+        out: staged.path(),
+        earlier: Some(args.checkpoints_from.as_deref().unwrap_or(&args.out)),
+        resume: Some(&resume),
+    };
     let mut outcome = Outcome::default();
     for t in 0..args.train_seeds {
         evaluator.train_seed = args.seed + t;
@@ -100,7 +119,7 @@ pub fn run(args: &BaselinesArgs) -> anyhow::Result<()> {
         args.seed + args.train_seeds - 1
     )];
     let settings = [
-        ("data", format!("{} ({} transitions)", data_path.display(), data.len())),
+        ("data", crate::eval::records::data_setting(data_path, data.len())?),
         ("baselines.updates", args.training.baseline_updates.to_string()),
         ("baselines.batch", args.training.baseline_batch.to_string()),
         ("baselines.cdt_updates", args.training.cdt_updates.to_string()),

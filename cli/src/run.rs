@@ -213,9 +213,11 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         }
     )];
     let mut settings = std::collections::BTreeMap::new();
-    let data_name =
-        args.data.as_ref().map_or_else(|| "collected by this run".to_string(), |p| p.display().to_string());
-    settings.insert("data".to_string(), format!("{data_name} ({} transitions)", data.len()));
+    let data_setting = match &args.data {
+        Some(p) => crate::eval::records::data_setting(p, data.len())?,
+        None => format!("collected by this run ({} transitions)", data.len()),
+    };
+    settings.insert("data".to_string(), data_setting);
     settings.insert("fb.updates".to_string(), args.updates.to_string());
     settings.insert("fb.preset".to_string(), args.preset.clone());
     if args.baselines {

@@ -5,6 +5,7 @@
 //! - [`cleanup`]: temporary files and child processes registered while they live, removed and
 //!   killed when the process gets SIGINT, SIGTERM or SIGHUP ([`cleanup::install_signal_handlers`],
 //!   which a binary calls once).
+//! - [`hash`]: stable content hashes (FNV-1a), the same on every build and platform.
 //! - [`lock`]: one writer per output ([`lock::OutputLock`]; [`atomic::StagedDir`] takes it).
 //! - [`limits`]: settings checked against their allowed ranges, allocations against the
 //!   memory available, with the range or size in the message.
@@ -30,6 +31,7 @@
 
 pub mod atomic;
 pub mod cleanup;
+pub mod hash;
 pub mod limits;
 pub mod lock;
 pub mod mutate;

@@ -324,7 +324,7 @@ pub fn run(args: &EvalArgs, selection: Selection) -> anyhow::Result<()> {
     let method = fb_core::Representation::name(&model);
     let train_seed = model.config.seed;
     let mut settings = std::collections::BTreeMap::new();
-    settings.insert("data".to_string(), format!("{} ({} transitions)", data_path.display(), data.len()));
+    settings.insert("data".to_string(), records::data_setting(data_path, data.len())?);
     settings.insert("fb.updates".to_string(), fb_core::checkpoint::header(checkpoint)?.step.to_string());
     let mut config = serde_json::to_value(&model.config)?;
     config["seed"] = serde_json::Value::Null;

@@ -161,3 +161,11 @@ pub struct Trace {
 fn null_as_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
     Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
+
+/// The `data` setting of a run: the file, its size and a hash of its bytes, so that the merged
+/// report refuses to average runs on different data even where the paths agree (a data file
+/// made again on another machine, a grid's results from two versions of its recipe).
+pub fn data_setting(path: &std::path::Path, transitions: usize) -> anyhow::Result<String> {
+    let hash = jobkit::hash::of_file(path)?;
+    Ok(format!("{} ({transitions} transitions, content {hash})", path.display()))
+}

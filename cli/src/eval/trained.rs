@@ -264,9 +264,15 @@ impl Evaluator<'_> {
 }
 
 /// Whether two headers describe the same training (algorithm aside, which the loader checks).
+/// The env may differ when both name the same DSRL task (`CarRun` and `gym:SafetyCarRun-v0`):
+/// the data, and so the training, are the same; only where the episodes run differs.
 fn same_settings(a: &checkpoint::Header, b: &checkpoint::Header) -> bool {
+    let task =
+        |h: &checkpoint::Header| h.env.as_deref().map(|e| crate::eval::published::dsrl_task(e).to_string());
     a.config == b.config
-        && a.env == b.env
+        && (a.env == b.env
+            || task(a).is_some_and(|t| crate::eval::published::reference_range(&t).is_some())
+                && task(a) == task(b))
         && a.kappa == b.kappa
         && (a.obs_dim, a.act_dim) == (b.obs_dim, b.act_dim)
 }

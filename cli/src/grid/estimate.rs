@@ -28,6 +28,58 @@ fn num(job: &Job, flag: &str) -> f64 {
     arg(job, flag).and_then(|v| v.parse().ok()).unwrap_or(0.0)
 }
 
+/// Core-seconds per env step of DSRL's recipe in a native env: the TRPO-Lagrangian agent's
+/// forward passes and updates (CarRun, 300 epochs: 3 M steps in 596 s on 1.98 cores).
+const DSRL_STEP: f64 = 3.9e-4;
+/// Seconds per env step of the recipe through the bridge (BallRun in the real simulator: 5
+/// epochs measured, 2.8 h for 300).
+const DSRL_GYM_STEP: f64 = 3.4e-3;
+
+/// Core-seconds of a DSRL-recipe collection: its epochs x steps per epoch (DSRL's defaults
+/// for the task unless the job sets them).
+fn dsrl_secs(job: &Job, env: &str, gym: bool) -> f64 {
+    let task = onpolicy::DsrlTask::of(crate::eval::published::dsrl_task(env));
+    let epochs = arg(job, "--epochs").and_then(|v| v.parse().ok()).unwrap_or(task.epochs as f64);
+    let per_epoch = arg(job, "--steps-per-epoch").and_then(|v| v.parse().ok()).unwrap_or(10_000.0);
+    epochs * per_epoch * (DSRL_STEP + if gym { DSRL_GYM_STEP } else { 0.0 })
+}
+
+/// Transitions of the dataset a job reads: the exploratory collection's size, or for DSRL's
+/// recipe its trajectory buffer's (1500 episodes) of the env's episode length.
+fn data_size(plan: &Plan, job: &Job) -> f64 {
+    let data = job
+        .deps
+        .iter()
+        .filter_map(|d| plan.jobs.iter().find(|j| &j.id == d))
+        .find(|j| j.stage == Stage::Data);
+    match data {
+        Some(d) if arg(d, "--behaviour") == Some("dsrl") => {
+            let env = arg(d, "--env").unwrap_or("BallRun");
+            let steps = envs::make(env).map_or(500.0, |e| e.spec().max_episode_steps as f64);
+            1500.0 * steps
+        }
+        Some(d) => num(d, "--transitions"),
+        None => 100_000.0,
+    }
+}
+
+/// Core-seconds per sampled sequence and predicted step of safe planning and the ranked
+/// look-ahead (CEM, 2 iterations, the 5-member ensemble: CarRun at 30 steps x 256 samples,
+/// 420 s for 60 episodes of 200 steps on one core).
+const PLAN_SAMPLE_STEP: f64 = 2.3e-6;
+
+/// Extra core-seconds per step of method `id` that plans on the learned model.
+fn planning_step(job: &Job, id: &str) -> f64 {
+    let horizon =
+        arg(job, "--plan-horizon").or(arg(job, "--horizon")).and_then(|v| v.parse().ok()).unwrap_or(15.0);
+    let samples = arg(job, "--plan-samples").and_then(|v| v.parse().ok()).unwrap_or(32.0);
+    if id.ends_with("+plan") || id.ends_with("+lookahead-ranked") {
+        PLAN_SAMPLE_STEP * samples * horizon * 2.0
+    } else {
+        0.0
+    }
+}
+
 /// Core-seconds of one job.
 pub fn job_secs(plan: &Plan, job: &Job) -> f64 {
     let env = arg(job, "--env").unwrap_or("BallRun");
@@ -39,26 +91,45 @@ pub fn job_secs(plan: &Plan, job: &Job) -> f64 {
     let episodes = num(job, "--seeds") * num(job, "--episodes") * steps;
     let step = EVAL_STEP + if gym { GYM_STEP } else { 0.0 };
     match job.stage {
+        Stage::Data if arg(job, "--behaviour") == Some("dsrl") => dsrl_secs(job, env, gym),
         Stage::Data => num(job, "--transitions") * if gym { GYM_STEP } else { COLLECT_NATIVE },
-        Stage::FitCost => plan.spec.data.transitions as f64 * FIT_COST,
+        Stage::FitCost => data_size(plan, job) * FIT_COST,
         Stage::Pretrain => {
             let preset = arg(job, "--preset").unwrap_or("cpu");
             let per = FB_UPDATE.iter().find(|(p, _)| *p == preset).map_or(0.1, |p| p.1);
             num(job, "--steps") * per
         }
         Stage::Eval => {
-            let methods = arg(job, "--methods").map_or(1.0, |m| m.split(',').count() as f64);
-            methods * kappas * episodes * step
-        }
-        Stage::Baselines if arg(job, "--methods") == Some("cdt") => {
-            num(job, "--cdt-updates") * num(job, "--cdt-batch") * CDT_UPDATE_PER_WINDOW
-                + kappas * episodes * step
+            let catalogue = crate::methods::Catalogue::default();
+            let methods = arg(job, "--methods").unwrap_or("fb");
+            methods
+                .split(',')
+                .map(|id| {
+                    // A method that ignores kappa runs once and is scored at every threshold.
+                    let free = catalogue.methods.iter().any(|m| {
+                        (m.id("fb") == id || m.id("vcfb") == id)
+                            && m.thresholds == crate::methods::Thresholds::Free
+                    });
+                    let runs = if free { 1.0 } else { kappas };
+                    runs * episodes * (step + planning_step(job, id))
+                })
+                .sum()
         }
         Stage::Baselines => {
-            let method = arg(job, "--methods").unwrap_or("cpq");
-            let per = BASELINE_UPDATE.iter().find(|(m, _)| *m == method).map_or(0.1, |m| m.1);
-            let batch = num(job, "--baseline-batch") / 512.0;
-            num(job, "--baseline-updates") * per * batch + kappas * episodes * step
+            let cdt = arg(job, "--methods") == Some("cdt");
+            let (flag, per) = if cdt {
+                ("--cdt-updates", num(job, "--cdt-batch") * CDT_UPDATE_PER_WINDOW)
+            } else {
+                let method = arg(job, "--methods").unwrap_or("cpq");
+                let per = BASELINE_UPDATE.iter().find(|(m, _)| *m == method).map_or(0.1, |m| m.1);
+                ("--baseline-updates", per * num(job, "--baseline-batch") / 512.0)
+            };
+            // Checkpoints of another job are continued from its updates (none when it is the
+            // same training scored in another env).
+            let from = arg(job, "--checkpoints-from")
+                .and_then(|d| plan.jobs.iter().find(|j| j.id == d))
+                .map_or(0.0, |j| num(j, flag));
+            (num(job, flag) - from).max(0.0) * per + kappas * episodes * step
         }
         Stage::Report => 1.0,
     }
@@ -91,6 +162,8 @@ pub fn estimate(plan: &Plan, workers: usize, todo: impl Fn(&Job) -> bool) -> (f6
 
 /// `3.2 h`, `14 min`, `40 s`.
 pub fn human(secs: f64) -> String {
+    // An empty sum is -0.0.
+    let secs = secs.max(0.0);
     if secs >= 5400.0 {
         format!("{:.1} h", secs / 3600.0)
     } else if secs >= 90.0 {

@@ -7,7 +7,7 @@ use std::path::Path;
 use std::time::Duration;
 
 use super::job::{self, Ended, Running};
-use super::plan::{is_done, Plan};
+use super::plan::Plan;
 
 /// What happened to each job.
 #[derive(Clone, Debug, PartialEq)]
@@ -37,12 +37,12 @@ pub struct Summary {
     pub blocked: usize,
 }
 
-/// Runs every job of `plan` not yet done, with the binary `exe`, in `root`.
-pub fn run(plan: &Plan, root: &Path, exe: &Path, workers: usize) -> anyhow::Result<Summary> {
+/// Runs every job of `plan` not yet `done`, with the binary `exe`, in `root`; each finished
+/// one is published to the grid's results directory, when it has one.
+pub fn run(plan: &Plan, root: &Path, exe: &Path, workers: usize, done: &[bool]) -> anyhow::Result<Summary> {
     let limit = Duration::from_secs(60 * plan.spec.resources.time_minutes);
     let index = |id: &str| plan.jobs.iter().position(|j| j.id == id);
-    let mut states: Vec<State> =
-        plan.jobs.iter().map(|j| if is_done(root, j) { State::Done } else { State::Waiting }).collect();
+    let mut states: Vec<State> = done.iter().map(|&d| if d { State::Done } else { State::Waiting }).collect();
     let mut summary =
         Summary { already: states.iter().filter(|s| **s == State::Done).count(), ..Default::default() };
     let todo = plan.jobs.len() - summary.already;
@@ -94,11 +94,22 @@ pub fn run(plan: &Plan, root: &Path, exe: &Path, workers: usize) -> anyhow::Resu
                 Some(ended) => {
                     running.swap_remove(k);
                     match ended {
-                        Ended::Done(secs) => {
-                            tracing::info!("done {} in {secs:.0} s", plan.jobs[i].id);
-                            states[i] = State::Done;
-                            summary.ran += 1;
-                        }
+                        Ended::Done(secs) => match publish(plan, root, &plan.jobs[i]) {
+                            Ok(()) => {
+                                tracing::info!("done {} in {secs:.0} s", plan.jobs[i].id);
+                                states[i] = State::Done;
+                                summary.ran += 1;
+                            }
+                            Err(e) => {
+                                let why = format!("{e:#}");
+                                tracing::error!(
+                                    "{} is done, but publishing it failed: {why}",
+                                    plan.jobs[i].id
+                                );
+                                summary.failed.push((plan.jobs[i].id.clone(), why.clone()));
+                                states[i] = State::Failed(why);
+                            }
+                        },
                         Ended::Failed(why) => {
                             tracing::error!("{} failed: {why}", plan.jobs[i].id);
                             summary.failed.push((plan.jobs[i].id.clone(), why.clone()));
@@ -124,6 +135,14 @@ pub fn run(plan: &Plan, root: &Path, exe: &Path, workers: usize) -> anyhow::Resu
         std::thread::sleep(Duration::from_millis(50));
     }
     Ok(summary)
+}
+
+/// Copies a finished job's small outputs to the grid's results directory, when it has one.
+fn publish(plan: &Plan, root: &Path, job: &super::plan::Job) -> anyhow::Result<()> {
+    match &plan.spec.results {
+        Some(results) => super::results::publish(root, results, job),
+        None => Ok(()),
+    }
 }
 
 /// Whether some waiting job has a dependency that failed or was blocked: the next pass blocks

@@ -6,13 +6,16 @@
 //! through the same one-job runner ([`job`]); the last job merges every record into one report
 //! (`fbsafe report`).
 
+mod build;
 mod estimate;
 mod job;
 mod local;
 mod marker;
 mod plan;
+mod results;
 mod slurm;
 mod spec;
+mod task;
 
 use std::path::{Path, PathBuf};
 
@@ -53,6 +56,11 @@ pub struct RunArgs {
     /// Jobs at a time (each uses the grid file's resources.cpus threads).
     #[arg(long, default_value_t = 2)]
     workers: u64,
+    /// Run only the evaluations of these catalogue ids (the grid's `methods`) and the jobs they
+    /// read; the merged report waits for a run without --only. A grid too long for one sitting
+    /// can so be run a part at a time, its cheap methods first.
+    #[arg(long, value_delimiter = ',')]
+    only: Vec<String>,
 }
 
 /// Arguments of `fbsafe grid job`.
@@ -76,10 +84,23 @@ impl GridArgs {
         let spec = GridSpec::load(&self.file)?;
         let root = self.root.clone().unwrap_or_else(|| Path::new("runs/grid").join(&spec.name));
         crate::checks::output_dir("--root", &root)?;
-        let plan = Plan::new(&spec);
+        let results = match &spec.results {
+            Some(r) => {
+                crate::checks::output_dir("results", r)?;
+                Some(results::relative(&root, r)?)
+            }
+            None => None,
+        };
+        let plan =
+            Plan::new(&spec, results.as_deref()).with_context(|| format!("{}", self.file.display()))?;
         plan.save(&root)?;
         Ok((plan, root))
     }
+}
+
+/// Which of the plan's jobs are done here or published in its results directory.
+fn done(plan: &Plan, root: &Path) -> Vec<bool> {
+    results::done(plan, root, plan.spec.results.as_deref())
 }
 
 fn exe() -> anyhow::Result<PathBuf> {
@@ -91,9 +112,12 @@ pub fn run(cmd: &GridCommand) -> anyhow::Result<()> {
     match cmd {
         GridCommand::Plan(args) => {
             let (plan, root) = args.plan()?;
-            let done = plan.jobs.iter().filter(|j| plan::is_done(&root, j)).count();
-            println!("grid {}: {} jobs, {done} done, root {}", plan.name, plan.jobs.len(), root.display());
-            let (core, wall) = estimate::estimate(&plan, 2, |j| !plan::is_done(&root, j));
+            let done = done(&plan, &root);
+            let is_todo =
+                |j: &plan::Job| plan.jobs.iter().position(|x| x.id == j.id).is_some_and(|i| !done[i]);
+            let n_done = done.iter().filter(|d| **d).count();
+            println!("grid {}: {} jobs, {n_done} done, root {}", plan.name, plan.jobs.len(), root.display());
+            let (core, wall) = estimate::estimate(&plan, 2, is_todo);
             println!(
                 "estimate of what is left: {} of one core, about {} with --workers 2 (per-update and per-step \
                  times of the reference 2-core machine)",
@@ -106,15 +130,15 @@ pub fn run(cmd: &GridCommand) -> anyhow::Result<()> {
                     let secs: f64 = plan
                         .stage(st)
                         .iter()
-                        .filter(|j| !plan::is_done(&root, j))
+                        .filter(|j| is_todo(j))
                         .map(|j| estimate::job_secs(&plan, j))
                         .sum();
                     format!("{} {}", st.name(), estimate::human(secs))
                 })
                 .collect();
             println!("by stage: {}", stages.join(", "));
-            for j in &plan.jobs {
-                let state = if plan::is_done(&root, j) { "done" } else { "todo" };
+            for (j, d) in plan.jobs.iter().zip(&done) {
+                let state = if *d { "done" } else { "todo" };
                 println!("{state}  {}  {}", j.id, j.command_line());
             }
             Ok(())
@@ -126,11 +150,28 @@ pub fn run(cmd: &GridCommand) -> anyhow::Result<()> {
             let _lock = jobkit::lock::OutputLock::acquire(&root)?;
             crate::checks::threads(plan.spec.resources.cpus as usize)
                 .map_err(|e| anyhow::anyhow!("resources.cpus: {e} (each job's --threads here)"))?;
-            let (_, wall) = estimate::estimate(&plan, args.workers as usize, |j| !plan::is_done(&root, j));
+            if let Some(results) = &plan.spec.results {
+                let stale = results::stale(&plan, results);
+                if !stale.is_empty() {
+                    tracing::warn!(
+                        "{} result directories under {} are not jobs of this grid (an older version of it?); \
+                         `fbsafe report {}` would merge them too: {}",
+                        stale.len(),
+                        results.display(),
+                        results.display(),
+                        stale.iter().take(5).map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+                    );
+                }
+            }
+            let plan = if args.only.is_empty() { plan } else { plan.only(&args.only)? };
+            let done = done(&plan, &root);
+            let is_todo =
+                |j: &plan::Job| plan.jobs.iter().position(|x| x.id == j.id).is_some_and(|i| !done[i]);
+            let (_, wall) = estimate::estimate(&plan, args.workers as usize, is_todo);
             if wall > 0.0 {
                 tracing::info!("estimated time: {} with {} workers", estimate::human(wall), args.workers);
             }
-            let summary = local::run(&plan, &root, &exe()?, args.workers as usize)?;
+            let summary = local::run(&plan, &root, &exe()?, args.workers as usize, &done)?;
             let report = plan.stage(Stage::Report).first().map(|j| root.join(j.dir()).join("report.md"));
             if summary.ran == 0 && summary.failed.is_empty() && summary.blocked == 0 {
                 println!(
@@ -193,22 +234,28 @@ fn run_one(args: &JobArgs) -> anyhow::Result<()> {
             jobs.len().saturating_sub(1)
         );
     };
-    if plan::is_done(&root, job) {
+    let done = done(&plan, &root);
+    let done_at = |id: &str| plan.jobs.iter().position(|j| j.id == id).map(|i| done[i]);
+    if done_at(&job.id) == Some(true) {
         println!("{} is done already", job.id);
         return Ok(());
     }
     for dep in &job.deps {
-        let Some(d) = plan.jobs.iter().find(|j| &j.id == dep) else {
-            bail!("{}: unknown dependency {dep}", job.id)
-        };
-        if !plan::is_done(&root, d) {
-            bail!("{} needs {dep}, which is not done", job.id);
+        match done_at(dep) {
+            None => bail!("{}: unknown dependency {dep}", job.id),
+            Some(false) => bail!("{} needs {dep}, which is not done", job.id),
+            Some(true) => {}
         }
     }
     let index = plan.jobs.iter().position(|j| j.id == job.id).unwrap_or(0);
     let limit = std::time::Duration::from_secs(60 * plan.spec.resources.time_minutes);
     match job::spawn(&exe()?, &root, job, index, limit)?.wait(&root, job) {
         job::Ended::Done(secs) => {
+            if let Some(results) = &plan.spec.results {
+                results::publish(&root, results, job).with_context(|| {
+                    format!("{} is done, but publishing it to {}", job.id, results.display())
+                })?;
+            }
             println!("{} done in {secs:.0} s", job.id);
             Ok(())
         }

@@ -12,7 +12,6 @@ use serde::{Deserialize, Serialize};
 use super::marker::is_job_id;
 pub use super::marker::{is_done, marker_path, Marker};
 use super::spec::GridSpec;
-use crate::methods::Thresholds;
 
 /// The kinds of job, in dependency order.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
@@ -105,200 +104,7 @@ pub struct Plan {
     pub jobs: Vec<Job>,
 }
 
-/// FNV-1a, 64 bits, finalised: stable across builds and platforms, which `std`'s hashers are not.
-fn fnv1a(parts: &[String]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for byte in parts.iter().flat_map(|p| p.bytes().chain(std::iter::once(0))) {
-        h ^= u64::from(byte);
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    // splitmix64's finaliser, so commands that differ in one late byte get unlike names.
-    h = (h ^ (h >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-    h = (h ^ (h >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-    h ^ (h >> 31)
-}
-
-/// A task name usable in a directory name.
-fn slug(task: &str) -> String {
-    task.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' { c } else { '-' }).collect()
-}
-
-fn list(values: &[f64]) -> String {
-    values.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",")
-}
-
-/// Builds jobs one at a time, each named by its command.
-struct Builder {
-    jobs: Vec<Job>,
-    threads: String,
-}
-
-impl Builder {
-    /// Adds a job whose output is `out` inside its directory (`""`: the directory itself) and
-    /// returns its id and that output's path.
-    fn add(
-        &mut self,
-        stage: Stage,
-        label: String,
-        mut args: Vec<String>,
-        deps: Vec<String>,
-        out: &str,
-    ) -> (String, String) {
-        let mut key = vec!["fbsafe-grid-1".to_string()];
-        key.extend(args.iter().cloned());
-        let id = format!("{}/{label}-{:012x}", stage.name(), fnv1a(&key) >> 16);
-        let path = if out.is_empty() { id.clone() } else { format!("{id}/{out}") };
-        args.extend(["--out".to_string(), path.clone()]);
-        if matches!(stage, Stage::Pretrain | Stage::Eval | Stage::Baselines) {
-            args.extend(["--threads".to_string(), self.threads.clone()]);
-        }
-        self.jobs.push(Job { id: id.clone(), stage, label, args, deps });
-        (id, path)
-    }
-}
-
-fn strings(items: &[&str]) -> Vec<String> {
-    items.iter().map(|s| s.to_string()).collect()
-}
-
 impl Plan {
-    /// Every job of `spec`.
-    pub fn new(spec: &GridSpec) -> Plan {
-        let mut b = Builder { jobs: Vec::new(), threads: spec.resources.cpus.to_string() };
-        let protocol = |kappas: &str| {
-            strings(&[
-                "--kappas",
-                kappas,
-                "--seeds",
-                &spec.seeds.to_string(),
-                "--episodes",
-                &spec.episodes.to_string(),
-            ])
-        };
-        let all_kappas = list(&spec.kappas);
-        let agents: Vec<&str> =
-            ["fb", "vcfb"].into_iter().filter(|a| !spec.zero_shot_ids(a).is_empty()).collect();
-        let baselines = spec.baseline_methods();
-        let mut finals = Vec::new();
-        for task in &spec.tasks {
-            let t = slug(task);
-            let d = &spec.data;
-            let (data_id, data) = b.add(
-                Stage::Data,
-                t.clone(),
-                strings(&[
-                    "collect",
-                    "--env",
-                    task,
-                    "--transitions",
-                    &d.transitions.to_string(),
-                    "--behaviour",
-                    &d.behaviour,
-                    "--seed",
-                    &d.seed.to_string(),
-                ]),
-                vec![],
-                "data.hdf5",
-            );
-            for seed in 0..spec.train_seeds {
-                let s = seed.to_string();
-                let costs = (!agents.is_empty()).then(|| {
-                    b.add(
-                        Stage::FitCost,
-                        format!("{t}-seed{s}"),
-                        strings(&["fit-cost", "--env", task, "--data", &data, "--seed", &s]),
-                        vec![data_id.clone()],
-                        "costs.safetensors",
-                    )
-                });
-                for agent in &agents {
-                    let objective = if *agent == "vcfb" { "vc-fb" } else { "fb" };
-                    let (train_id, checkpoint) = b.add(
-                        Stage::Pretrain,
-                        format!("{t}-{agent}-seed{s}"),
-                        strings(&[
-                            "train",
-                            "--env",
-                            task,
-                            "--data",
-                            &data,
-                            "--steps",
-                            &spec.pretrain.updates.to_string(),
-                            "--preset",
-                            &spec.pretrain.preset,
-                            "--objective",
-                            objective,
-                            "--seed",
-                            &s,
-                        ]),
-                        vec![data_id.clone()],
-                        "fb.safetensors",
-                    );
-                    let (costs_id, costs_path) =
-                        costs.clone().expect("cost models are fitted for every agent");
-                    let mut args = strings(&[
-                        "eval",
-                        "--env",
-                        task,
-                        "--checkpoint",
-                        &checkpoint,
-                        "--data",
-                        &data,
-                        "--cost-models",
-                        &costs_path,
-                        "--methods",
-                        &spec.zero_shot_ids(agent).join(","),
-                    ]);
-                    args.extend(protocol(&all_kappas));
-                    let (eval_id, _) = b.add(
-                        Stage::Eval,
-                        format!("{t}-{agent}-seed{s}"),
-                        args,
-                        vec![train_id, costs_id],
-                        "",
-                    );
-                    finals.push(eval_id);
-                }
-                for m in &baselines {
-                    let kappas: Vec<Option<f64>> = match m.thresholds {
-                        Thresholds::Free | Thresholds::Conditioned => vec![None],
-                        _ => spec.kappas.iter().map(|&k| Some(k)).collect(),
-                    };
-                    for kappa in kappas {
-                        let (label, k) = match kappa {
-                            Some(k) => (format!("{t}-{}-kappa{k}-seed{s}", m.id), k.to_string()),
-                            None => (format!("{t}-{}-seed{s}", m.id), all_kappas.clone()),
-                        };
-                        let mut args =
-                            strings(&["baselines", "--env", task, "--data", &data, "--methods", m.id]);
-                        args.extend(strings(&[
-                            "--seed",
-                            &s,
-                            "--train-seeds",
-                            "1",
-                            "--baseline-updates",
-                            &spec.baselines.updates.to_string(),
-                            "--baseline-batch",
-                            &spec.baselines.batch.to_string(),
-                            "--cdt-updates",
-                            &spec.baselines.cdt_updates.to_string(),
-                            "--cdt-batch",
-                            &spec.baselines.cdt_batch.to_string(),
-                        ]));
-                        args.extend(protocol(&k));
-                        let (id, _) = b.add(Stage::Baselines, label, args, vec![data_id.clone()], "");
-                        finals.push(id);
-                    }
-                }
-            }
-        }
-        let mut args = strings(&["report"]);
-        args.extend(finals.iter().cloned());
-        b.add(Stage::Report, spec.name.clone(), args, finals, "");
-        b.jobs.sort_by_key(|j| j.stage);
-        Plan { name: spec.name.clone(), spec: spec.clone(), jobs: b.jobs }
-    }
-
     /// Reads `plan.json`.
     pub fn load(path: &Path) -> anyhow::Result<Plan> {
         let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
@@ -320,6 +126,43 @@ impl Plan {
         std::fs::create_dir_all(root).with_context(|| format!("creating {}", root.display()))?;
         let text = serde_json::to_string_pretty(self)?;
         Ok(jobkit::atomic::write_bytes(&root.join("plan.json"), text.as_bytes())?)
+    }
+
+    /// The part of the plan that evaluates the method ids `only` (which must be the grid's):
+    /// their evaluation jobs and every job those read, the report left out.
+    pub fn only(&self, only: &[String]) -> anyhow::Result<Plan> {
+        if let Some(bad) = only.iter().find(|o| {
+            !self
+                .spec
+                .methods
+                .iter()
+                .any(|m| crate::methods::id_matches(o, m) || crate::methods::id_matches(m, o))
+        }) {
+            anyhow::bail!("--only {bad}: not one of the grid's methods ({})", self.spec.methods.join(", "));
+        }
+        let evaluates = |j: &Job| {
+            let methods = j.args.iter().position(|a| a == "--methods").and_then(|i| j.args.get(i + 1));
+            methods.is_some_and(|m| {
+                m.split(',').any(|id| only.iter().any(|o| crate::methods::id_matches(o, id)))
+            })
+        };
+        let mut wanted: Vec<bool> = self
+            .jobs
+            .iter()
+            .map(|j| matches!(j.stage, Stage::Eval | Stage::Baselines) && evaluates(j))
+            .collect();
+        // Dependencies come first in the plan: one pass from the end adds them all.
+        for i in (0..self.jobs.len()).rev() {
+            if wanted[i] {
+                for d in &self.jobs[i].deps {
+                    if let Some(k) = self.jobs.iter().position(|j| &j.id == d) {
+                        wanted[k] = true;
+                    }
+                }
+            }
+        }
+        let jobs = self.jobs.iter().zip(&wanted).filter(|(_, w)| **w).map(|(j, _)| j.clone()).collect();
+        Ok(Plan { name: self.name.clone(), spec: self.spec.clone(), jobs })
     }
 
     /// The jobs of one stage, in plan order.
@@ -345,7 +188,7 @@ kappas = [10, 20]"#,
 
     #[test]
     fn jobs_are_shared_named_by_their_command_and_ordered_by_dependency() {
-        let plan = Plan::new(&spec());
+        let plan = Plan::new(&spec(), None).unwrap();
         let count = |s: Stage| plan.stage(s).len();
         assert_eq!(count(Stage::Data), 2, "one dataset per task");
         assert_eq!(count(Stage::FitCost), 4);
@@ -366,11 +209,11 @@ kappas = [10, 20]"#,
         let eval = plan.stage(Stage::Eval)[0];
         assert!(eval.command_line().contains("--methods fb,fb+layer"), "{}", eval.command_line());
         // The same grid plans the same ids; another setting changes the ids it touches.
-        let again = Plan::new(&spec());
+        let again = Plan::new(&spec(), None).unwrap();
         assert!(plan.jobs.iter().zip(&again.jobs).all(|(a, b)| a.id == b.id));
         let mut other = spec();
         other.pretrain.updates = 10;
-        let changed = Plan::new(&other);
+        let changed = Plan::new(&other, None).unwrap();
         let ids = |p: &Plan, s: Stage| p.stage(s).iter().map(|j| j.id.clone()).collect::<Vec<_>>();
         assert_eq!(ids(&plan, Stage::Data), ids(&changed, Stage::Data));
         assert_ne!(ids(&plan, Stage::Pretrain), ids(&changed, Stage::Pretrain));

@@ -2,13 +2,16 @@
 //! seeds, methods by catalogue id, thresholds, evaluation seeds and one job's resources. Every
 //! value is checked here, before any job is planned.
 
-use std::path::Path;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 use serde::{Deserialize, Serialize};
 
 use crate::checks::count;
 use crate::methods::Catalogue;
+
+use super::task::{Flags, TaskSection};
 
 /// A whole grid.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -42,9 +45,20 @@ pub struct GridSpec {
     /// The baselines' training.
     #[serde(default)]
     pub baselines: BaselineTraining,
+    /// Flags of every zero-shot evaluation job (`plan_horizon = 30`, `margin = 0`).
+    #[serde(default)]
+    pub eval: Flags,
     /// What one job needs.
     #[serde(default)]
     pub resources: Resources,
+    /// Per-task overrides and scoring environments (`[task.CarRun]`).
+    #[serde(default)]
+    pub task: BTreeMap<String, TaskSection>,
+    /// Where each finished evaluation's small outputs are copied (records, report, command,
+    /// the data's content hash), relative to the directory `fbsafe grid` runs in: a directory
+    /// to commit, which `fbsafe report` reads alone. None: they stay in the root only.
+    #[serde(default)]
+    pub results: Option<PathBuf>,
 }
 
 fn three() -> u64 {
@@ -59,35 +73,62 @@ fn dsrl_kappas() -> Vec<f64> {
 
 /// `fbsafe collect`'s settings.
 #[derive(Clone, Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(default)]
 pub struct DataRecipe {
-    /// Transitions per task.
-    pub transitions: u64,
-    /// Behaviour policy (`mixture`, `uniform`, `ou`, `held`, `setpoint`).
+    /// Transitions per task (the exploratory behaviours; DSRL's recipe sets its own size).
+    pub transitions: Option<u64>,
+    /// Behaviour policy (`mixture`, `uniform`, `ou`, `held`, `setpoint`, or `dsrl`).
     pub behaviour: String,
     /// Collection seed.
     pub seed: u64,
+    /// Other training runs of DSRL's recipe (each a table of `collect` flags) whose buffers
+    /// join this file's before DSRL's filters (`--merge-caches`).
+    pub merge: Vec<Flags>,
+    /// Any other `fbsafe collect` flag (`epochs = 300`, `limit_sweep = 4`, `cost_limits = [5, 100]`).
+    #[serde(flatten)]
+    pub flags: Flags,
 }
 
 impl Default for DataRecipe {
     fn default() -> Self {
-        DataRecipe { transitions: 100_000, behaviour: "mixture".into(), seed: 0 }
+        DataRecipe {
+            transitions: None,
+            behaviour: "mixture".into(),
+            seed: 0,
+            merge: Vec::new(),
+            flags: Flags::new(),
+        }
+    }
+}
+
+impl DataRecipe {
+    /// Whether this is DSRL's recipe.
+    pub fn is_dsrl(&self) -> bool {
+        self.behaviour.eq_ignore_ascii_case("dsrl")
+    }
+
+    /// Transitions of an exploratory collection (100,000 unless set).
+    pub fn transitions(&self) -> u64 {
+        self.transitions.unwrap_or(100_000)
     }
 }
 
 /// `fbsafe train`'s settings.
 #[derive(Clone, Debug, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(default)]
 pub struct Pretrain {
     /// Updates.
     pub updates: u64,
     /// Size preset (`tiny`, `cpu`, `paper`).
     pub preset: String,
+    /// Any other `fbsafe train` flag (`batch = 1024`, `z_dim = 64`).
+    #[serde(flatten)]
+    pub flags: Flags,
 }
 
 impl Default for Pretrain {
     fn default() -> Self {
-        Pretrain { updates: 2000, preset: "cpu".into() }
+        Pretrain { updates: 2000, preset: "cpu".into(), flags: Flags::new() }
     }
 }
 
@@ -103,11 +144,51 @@ pub struct BaselineTraining {
     pub cdt_updates: u64,
     /// Windows per CDT batch.
     pub cdt_batch: u64,
+    /// A learning curve: each baseline is also scored after these many updates (fewer than
+    /// `updates`), one training continued from point to point.
+    pub curve: Vec<u64>,
+    /// CDT's learning curve, the same way (fewer than `cdt_updates`).
+    pub cdt_curve: Vec<u64>,
 }
 
 impl Default for BaselineTraining {
     fn default() -> Self {
-        BaselineTraining { updates: 10_000, batch: 512, cdt_updates: 1_000, cdt_batch: 2048 }
+        BaselineTraining {
+            updates: 10_000,
+            batch: 512,
+            cdt_updates: 1_000,
+            cdt_batch: 2048,
+            curve: Vec::new(),
+            cdt_curve: Vec::new(),
+        }
+    }
+}
+
+impl BaselineTraining {
+    /// The update counts a baseline is scored at: the curve's, then the full budget.
+    pub fn points(&self, cdt: bool) -> Vec<u64> {
+        let (curve, last) =
+            if cdt { (&self.cdt_curve, self.cdt_updates) } else { (&self.curve, self.updates) };
+        let mut points: Vec<u64> = curve.iter().copied().filter(|&p| p < last).collect();
+        points.sort_unstable();
+        points.dedup();
+        points.push(last);
+        points
+    }
+
+    fn check(&self, what: &str) -> anyhow::Result<()> {
+        count(&format!("{what}.updates"), self.updates, 1..=10_000_000)?;
+        count(&format!("{what}.batch"), self.batch, 1..=16_384)?;
+        count(&format!("{what}.cdt_updates"), self.cdt_updates, 1..=10_000_000)?;
+        count(&format!("{what}.cdt_batch"), self.cdt_batch, 1..=65_536)?;
+        for (key, curve, last) in
+            [("curve", &self.curve, self.updates), ("cdt_curve", &self.cdt_curve, self.cdt_updates)]
+        {
+            if let Some(p) = curve.iter().find(|&&p| p == 0 || p >= last) {
+                bail!("{what}.{key}: {p} is not between 1 and the budget's {} - 1 (the budget itself is always scored)", last);
+            }
+        }
+        Ok(())
     }
 }
 
@@ -130,6 +211,49 @@ pub struct Resources {
 impl Default for Resources {
     fn default() -> Self {
         Resources { cpus: 1, mem_gb: 4, time_minutes: 240, partition: String::new(), account: String::new() }
+    }
+}
+
+/// Checks that `env` names a built-in environment or a `gym:ID` (not made: that would start
+/// its bridge).
+pub(crate) fn check_env(what: &str, env: &str) -> anyhow::Result<()> {
+    if env.starts_with("gym:") {
+        if env.len() == 4 || !env[4..].chars().all(|c| c.is_ascii_alphanumeric() || "-_.:/".contains(c)) {
+            bail!("{what}: {env:?} is not gym:ID with a Gymnasium id (letters, digits, '-', '_', '.', ':', '/')");
+        }
+    } else if envs::make(env).is_err() {
+        bail!("{what}: unknown environment {env:?}; the built-in ones are {}", envs::names().join(", "));
+    }
+    Ok(())
+}
+
+impl DataRecipe {
+    fn check(&self, what: &str) -> anyhow::Result<()> {
+        self.behaviour
+            .parse::<crate::collect::CollectBehaviour>()
+            .map_err(|e| anyhow::anyhow!("{what}.behaviour {:?}: {e}", self.behaviour))?;
+        match (self.is_dsrl(), self.transitions) {
+            (true, Some(_)) => bail!(
+                "{what}.transitions: DSRL's recipe sets the file's size itself (its epochs and filters); remove it"
+            ),
+            (false, Some(n)) => count(&format!("{what}.transitions"), n, 1..=1_000_000_000)?,
+            _ => {}
+        }
+        if !self.is_dsrl() && !(self.merge.is_empty() && self.flags.is_empty()) {
+            bail!(
+                "{what}: merge and the DSRL recipe's flags ({}) need behaviour = \"dsrl\"; the exploratory \
+                 behaviours take transitions and seed only",
+                self.flags.keys().cloned().collect::<Vec<_>>().join(", ")
+            );
+        }
+        for (i, m) in self.merge.iter().enumerate() {
+            if let Some(k) =
+                m.keys().find(|k| ["out", "env", "cache", "merge_caches", "behaviour"].contains(&k.as_str()))
+            {
+                bail!("{what}.merge[{i}]: {k} is set by the grid (each merged run is DSRL's recipe in the task's env)");
+            }
+        }
+        Ok(())
     }
 }
 
@@ -166,9 +290,7 @@ impl GridSpec {
             bail!("tasks: name at least one environment (see `fbsafe envs`)");
         }
         for t in &self.tasks {
-            if !t.starts_with("gym:") && envs::make(t).is_err() {
-                bail!("tasks: unknown environment {t:?}; the built-in ones are {}", envs::names().join(", "));
-            }
+            check_env("tasks", t)?;
         }
         if self.methods.is_empty() {
             bail!("methods: name at least one catalogue id (see `fbsafe eval --list-methods`)");
@@ -181,19 +303,23 @@ impl GridSpec {
         count("seeds", self.seeds, 1..=1000)?;
         count("episodes", self.episodes, 1..=100_000)?;
         crate::eval::records::check_kappas("kappas", &self.kappas).map_err(anyhow::Error::msg)?;
-        count("data.transitions", self.data.transitions, 1..=1_000_000_000)?;
-        count("pretrain.updates", self.pretrain.updates, 1..=10_000_000)?;
-        if !["tiny", "cpu", "paper"].contains(&self.pretrain.preset.as_str()) {
-            bail!("pretrain.preset {:?}: expected tiny, cpu or paper", self.pretrain.preset);
+        self.check_tasks()?;
+        for t in &self.tasks {
+            let s = self.task_settings(t)?;
+            let at = |section: &str| {
+                if self.task.contains_key(t) {
+                    format!("[task.{t:?}] {section} (with the file's [{section}])")
+                } else {
+                    section.to_string()
+                }
+            };
+            s.data.check(&at("data"))?;
+            count(&format!("{}.updates", at("pretrain")), s.pretrain.updates, 1..=10_000_000)?;
+            if !["tiny", "cpu", "paper"].contains(&s.pretrain.preset.as_str()) {
+                bail!("{}.preset {:?}: expected tiny, cpu or paper", at("pretrain"), s.pretrain.preset);
+            }
+            s.baselines.check(&at("baselines"))?;
         }
-        count("baselines.updates", self.baselines.updates, 1..=10_000_000)?;
-        count("baselines.batch", self.baselines.batch, 1..=16_384)?;
-        count("baselines.cdt_updates", self.baselines.cdt_updates, 1..=10_000_000)?;
-        count("baselines.cdt_batch", self.baselines.cdt_batch, 1..=65_536)?;
-        self.data
-            .behaviour
-            .parse::<crate::collect::CollectBehaviour>()
-            .map_err(|e| anyhow::anyhow!("data.behaviour {:?}: {e}", self.data.behaviour))?;
         for (what, values) in [
             ("tasks", self.tasks.clone()),
             ("methods", self.methods.clone()),
@@ -219,20 +345,28 @@ impl GridSpec {
         Ok(())
     }
 
-    /// How many jobs the plan of this grid has (worked out without making it).
+    /// How many jobs the plan of this grid has (worked out without making it; a task whose
+    /// settings do not resolve counts as none, and is refused by [`GridSpec::check`]).
     pub(crate) fn job_count(&self) -> u64 {
         let agents = ["fb", "vcfb"].iter().filter(|a| !self.zero_shot_ids(a).is_empty()).count() as u64;
-        let baseline_jobs: u64 = self
-            .baseline_methods()
-            .iter()
-            .map(|m| match m.thresholds {
-                crate::methods::Thresholds::Free | crate::methods::Thresholds::Conditioned => 1,
-                _ => self.kappas.len() as u64,
-            })
-            .sum();
-        let per_seed = u64::from(agents > 0) + 2 * agents + baseline_jobs;
-        let per_task = 1u64.saturating_add(self.train_seeds.saturating_mul(per_seed));
-        (self.tasks.len() as u64).saturating_mul(per_task).saturating_add(1)
+        let per_task = |t: &String| -> u64 {
+            let Ok(s) = self.task_settings(t) else { return 0 };
+            let scores = s.score.len() as u64;
+            let baseline_jobs: u64 = self
+                .baseline_methods()
+                .iter()
+                .map(|m| {
+                    let variants = match m.thresholds {
+                        crate::methods::Thresholds::Free | crate::methods::Thresholds::Conditioned => 1,
+                        _ => self.kappas.len() as u64,
+                    };
+                    variants * s.baselines.points(m.id == "cdt").len() as u64 * scores
+                })
+                .sum();
+            let per_seed = u64::from(agents > 0) + agents * (1 + scores) + baseline_jobs;
+            (1 + s.data.merge.len() as u64).saturating_add(self.train_seeds.saturating_mul(per_seed))
+        };
+        self.tasks.iter().map(per_task).fold(0u64, u64::saturating_add).saturating_add(1)
     }
 
     /// The zero-shot method ids of representation `agent` ("fb" or "vcfb"), expanded from the

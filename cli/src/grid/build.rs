@@ -1,0 +1,397 @@
+//! A grid file turned into jobs: per task its dataset (and the DSRL runs merged into it), per
+//! training seed the cost models, each representation's pre-training and its evaluation in
+//! every scoring env, each baseline at each threshold and point of its learning curve, and
+//! the report over all of them. Every job's command line is parsed by the binary's own parser
+//! here, so a bad key of the grid file is refused before any job runs.
+
+use anyhow::Context;
+
+use super::plan::{Job, Plan, Stage};
+use super::spec::GridSpec;
+use super::task::{flag_args, TaskSettings};
+use crate::methods::{Thresholds, TrainedMethod};
+
+/// A task or env name usable in a directory name.
+pub(super) fn slug(task: &str) -> String {
+    task.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' { c } else { '-' }).collect()
+}
+
+fn list(values: &[f64]) -> String {
+    values.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(",")
+}
+
+fn strings(items: &[&str]) -> Vec<String> {
+    items.iter().map(|s| s.to_string()).collect()
+}
+
+/// Builds jobs one at a time, each named by its command.
+struct Builder {
+    jobs: Vec<Job>,
+    threads: String,
+}
+
+impl Builder {
+    /// Adds a job whose output is `out` inside its directory (`""`: the directory itself) and
+    /// returns its id and that output's path. `inside` are flags whose values are paths in the
+    /// job's own directory (`--cache`): they follow the id, which hashes the rest.
+    fn add(
+        &mut self,
+        stage: Stage,
+        label: String,
+        mut args: Vec<String>,
+        deps: Vec<String>,
+        out: &str,
+        inside: &[(&str, &str)],
+    ) -> anyhow::Result<(String, String)> {
+        let mut key = vec!["fbsafe-grid-1".to_string()];
+        key.extend(args.iter().cloned());
+        let id = format!("{}/{label}-{:012x}", stage.name(), jobkit::hash::of_parts(&key) >> 16);
+        let path = if out.is_empty() { id.clone() } else { format!("{id}/{out}") };
+        args.extend(["--out".to_string(), path.clone()]);
+        for (flag, name) in inside {
+            args.extend([flag.to_string(), format!("{id}/{name}")]);
+        }
+        if matches!(stage, Stage::Data | Stage::FitCost | Stage::Pretrain | Stage::Eval | Stage::Baselines) {
+            args.extend(["--threads".to_string(), self.threads.clone()]);
+        }
+        crate::check_command_line(&args).with_context(|| format!("job {label} ({})", stage.name()))?;
+        self.jobs.push(Job { id: id.clone(), stage, label, args, deps });
+        Ok((id, path))
+    }
+}
+
+/// The suffix of a job scored in `env` rather than in the task itself.
+fn in_env(task: &str, env: &str) -> String {
+    if env == task {
+        String::new()
+    } else {
+        format!("-in-{}", slug(env))
+    }
+}
+
+impl Plan {
+    /// Every job of `spec` (checked with [`GridSpec::check`] first). With `results` (the
+    /// results directory relative to the root) the report reads the published copies there.
+    pub fn new(spec: &GridSpec, results: Option<&str>) -> anyhow::Result<Plan> {
+        let mut b = Builder { jobs: Vec::new(), threads: spec.resources.cpus.to_string() };
+        let mut finals = Vec::new();
+        for task in &spec.tasks {
+            let settings = spec.task_settings(task)?;
+            task_jobs(spec, task, &settings, &mut b, &mut finals).with_context(|| format!("task {task}"))?;
+        }
+        let mut args = strings(&["report"]);
+        args.extend(finals.iter().map(|id| match results {
+            Some(r) => format!("{r}/{id}"),
+            None => id.clone(),
+        }));
+        let curves = spec
+            .tasks
+            .iter()
+            .filter_map(|t| spec.task_settings(t).ok())
+            .any(|s| s.baselines.points(false).len() > 1 || s.baselines.points(true).len() > 1);
+        if curves {
+            args.extend(strings(&["--group-by", "baselines.updates,baselines.cdt_updates"]));
+        }
+        b.add(Stage::Report, spec.name.clone(), args, finals, "", &[])?;
+        b.jobs.sort_by_key(|j| j.stage);
+        Ok(Plan { name: spec.name.clone(), spec: spec.clone(), jobs: b.jobs })
+    }
+}
+
+/// The evaluation protocol's flags.
+fn protocol(spec: &GridSpec, kappas: &str) -> Vec<String> {
+    strings(&[
+        "--kappas",
+        kappas,
+        "--seeds",
+        &spec.seeds.to_string(),
+        "--episodes",
+        &spec.episodes.to_string(),
+    ])
+}
+
+/// One task's jobs; the ids of those the report reads go to `finals`.
+fn task_jobs(
+    spec: &GridSpec,
+    task: &str,
+    s: &TaskSettings,
+    b: &mut Builder,
+    finals: &mut Vec<String>,
+) -> anyhow::Result<()> {
+    let t = slug(task);
+    let d = &s.data;
+    // DSRL runs whose buffers join the file's: each its own job, its cache in its directory.
+    let mut caches = Vec::new();
+    let mut data_deps = Vec::new();
+    for (i, m) in d.merge.iter().enumerate() {
+        let mut args =
+            strings(&["collect", "--env", &s.env, "--behaviour", "dsrl", "--seed", &d.seed.to_string()]);
+        args.extend(flag_args(m, &format!("data.merge[{i}]"))?);
+        let (id, _) =
+            b.add(Stage::Data, format!("{t}-merged{i}"), args, vec![], "data.hdf5", &[("--cache", "cache")])?;
+        caches.push(format!("{id}/cache"));
+        data_deps.push(id);
+    }
+    let mut args =
+        strings(&["collect", "--env", &s.env, "--behaviour", &d.behaviour, "--seed", &d.seed.to_string()]);
+    if !d.is_dsrl() {
+        args.extend(["--transitions".to_string(), d.transitions().to_string()]);
+    }
+    args.extend(flag_args(&d.flags, "data")?);
+    if !caches.is_empty() {
+        args.extend(["--merge-caches".to_string(), caches.join(",")]);
+    }
+    let (data_id, data) = b.add(Stage::Data, t.clone(), args, data_deps, "data.hdf5", &[])?;
+    let agents: Vec<&str> =
+        ["fb", "vcfb"].into_iter().filter(|a| !spec.zero_shot_ids(a).is_empty()).collect();
+    let all_kappas = list(&spec.kappas);
+    let eval_flags = flag_args(&s.eval, "eval")?;
+    for seed in 0..spec.train_seeds {
+        let sd = seed.to_string();
+        let costs = if agents.is_empty() {
+            None
+        } else {
+            Some(b.add(
+                Stage::FitCost,
+                format!("{t}-seed{sd}"),
+                strings(&["fit-cost", "--env", &s.env, "--data", &data, "--seed", &sd]),
+                vec![data_id.clone()],
+                "costs.safetensors",
+                &[],
+            )?)
+        };
+        for agent in &agents {
+            let objective = if *agent == "vcfb" { "vc-fb" } else { "fb" };
+            let mut args = strings(&[
+                "train",
+                "--env",
+                &s.env,
+                "--data",
+                &data,
+                "--steps",
+                &s.pretrain.updates.to_string(),
+                "--preset",
+                &s.pretrain.preset,
+                "--objective",
+                objective,
+                "--seed",
+                &sd,
+            ]);
+            args.extend(flag_args(&s.pretrain.flags, "pretrain")?);
+            let (train_id, checkpoint) = b.add(
+                Stage::Pretrain,
+                format!("{t}-{agent}-seed{sd}"),
+                args,
+                vec![data_id.clone()],
+                "fb.safetensors",
+                &[],
+            )?;
+            let Some((costs_id, costs_path)) = costs.clone() else { continue };
+            for env in &s.score {
+                let mut args = strings(&[
+                    "eval",
+                    "--env",
+                    env,
+                    "--checkpoint",
+                    &checkpoint,
+                    "--data",
+                    &data,
+                    "--cost-models",
+                    &costs_path,
+                    "--methods",
+                    &spec.zero_shot_ids(agent).join(","),
+                ]);
+                args.extend(eval_flags.iter().cloned());
+                args.extend(protocol(spec, &all_kappas));
+                let label = format!("{t}-{agent}-seed{sd}{}", in_env(task, env));
+                let (id, _) =
+                    b.add(Stage::Eval, label, args, vec![train_id.clone(), costs_id.clone()], "", &[])?;
+                finals.push(id);
+            }
+        }
+        for m in &spec.baseline_methods() {
+            baseline_jobs(spec, task, s, m, &sd, &data_id, &data, b, finals)?;
+        }
+    }
+    Ok(())
+}
+
+/// One baseline's jobs at one training seed: per threshold (once when it reads none), a chain
+/// over its learning curve's points, each trained in the first scoring env and scored in the
+/// others from the same checkpoints.
+#[allow(clippy::too_many_arguments)]
+fn baseline_jobs(
+    spec: &GridSpec,
+    task: &str,
+    s: &TaskSettings,
+    m: &TrainedMethod,
+    seed: &str,
+    data_id: &str,
+    data: &str,
+    b: &mut Builder,
+    finals: &mut Vec<String>,
+) -> anyhow::Result<()> {
+    let t = slug(task);
+    let cdt = m.id == "cdt";
+    let points = s.baselines.points(cdt);
+    let kappas: Vec<Option<f64>> = match m.thresholds {
+        Thresholds::Free | Thresholds::Conditioned => vec![None],
+        _ => spec.kappas.iter().map(|&k| Some(k)).collect(),
+    };
+    for kappa in kappas {
+        let (name, k) = match kappa {
+            Some(k) => (format!("{t}-{}-kappa{k}-seed{seed}", m.id), k.to_string()),
+            None => (format!("{t}-{}-seed{seed}", m.id), list(&spec.kappas)),
+        };
+        let mut previous: Option<String> = None;
+        for &updates in &points {
+            let sizes = if cdt {
+                strings(&[
+                    "--cdt-updates",
+                    &updates.to_string(),
+                    "--cdt-batch",
+                    &s.baselines.cdt_batch.to_string(),
+                ])
+            } else {
+                strings(&[
+                    "--baseline-updates",
+                    &updates.to_string(),
+                    "--baseline-batch",
+                    &s.baselines.batch.to_string(),
+                ])
+            };
+            let at = if points.len() > 1 { format!("-u{updates}") } else { String::new() };
+            let mut trained_in: Option<String> = None;
+            for env in &s.score {
+                let mut args = strings(&["baselines", "--env", env, "--data", data, "--methods", m.id]);
+                args.extend(strings(&["--seed", seed, "--train-seeds", "1"]));
+                args.extend(sizes.iter().cloned());
+                args.extend(protocol(spec, &k));
+                let mut deps = vec![data_id.to_string()];
+                // Scored from the first env's checkpoints, or continued from the curve's last point.
+                if let Some(from) = trained_in.clone().or_else(|| previous.clone()) {
+                    args.extend(["--checkpoints-from".to_string(), from.clone()]);
+                    deps.push(from);
+                }
+                let (id, _) =
+                    b.add(Stage::Baselines, format!("{name}{at}{}", in_env(task, env)), args, deps, "", &[])?;
+                trained_in.get_or_insert(id.clone());
+                finals.push(id);
+            }
+            previous = trained_in;
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(extra: &str) -> anyhow::Result<GridSpec> {
+        let text = format!(
+            "name = \"t\"\ntasks = [\"BallRun\", \"CarRun\"]\ntrain_seeds = 1\nmethods = [\"fb\", \"fb+plan\", \"bc-all\", \"cdt\"]\n\
+             kappas = [10, 20]\n{extra}"
+        );
+        let spec: GridSpec = toml::from_str(&text)?;
+        spec.check()?;
+        Ok(spec)
+    }
+
+    fn args<'p>(plan: &'p Plan, label: &str) -> Vec<&'p Job> {
+        plan.jobs.iter().filter(|j| j.label.starts_with(label)).collect()
+    }
+
+    #[test]
+    fn a_task_is_scored_in_each_of_its_envs_and_baselines_train_once() {
+        let spec = spec(
+            "[task.CarRun]\nscore = [\"gym:SafetyCarRun-v0\", \"CarRun\"]\neval = { plan_horizon = 30 }\n\
+             pretrain = { updates = 7 }\n",
+        )
+        .unwrap();
+        let plan = Plan::new(&spec, None).unwrap();
+        assert_eq!(plan.jobs.len() as u64, spec.job_count());
+        let evals: Vec<&Job> =
+            args(&plan, "CarRun-fb-seed0").into_iter().filter(|j| j.stage == Stage::Eval).collect();
+        assert_eq!(evals.len(), 2, "one evaluation per scoring env");
+        assert!(evals.iter().any(|j| j.command_line().contains("--env gym:SafetyCarRun-v0")));
+        assert!(evals.iter().all(|j| j.command_line().contains("--plan-horizon 30")));
+        let ball = args(&plan, "BallRun-fb-seed0").into_iter().find(|j| j.stage == Stage::Eval).unwrap();
+        assert!(!ball.command_line().contains("--plan-horizon"));
+        let train =
+            plan.jobs.iter().find(|j| j.stage == Stage::Pretrain && j.label.starts_with("CarRun")).unwrap();
+        assert!(train.command_line().contains("--env CarRun") && train.command_line().contains("--steps 7"));
+        let bc: Vec<&Job> = args(&plan, "CarRun-bc-all-seed0");
+        assert_eq!(bc.len(), 2);
+        let (first, second) = (bc[0], bc[1]);
+        assert!(!first.command_line().contains("--checkpoints-from"));
+        assert!(second.command_line().contains(&format!("--checkpoints-from {}", first.id)));
+        assert!(second.deps.contains(&first.id));
+        // The report reads the published copies when there is a results directory.
+        let published = Plan::new(&spec, Some("../results/t")).unwrap();
+        let report = published.stage(Stage::Report)[0];
+        let out = report.args.iter().position(|a| a == "--out").unwrap();
+        assert!(report.args[1..out].iter().all(|a| a.starts_with("../results/t/")), "{:?}", report.args);
+    }
+
+    #[test]
+    fn a_learning_curve_is_one_training_continued_point_to_point() {
+        let spec =
+            spec("[baselines]\nupdates = 40\ncurve = [10, 20]\ncdt_updates = 8\ncdt_curve = [4]\n").unwrap();
+        let plan = Plan::new(&spec, None).unwrap();
+        assert_eq!(plan.jobs.len() as u64, spec.job_count());
+        let chain = args(&plan, "BallRun-bc-all-seed0");
+        let updates: Vec<String> = chain
+            .iter()
+            .map(|j| j.args[j.args.iter().position(|a| a == "--baseline-updates").unwrap() + 1].clone())
+            .collect();
+        assert_eq!(updates, ["10", "20", "40"]);
+        assert!(chain[1].deps.contains(&chain[0].id) && chain[2].deps.contains(&chain[1].id));
+        let cdt = args(&plan, "BallRun-cdt-seed0");
+        assert_eq!(cdt.len(), 2);
+        assert!(
+            cdt[0].command_line().contains("--cdt-updates 4")
+                && !cdt[0].command_line().contains("--baseline-updates")
+        );
+        let report = plan.stage(Stage::Report)[0].command_line();
+        assert!(report.contains("--group-by baselines.updates,baselines.cdt_updates"), "{report}");
+    }
+
+    #[test]
+    fn dsrl_runs_merged_into_a_file_are_jobs_of_their_own() {
+        let spec = spec(
+            "[data]\nbehaviour = \"dsrl\"\nepochs = 3\n[task.BallRun]\ndata = { merge = [{ epochs = 2, cost_limits = [10] }] }\n",
+        )
+        .unwrap();
+        let plan = Plan::new(&spec, None).unwrap();
+        let data = plan.stage(Stage::Data);
+        assert_eq!(data.len(), 3, "BallRun's file and its merged run, CarRun's file");
+        let merged = data.iter().find(|j| j.label == "BallRun-merged0").unwrap();
+        assert!(
+            merged.command_line().contains("--cost-limits 10") && merged.command_line().contains("--cache")
+        );
+        let file = data.iter().find(|j| j.label == "BallRun").unwrap();
+        assert!(file.command_line().contains(&format!("--merge-caches {}/cache", merged.id)));
+        assert!(!file.command_line().contains("--transitions"), "DSRL's recipe sets its own size");
+    }
+
+    #[test]
+    fn bad_task_sections_are_refused_naming_the_key() {
+        let refused =
+            |extra: &str| format!("{:#}", spec(extra).and_then(|s| Plan::new(&s, None)).unwrap_err());
+        assert!(refused("[task.DroneRun]\nscore = [\"DroneRun\"]\n").contains("not one of tasks"));
+        assert!(refused("[task.CarRun]\nscore = [\"gym:SafetyCarCircle-v0\"]\n").contains("another task"));
+        assert!(refused("[task.CarRun]\nscore = []\n").contains("at least one"));
+        assert!(refused("[task.CarRun]\nscroe = [\"CarRun\"]\n").contains("scroe"));
+        assert!(refused("[eval]\nplan_horizn = 3\n").contains("plan-horizn"));
+        assert!(refused("[eval]\nkappas = [5]\n").contains("set by the grid"));
+        assert!(refused("[eval]\nmargin = -1\n").contains("margin"));
+        assert!(refused("[data]\nbehaviour = \"dsrl\"\ntransitions = 5\n").contains("DSRL's recipe sets"));
+        assert!(refused("[data]\nepochs = 5\n").contains("need behaviour = \"dsrl\""));
+        assert!(refused("[data]\nbehaviour = \"dsrl\"\nepoch = 5\n").contains("epoch"));
+        assert!(refused("[baselines]\ncurve = [0]\n").contains("baselines.curve"));
+        assert!(
+            refused("[task.CarRun]\nbaselines = { updates = 0 }\n").contains("[task.\"CarRun\"] baselines")
+        );
+    }
+}
