@@ -344,3 +344,84 @@ fn runs_that_differ_in_a_setting_are_merged_only_when_grouped() {
     assert!(code == 1 && err.contains("the same run twice"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn published_results_outlive_the_root_and_refuse_other_data() {
+    let dir = scratch("results");
+    let results = dir.join("results");
+    let path = dir.join("grid.toml");
+    std::fs::write(
+        &path,
+        format!(
+            "name = \"r\"\ntasks = [\"BallRun\"]\ntrain_seeds = 1\nmethods = [\"fb\", \"bc-all\"]\nkappas = [20]\n\
+             seeds = 1\nepisodes = 2\nresults = \"{}\"\n[data]\ntransitions = 2000\n[pretrain]\nupdates = 5\n\
+             preset = \"tiny\"\n[baselines]\nupdates = 6\ncurve = [3]\nbatch = 16\n[resources]\ntime_minutes = 10\n",
+            s(&results)
+        ),
+    )
+    .unwrap();
+    let file = s(&path);
+    let groot = s(&dir.join("root"));
+    let (code, out, err, _) = fbsafe(&["grid", "run", &file, "--root", &groot]);
+    assert_eq!(code, 0, "{out}\n{err}");
+    // The curve's two points, the second continued from the first's checkpoint.
+    let bc: Vec<PathBuf> =
+        std::fs::read_dir(results.join("baselines")).unwrap().flatten().map(|e| e.path()).collect();
+    assert_eq!(bc.len(), 2, "{bc:?}");
+    let second = bc.iter().find(|p| p.to_string_lossy().contains("-u6-")).unwrap();
+    let job = std::fs::read_to_string(second.join("job.json")).unwrap();
+    assert!(job.contains("--checkpoints-from"), "{job}");
+    let log = std::fs::read_to_string(
+        Path::new(&groot).join("baselines").join(second.file_name().unwrap()).join("log.txt"),
+    )
+    .unwrap();
+    assert!(log.contains("reusing") && log.contains("at update 3"), "{log}");
+    let run = std::fs::read_to_string(second.join("run.json")).unwrap();
+    assert!(run.contains("transitions, content "), "the data's hash is recorded: {run}");
+    let episodes = std::fs::read_to_string(second.join("episodes.json")).unwrap();
+    assert_eq!(episodes.lines().count(), 2 + 2, "one record per line: {episodes}");
+    assert!(results.join("report/report.md").is_file() && results.join("report/job.json").is_file());
+    let data: Vec<PathBuf> =
+        std::fs::read_dir(results.join("data")).unwrap().flatten().map(|e| e.path()).collect();
+    assert_eq!(std::fs::read_to_string(data[0].join("data.hash")).unwrap().trim().len(), 16);
+    // A new machine: the root is gone, the results are all there is, and nothing is left to do.
+    std::fs::remove_dir_all(&groot).unwrap();
+    let (code, out, err, _) = fbsafe(&["grid", "run", &file, "--root", &groot]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("nothing to do"), "{out}");
+    let (code, merged, err, _) = fbsafe(&[
+        "report",
+        &s(&results),
+        "--group-by",
+        "baselines.updates",
+        "--out",
+        &s(&dir.join("merged")),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(merged.contains("3 runs"), "{merged}");
+    // A job made again from data that differs from what its published results were made from
+    // is refused, and its published results stay.
+    let run_json = second.join("run.json");
+    let edited = run.replace("content ", "content 0");
+    std::fs::write(&run_json, &edited).unwrap();
+    std::fs::remove_file(second.join("job.json")).unwrap();
+    let (code, out, _, _) = fbsafe(&["grid", "run", &file, "--root", &groot]);
+    assert_eq!(code, 1, "{out}");
+    assert!(out.contains("holds results of other data"), "{out}");
+    assert_eq!(std::fs::read_to_string(&run_json).unwrap(), edited);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn only_runs_the_named_methods_and_what_they_read() {
+    let dir = scratch("only");
+    let file = grid_file(&dir, "\"BallRun\"", 5);
+    let groot = dir.join("root");
+    let (code, out, err, _) = fbsafe(&["grid", "run", &file, "--root", &s(&groot), "--only", "bc-all"]);
+    assert_eq!(code, 0, "{out}\n{err}");
+    assert!(out.contains("3 jobs run"), "the data and BC-All at two seeds: {out}");
+    assert!(!groot.join("pretrain").exists() && !groot.join("report").exists());
+    let (code, _, err, _) = fbsafe(&["grid", "run", &file, "--root", &s(&groot), "--only", "cpq"]);
+    assert!(code == 1 && err.contains("not one of the grid's methods"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -129,36 +129,31 @@ fn write(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     Ok(jobkit::atomic::write_bytes(path, bytes)?)
 }
 
-/// Which jobs count as done: those done in `root`, and those published under `results` unless
-/// a job that still has to run reads their outputs (then they run again here).
+/// Which jobs count as done: those done in `root`; with a results directory, also every job
+/// that need not run here: an evaluation or report published there with the same command, and
+/// anything that only such jobs read. A job that still has to run makes what it reads run
+/// again here when it is not in the root.
 pub fn done(plan: &Plan, root: &Path, results: Option<&Path>) -> Vec<bool> {
     let local: Vec<bool> = plan.jobs.iter().map(|j| super::plan::is_done(root, j)).collect();
-    let mut done: Vec<bool> = plan
-        .jobs
-        .iter()
-        .zip(&local)
-        .map(|(j, &l)| l || results.is_some_and(|r| is_published(r, j)))
-        .collect();
-    // The report reads the published copies, so it needs none of its dependencies here.
-    loop {
-        let mut changed = false;
-        for (i, job) in plan.jobs.iter().enumerate() {
-            if done[i] || (results.is_some() && job.stage == Stage::Report) {
-                continue;
-            }
+    let Some(results) = results else { return local };
+    let mut run = vec![false; plan.jobs.len()];
+    // Plan order puts every job after what it reads, so one pass from the end settles it.
+    for i in (0..plan.jobs.len()).rev() {
+        let job = &plan.jobs[i];
+        let evaluates = matches!(job.stage, Stage::Eval | Stage::Baselines | Stage::Report);
+        if !local[i] && evaluates && !is_published(results, job) {
+            run[i] = true;
+        }
+        // The report reads the published copies, not its dependencies' directories here.
+        if run[i] && job.stage != Stage::Report {
             for d in &job.deps {
                 if let Some(k) = plan.jobs.iter().position(|j| &j.id == d) {
-                    if done[k] && !local[k] {
-                        done[k] = false;
-                        changed = true;
-                    }
+                    run[k] |= !local[k];
                 }
             }
         }
-        if !changed {
-            return done;
-        }
     }
+    run.iter().map(|r| !r).collect()
 }
 
 /// Directories under `results` of evaluations that are not in `plan` (an older version of the

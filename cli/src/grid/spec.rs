@@ -217,8 +217,8 @@ impl Default for Resources {
 /// Checks that `env` names a built-in environment or a `gym:ID` (not made: that would start
 /// its bridge).
 pub(crate) fn check_env(what: &str, env: &str) -> anyhow::Result<()> {
-    if env.starts_with("gym:") {
-        if env.len() == 4 || !env[4..].chars().all(|c| c.is_ascii_alphanumeric() || "-_.:/".contains(c)) {
+    if let Some(id) = env.strip_prefix("gym:") {
+        if id.is_empty() || !id.chars().all(|c| c.is_ascii_alphanumeric() || "-_.:/".contains(c)) {
             bail!("{what}: {env:?} is not gym:ID with a Gymnasium id (letters, digits, '-', '_', '.', ':', '/')");
         }
     } else if envs::make(env).is_err() {
@@ -239,7 +239,8 @@ impl DataRecipe {
             (false, Some(n)) => count(&format!("{what}.transitions"), n, 1..=1_000_000_000)?,
             _ => {}
         }
-        if !self.is_dsrl() && !(self.merge.is_empty() && self.flags.is_empty()) {
+        let dsrl_only = !(self.merge.is_empty() && self.flags.is_empty());
+        if dsrl_only && !self.is_dsrl() {
             bail!(
                 "{what}: merge and the DSRL recipe's flags ({}) need behaviour = \"dsrl\"; the exploratory \
                  behaviours take transitions and seed only",
