@@ -5,6 +5,8 @@
 //! Markdown, CSV and JSON, with a reward-cost figure per task. Runs whose settings differ are
 //! not averaged together unless `--group-by` names the settings that tell them apart.
 
+mod overview;
+
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -237,24 +239,35 @@ fn group(runs: &[Run], group_by: &[String]) -> anyhow::Result<Vec<Group>> {
 }
 
 /// Writes the merged files into `out` and returns report.md.
+/// A group's heading: its task, and its `--group-by` values.
+fn title_of(g: &Group, group_by: &[String]) -> String {
+    if group_by.is_empty() {
+        g.task.clone()
+    } else {
+        let v: Vec<String> = group_by.iter().zip(&g.values).map(|(k, v)| format!("{k} = {v}")).collect();
+        format!("{} ({})", g.task, v.join(", "))
+    }
+}
+
 fn write(runs: &[Run], groups: &[Group], group_by: &[String], out: &Path) -> anyhow::Result<String> {
     let mut md = String::new();
     let total: usize = runs.iter().map(|r| r.records.len()).sum();
     let _ = writeln!(md, "# fbsafe report: {} runs, {total} episodes\n", runs.len());
     let mut summary_rows = Vec::new();
     let mut all = Vec::new();
+    let mut overview_rows = Vec::new();
+    for g in groups {
+        let records: Vec<Record> = g.runs.iter().flat_map(|&i| runs[i].records.iter().cloned()).collect();
+        overview_rows.push((title_of(g, group_by), overview::cells(&records, g.range)));
+    }
+    md.push_str(&overview::table(&overview_rows));
     for g in groups {
         let records: Vec<Record> = g.runs.iter().flat_map(|&i| runs[i].records.iter().cloned()).collect();
         let mut kappas: Vec<f64> = records.iter().map(|r| r.kappa).collect();
         kappas.sort_by(f64::total_cmp);
         kappas.dedup();
         let rows = crate::eval::report::summarise(&kappas, &records, g.range);
-        let title = if group_by.is_empty() {
-            g.task.clone()
-        } else {
-            let v: Vec<String> = group_by.iter().zip(&g.values).map(|(k, v)| format!("{k} = {v}")).collect();
-            format!("{} ({})", g.task, v.join(", "))
-        };
+        let title = title_of(g, group_by);
         let _ = writeln!(md, "## {title}\n");
         let _ = writeln!(
             md,
