@@ -36,7 +36,20 @@ pub fn spawn(exe: &Path, root: &Path, job: &Job, index: usize, limit: Duration) 
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let log = dir.join("log.txt");
     let file = std::fs::File::create(&log).with_context(|| format!("creating {}", log.display()))?;
-    let child = Command::new(exe)
+    let mut command = Command::new(exe);
+    // The jobs run in the root, where the default interpreter of `gym:` envs
+    // (.venv/bin/python of the working directory) is not: they get this directory's.
+    if std::env::var_os("FBSAFE_PYTHON").is_none() {
+        // Made absolute, not canonical: the venv's python is a link to the system's, and only
+        // the link's path finds the venv's packages.
+        let python = std::env::current_dir().map(|d| d.join(".venv/bin/python"));
+        if let Ok(python) = python.as_ref().map(|p| p.as_path()).map(Path::to_path_buf) {
+            if python.exists() {
+                command.env("FBSAFE_PYTHON", python);
+            }
+        }
+    }
+    let child = command
         .args(&job.args)
         .arg("--log-progress")
         .current_dir(root)

@@ -58,6 +58,9 @@ pub fn relative(from: &Path, to: &Path) -> anyhow::Result<String> {
 /// Copies the finished `job`'s small outputs from `root` to `results`. An earlier copy made
 /// from other data (its `run.json` names another data hash) is refused, not replaced.
 pub fn publish(root: &Path, results: &Path, job: &Job) -> anyhow::Result<()> {
+    if matches!(job.stage, Stage::FitCost | Stage::Pretrain) {
+        return Ok(());
+    }
     let from = root.join(job.dir());
     let to = dir(results, job);
     std::fs::create_dir_all(&to).with_context(|| format!("creating {}", to.display()))?;
@@ -102,7 +105,7 @@ pub fn publish(root: &Path, results: &Path, job: &Job) -> anyhow::Result<()> {
                 }
             }
         }
-        Stage::FitCost | Stage::Pretrain => return Ok(()),
+        Stage::FitCost | Stage::Pretrain => {}
     }
     let marker = std::fs::read(super::plan::marker_path(root, job))
         .with_context(|| format!("reading the marker of {}", job.id))?;

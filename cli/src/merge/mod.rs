@@ -111,6 +111,8 @@ fn relevant(key: &str, baseline: bool) -> bool {
 /// One task (and group) of the merged report.
 struct Group {
     task: String,
+    /// Where its episodes ran (the task itself, or `gym:ID`).
+    env: String,
     values: Vec<String>,
     range: Option<(f64, f64)>,
     runs: Vec<usize>,
@@ -165,10 +167,15 @@ fn group(runs: &[Run], group_by: &[String]) -> anyhow::Result<Vec<Group>> {
             .iter()
             .map(|k| run.info.settings.get(k).cloned().unwrap_or_else(|| "-".into()))
             .collect();
-        match groups.iter_mut().find(|g| g.task == run.info.task && g.values == values) {
+        // The same task scored in two envs (the native one and the real simulator) is two groups.
+        match groups
+            .iter_mut()
+            .find(|g| g.task == run.info.task && g.env == run.info.env && g.values == values)
+        {
             Some(g) => g.runs.push(i),
             None => groups.push(Group {
                 task: run.info.task.clone(),
+                env: run.info.env.clone(),
                 values,
                 range: run.info.range,
                 runs: vec![i],
@@ -241,11 +248,15 @@ fn group(runs: &[Run], group_by: &[String]) -> anyhow::Result<Vec<Group>> {
 /// Writes the merged files into `out` and returns report.md.
 /// A group's heading: its task, and its `--group-by` values.
 fn title_of(g: &Group, group_by: &[String]) -> String {
-    if group_by.is_empty() {
+    let mut notes: Vec<String> = Vec::new();
+    if g.env != g.task {
+        notes.push(format!("in {}", g.env));
+    }
+    notes.extend(group_by.iter().zip(&g.values).map(|(k, v)| format!("{k} = {v}")));
+    if notes.is_empty() {
         g.task.clone()
     } else {
-        let v: Vec<String> = group_by.iter().zip(&g.values).map(|(k, v)| format!("{k} = {v}")).collect();
-        format!("{} ({})", g.task, v.join(", "))
+        format!("{} ({})", g.task, notes.join(", "))
     }
 }
 
