@@ -11,10 +11,12 @@ fn root() -> PathBuf {
 fn markdown_files() -> Vec<PathBuf> {
     let mut files = vec![root().join("README.md")];
     let src = root().join("docs/src");
-    for entry in std::fs::read_dir(&src).unwrap() {
-        let path = entry.unwrap().path();
-        if path.extension().is_some_and(|e| e == "md") {
-            files.push(path);
+    for dir in [src.clone(), src.join("lab-notes")] {
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_some_and(|e| e == "md") {
+                files.push(path);
+            }
         }
     }
     files.sort();
@@ -104,8 +106,8 @@ fn every_run_experiment_file_is_accepted_by_run() {
     for entry in std::fs::read_dir(root().join("experiments")).unwrap() {
         let path = entry.unwrap().path();
         let name = path.file_name().unwrap().to_string_lossy().to_string();
-        // The grid files are `fbsafe grid`'s (tested in grid.rs).
-        if !name.ends_with(".toml") || name.starts_with("grid-") {
+        // The grid files (those with a `tasks` list) are `fbsafe grid`'s: planned below.
+        if !name.ends_with(".toml") || is_grid_file(&path) {
             continue;
         }
         let out = std::process::Command::new(env!("CARGO_BIN_EXE_fbsafe"))
@@ -118,4 +120,32 @@ fn every_run_experiment_file_is_accepted_by_run() {
         checked += 1;
     }
     assert!(checked >= 2, "only {checked} run experiment files found");
+}
+
+fn is_grid_file(path: &Path) -> bool {
+    let text = std::fs::read_to_string(path).unwrap();
+    toml::from_str::<toml::Table>(&text).unwrap().contains_key("tasks")
+}
+
+#[test]
+fn every_grid_file_plans() {
+    let scratch = std::env::temp_dir().join(format!("fbsafe-docs-grids-{}", std::process::id()));
+    let mut checked = 0;
+    for entry in std::fs::read_dir(root().join("experiments")).unwrap() {
+        let path = entry.unwrap().path();
+        if !path.extension().is_some_and(|e| e == "toml") || !is_grid_file(&path) {
+            continue;
+        }
+        let name = path.file_stem().unwrap().to_string_lossy().to_string();
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_fbsafe"))
+            .args(["grid", "plan", path.to_str().unwrap(), "--root", scratch.join(&name).to_str().unwrap()])
+            .current_dir(root())
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{name}: {err}");
+        checked += 1;
+    }
+    std::fs::remove_dir_all(&scratch).ok();
+    assert!(checked >= 4, "only {checked} grid files found");
 }
