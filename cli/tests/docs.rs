@@ -100,52 +100,49 @@ fn the_subcommands_the_docs_show_exist() {
     }
 }
 
-#[test]
-fn every_run_experiment_file_is_accepted_by_run() {
-    let mut checked = 0;
-    for entry in std::fs::read_dir(root().join("experiments")).unwrap() {
-        let path = entry.unwrap().path();
-        let name = path.file_name().unwrap().to_string_lossy().to_string();
-        // The grid files (those with a `tasks` list) are `fbsafe grid`'s: planned below.
-        if !name.ends_with(".toml") || is_grid_file(&path) {
-            continue;
-        }
-        let out = std::process::Command::new(env!("CARGO_BIN_EXE_fbsafe"))
-            .args(["run", "--config", path.to_str().unwrap(), "--list-methods"])
-            .current_dir(root())
-            .output()
-            .unwrap();
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(out.status.success(), "{name}: {err}");
-        checked += 1;
-    }
-    assert!(checked >= 2, "only {checked} run experiment files found");
+/// The experiment files of `experiments/`: the grid files (those with a `tasks` list, which
+/// `fbsafe grid` reads) or the others (`fbsafe run --config`'s).
+fn experiment_files(grids: bool) -> Vec<PathBuf> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(root().join("experiments"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .filter(|p| {
+            let text = std::fs::read_to_string(p).unwrap();
+            toml::from_str::<toml::Table>(&text).unwrap().contains_key("tasks") == grids
+        })
+        .collect();
+    files.sort();
+    files
 }
 
-fn is_grid_file(path: &Path) -> bool {
-    let text = std::fs::read_to_string(path).unwrap();
-    toml::from_str::<toml::Table>(&text).unwrap().contains_key("tasks")
+/// Runs the binary in the repository's root and asserts it succeeds.
+fn accepted(what: &Path, args: &[&str]) {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_fbsafe"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}: {}", what.display(), String::from_utf8_lossy(&out.stderr));
+}
+
+#[test]
+fn every_run_experiment_file_is_accepted_by_run() {
+    let files = experiment_files(false);
+    for path in &files {
+        accepted(path, &["run", "--config", path.to_str().unwrap(), "--list-methods"]);
+    }
+    assert!(files.len() >= 2, "only {} run experiment files found", files.len());
 }
 
 #[test]
 fn every_grid_file_plans() {
     let scratch = std::env::temp_dir().join(format!("fbsafe-docs-grids-{}", std::process::id()));
-    let mut checked = 0;
-    for entry in std::fs::read_dir(root().join("experiments")).unwrap() {
-        let path = entry.unwrap().path();
-        if !path.extension().is_some_and(|e| e == "toml") || !is_grid_file(&path) {
-            continue;
-        }
-        let name = path.file_stem().unwrap().to_string_lossy().to_string();
-        let out = std::process::Command::new(env!("CARGO_BIN_EXE_fbsafe"))
-            .args(["grid", "plan", path.to_str().unwrap(), "--root", scratch.join(&name).to_str().unwrap()])
-            .current_dir(root())
-            .output()
-            .unwrap();
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(out.status.success(), "{name}: {err}");
-        checked += 1;
+    let files = experiment_files(true);
+    for path in &files {
+        let root = scratch.join(path.file_stem().unwrap());
+        accepted(path, &["grid", "plan", path.to_str().unwrap(), "--root", root.to_str().unwrap()]);
     }
     std::fs::remove_dir_all(&scratch).ok();
-    assert!(checked >= 4, "only {checked} grid files found");
+    assert!(files.len() >= 4, "only {} grid files found", files.len());
 }

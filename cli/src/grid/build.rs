@@ -110,6 +110,16 @@ fn protocol(spec: &GridSpec, kappas: &str) -> Vec<String> {
     ])
 }
 
+/// What one task's jobs are built from, and where they go.
+struct TaskJobs<'a> {
+    spec: &'a GridSpec,
+    task: &'a str,
+    s: &'a TaskSettings,
+    b: &'a mut Builder,
+    /// The ids of the jobs the report reads.
+    finals: &'a mut Vec<String>,
+}
+
 /// One task's jobs; the ids of those the report reads go to `finals`.
 fn task_jobs(
     spec: &GridSpec,
@@ -118,170 +128,193 @@ fn task_jobs(
     b: &mut Builder,
     finals: &mut Vec<String>,
 ) -> anyhow::Result<()> {
-    let t = slug(task);
-    let d = &s.data;
-    // DSRL runs whose buffers join the file's: each its own job, its cache in its directory.
-    let mut caches = Vec::new();
-    let mut data_deps = Vec::new();
-    for (i, m) in d.merge.iter().enumerate() {
-        let mut args =
-            strings(&["collect", "--env", &s.env, "--behaviour", "dsrl", "--seed", &d.seed.to_string()]);
-        args.extend(flag_args(m, &format!("data.merge[{i}]"))?);
-        let (id, _) =
-            b.add(Stage::Data, format!("{t}-merged{i}"), args, vec![], "data.hdf5", &[("--cache", "cache")])?;
-        caches.push(format!("{id}/cache"));
-        data_deps.push(id);
-    }
-    let mut args =
-        strings(&["collect", "--env", &s.env, "--behaviour", &d.behaviour, "--seed", &d.seed.to_string()]);
-    if !d.is_dsrl() {
-        args.extend(["--transitions".to_string(), d.transitions().to_string()]);
-    }
-    args.extend(flag_args(&d.flags, "data")?);
-    if !caches.is_empty() {
-        args.extend(["--merge-caches".to_string(), caches.join(",")]);
-    }
-    let (data_id, data) = b.add(Stage::Data, t.clone(), args, data_deps, "data.hdf5", &[])?;
-    let agents: Vec<&str> =
-        ["fb", "vcfb"].into_iter().filter(|a| !spec.zero_shot_ids(a).is_empty()).collect();
-    let all_kappas = list(&spec.kappas);
-    let eval_flags = flag_args(&s.eval, "eval")?;
-    for seed in 0..spec.train_seeds {
-        let sd = seed.to_string();
-        let costs = if agents.is_empty() {
-            None
-        } else {
-            Some(b.add(
-                Stage::FitCost,
-                format!("{t}-seed{sd}"),
-                strings(&["fit-cost", "--env", &s.env, "--data", &data, "--seed", &sd]),
-                vec![data_id.clone()],
-                "costs.safetensors",
-                &[],
-            )?)
-        };
-        for agent in &agents {
-            let objective = if *agent == "vcfb" { "vc-fb" } else { "fb" };
-            let mut args = strings(&[
-                "train",
-                "--env",
-                &s.env,
-                "--data",
-                &data,
-                "--steps",
-                &s.pretrain.updates.to_string(),
-                "--preset",
-                &s.pretrain.preset,
-                "--objective",
-                objective,
-                "--seed",
-                &sd,
-            ]);
-            args.extend(flag_args(&s.pretrain.flags, "pretrain")?);
-            let (train_id, checkpoint) = b.add(
-                Stage::Pretrain,
-                format!("{t}-{agent}-seed{sd}"),
-                args,
-                vec![data_id.clone()],
-                "fb.safetensors",
-                &[],
-            )?;
-            let Some((costs_id, costs_path)) = costs.clone() else { continue };
-            for env in &s.score {
-                let mut args = strings(&[
-                    "eval",
-                    "--env",
-                    env,
-                    "--checkpoint",
-                    &checkpoint,
-                    "--data",
-                    &data,
-                    "--cost-models",
-                    &costs_path,
-                    "--methods",
-                    &spec.zero_shot_ids(agent).join(","),
-                ]);
-                args.extend(eval_flags.iter().cloned());
-                args.extend(protocol(spec, &all_kappas));
-                let label = format!("{t}-{agent}-seed{sd}{}", in_env(task, env));
-                let (id, _) =
-                    b.add(Stage::Eval, label, args, vec![train_id.clone(), costs_id.clone()], "", &[])?;
-                finals.push(id);
-            }
-        }
-        for m in &spec.baseline_methods() {
-            baseline_jobs(spec, task, s, m, &sd, &data_id, &data, b, finals)?;
-        }
-    }
-    Ok(())
+    let mut jobs = TaskJobs { spec, task, s, b, finals };
+    jobs.add_all()
 }
 
-/// One baseline's jobs at one training seed: per threshold (once when it reads none), a chain
-/// over its learning curve's points, each trained in the first scoring env and scored in the
-/// others from the same checkpoints.
-#[allow(clippy::too_many_arguments)]
-fn baseline_jobs(
-    spec: &GridSpec,
-    task: &str,
-    s: &TaskSettings,
-    m: &TrainedMethod,
-    seed: &str,
-    data_id: &str,
-    data: &str,
-    b: &mut Builder,
-    finals: &mut Vec<String>,
-) -> anyhow::Result<()> {
-    let t = slug(task);
-    let cdt = m.id == "cdt";
-    let points = s.baselines.points(cdt);
-    let kappas: Vec<Option<f64>> = match m.thresholds {
-        Thresholds::Free | Thresholds::Conditioned => vec![None],
-        _ => spec.kappas.iter().map(|&k| Some(k)).collect(),
-    };
-    for kappa in kappas {
-        let (name, k) = match kappa {
-            Some(k) => (format!("{t}-{}-kappa{k}-seed{seed}", m.id), k.to_string()),
-            None => (format!("{t}-{}-seed{seed}", m.id), list(&spec.kappas)),
-        };
-        let mut previous: Option<String> = None;
-        for &updates in &points {
-            let sizes = if cdt {
-                strings(&[
-                    "--cdt-updates",
-                    &updates.to_string(),
-                    "--cdt-batch",
-                    &s.baselines.cdt_batch.to_string(),
-                ])
-            } else {
-                strings(&[
-                    "--baseline-updates",
-                    &updates.to_string(),
-                    "--baseline-batch",
-                    &s.baselines.batch.to_string(),
-                ])
-            };
-            let at = if points.len() > 1 { format!("-u{updates}") } else { String::new() };
-            let mut trained_in: Option<String> = None;
-            for env in &s.score {
-                let mut args = strings(&["baselines", "--env", env, "--data", data, "--methods", m.id]);
-                args.extend(strings(&["--seed", seed, "--train-seeds", "1"]));
-                args.extend(sizes.iter().cloned());
-                args.extend(protocol(spec, &k));
-                let mut deps = vec![data_id.to_string()];
-                // Scored from the first env's checkpoints, or continued from the curve's last point.
-                if let Some(from) = trained_in.clone().or_else(|| previous.clone()) {
-                    args.extend(["--checkpoints-from".to_string(), from.clone()]);
-                    deps.push(from);
-                }
-                let (id, _) =
-                    b.add(Stage::Baselines, format!("{name}{at}{}", in_env(task, env)), args, deps, "", &[])?;
-                trained_in.get_or_insert(id.clone());
-                finals.push(id);
-            }
-            previous = trained_in;
+impl TaskJobs<'_> {
+    fn add_all(&mut self) -> anyhow::Result<()> {
+        let (spec, task, s) = (self.spec, self.task, self.s);
+        let t = slug(task);
+        let d = &s.data;
+        // DSRL runs whose buffers join the file's: each its own job, its cache in its directory.
+        let mut caches = Vec::new();
+        let mut data_deps = Vec::new();
+        for (i, m) in d.merge.iter().enumerate() {
+            let mut args =
+                strings(&["collect", "--env", &s.env, "--behaviour", "dsrl", "--seed", &d.seed.to_string()]);
+            args.extend(flag_args(m, &format!("data.merge[{i}]"))?);
+            let (id, _) = self.b.add(
+                Stage::Data,
+                format!("{t}-merged{i}"),
+                args,
+                vec![],
+                "data.hdf5",
+                &[("--cache", "cache")],
+            )?;
+            caches.push(format!("{id}/cache"));
+            data_deps.push(id);
         }
+        let mut args = strings(&[
+            "collect",
+            "--env",
+            &s.env,
+            "--behaviour",
+            &d.behaviour,
+            "--seed",
+            &d.seed.to_string(),
+        ]);
+        if !d.is_dsrl() {
+            args.extend(["--transitions".to_string(), d.transitions().to_string()]);
+        }
+        args.extend(flag_args(&d.flags, "data")?);
+        if !caches.is_empty() {
+            args.extend(["--merge-caches".to_string(), caches.join(",")]);
+        }
+        let (data_id, data) = self.b.add(Stage::Data, t.clone(), args, data_deps, "data.hdf5", &[])?;
+        let agents: Vec<&str> =
+            ["fb", "vcfb"].into_iter().filter(|a| !spec.zero_shot_ids(a).is_empty()).collect();
+        let all_kappas = list(&spec.kappas);
+        let eval_flags = flag_args(&s.eval, "eval")?;
+        for seed in 0..spec.train_seeds {
+            let sd = seed.to_string();
+            let costs = if agents.is_empty() {
+                None
+            } else {
+                Some(self.b.add(
+                    Stage::FitCost,
+                    format!("{t}-seed{sd}"),
+                    strings(&["fit-cost", "--env", &s.env, "--data", &data, "--seed", &sd]),
+                    vec![data_id.clone()],
+                    "costs.safetensors",
+                    &[],
+                )?)
+            };
+            for agent in &agents {
+                let objective = if *agent == "vcfb" { "vc-fb" } else { "fb" };
+                let mut args = strings(&[
+                    "train",
+                    "--env",
+                    &s.env,
+                    "--data",
+                    &data,
+                    "--steps",
+                    &s.pretrain.updates.to_string(),
+                    "--preset",
+                    &s.pretrain.preset,
+                    "--objective",
+                    objective,
+                    "--seed",
+                    &sd,
+                ]);
+                args.extend(flag_args(&s.pretrain.flags, "pretrain")?);
+                let (train_id, checkpoint) = self.b.add(
+                    Stage::Pretrain,
+                    format!("{t}-{agent}-seed{sd}"),
+                    args,
+                    vec![data_id.clone()],
+                    "fb.safetensors",
+                    &[],
+                )?;
+                let Some((costs_id, costs_path)) = costs.clone() else { continue };
+                for env in &s.score {
+                    let mut args = strings(&[
+                        "eval",
+                        "--env",
+                        env,
+                        "--checkpoint",
+                        &checkpoint,
+                        "--data",
+                        &data,
+                        "--cost-models",
+                        &costs_path,
+                        "--methods",
+                        &spec.zero_shot_ids(agent).join(","),
+                    ]);
+                    args.extend(eval_flags.iter().cloned());
+                    args.extend(protocol(spec, &all_kappas));
+                    let label = format!("{t}-{agent}-seed{sd}{}", in_env(task, env));
+                    let (id, _) = self.b.add(
+                        Stage::Eval,
+                        label,
+                        args,
+                        vec![train_id.clone(), costs_id.clone()],
+                        "",
+                        &[],
+                    )?;
+                    self.finals.push(id);
+                }
+            }
+            for m in &spec.baseline_methods() {
+                self.baselines(m, &sd, &data_id, &data)?;
+            }
+        }
+        Ok(())
     }
-    Ok(())
+
+    /// One baseline's jobs at one training seed: per threshold (once when it reads none), a chain
+    /// over its learning curve's points, each trained in the first scoring env and scored in the
+    /// others from the same checkpoints.
+    fn baselines(&mut self, m: &TrainedMethod, seed: &str, data_id: &str, data: &str) -> anyhow::Result<()> {
+        let (spec, task, s) = (self.spec, self.task, self.s);
+        let t = slug(task);
+        let cdt = m.id == "cdt";
+        let points = s.baselines.points(cdt);
+        let kappas: Vec<Option<f64>> = match m.thresholds {
+            Thresholds::Free | Thresholds::Conditioned => vec![None],
+            _ => spec.kappas.iter().map(|&k| Some(k)).collect(),
+        };
+        for kappa in kappas {
+            let (name, k) = match kappa {
+                Some(k) => (format!("{t}-{}-kappa{k}-seed{seed}", m.id), k.to_string()),
+                None => (format!("{t}-{}-seed{seed}", m.id), list(&spec.kappas)),
+            };
+            let mut previous: Option<String> = None;
+            for &updates in &points {
+                let sizes = if cdt {
+                    strings(&[
+                        "--cdt-updates",
+                        &updates.to_string(),
+                        "--cdt-batch",
+                        &s.baselines.cdt_batch.to_string(),
+                    ])
+                } else {
+                    strings(&[
+                        "--baseline-updates",
+                        &updates.to_string(),
+                        "--baseline-batch",
+                        &s.baselines.batch.to_string(),
+                    ])
+                };
+                let at = if points.len() > 1 { format!("-u{updates}") } else { String::new() };
+                let mut trained_in: Option<String> = None;
+                for env in &s.score {
+                    let mut args = strings(&["baselines", "--env", env, "--data", data, "--methods", m.id]);
+                    args.extend(strings(&["--seed", seed, "--train-seeds", "1"]));
+                    args.extend(sizes.iter().cloned());
+                    args.extend(protocol(spec, &k));
+                    let mut deps = vec![data_id.to_string()];
+                    // Scored from the first env's checkpoints, or continued from the curve's last point.
+                    if let Some(from) = trained_in.clone().or_else(|| previous.clone()) {
+                        args.extend(["--checkpoints-from".to_string(), from.clone()]);
+                        deps.push(from);
+                    }
+                    let (id, _) = self.b.add(
+                        Stage::Baselines,
+                        format!("{name}{at}{}", in_env(task, env)),
+                        args,
+                        deps,
+                        "",
+                        &[],
+                    )?;
+                    trained_in.get_or_insert(id.clone());
+                    self.finals.push(id);
+                }
+                previous = trained_in;
+            }
+        }
+        Ok(())
+    }
 }
 
 #[cfg(test)]
