@@ -381,6 +381,11 @@ fn published_results_outlive_the_root_and_refuse_other_data() {
     let episodes = std::fs::read_to_string(second.join("episodes.json")).unwrap();
     assert_eq!(episodes.lines().count(), 2 + 2, "one record per line: {episodes}");
     assert!(results.join("report/report.md").is_file() && results.join("report/job.json").is_file());
+    let figures = std::fs::read_dir(results.join("report")).unwrap().flatten();
+    assert!(
+        figures.filter(|e| e.path().join("bars.svg").is_file()).count() >= 2,
+        "each row's figure is published"
+    );
     let data: Vec<PathBuf> =
         std::fs::read_dir(results.join("data")).unwrap().flatten().map(|e| e.path()).collect();
     assert_eq!(std::fs::read_to_string(data[0].join("data.hash")).unwrap().trim().len(), 16);

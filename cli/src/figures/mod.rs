@@ -13,8 +13,10 @@ use plotters::prelude::*;
 
 use crate::eval::{Summary, Trace};
 
+mod bars;
 pub mod dataset;
 mod plane;
+pub use bars::Bar;
 use plane::{shapes, trajectories};
 
 const SIZE: (u32, u32) = (900, 600);
@@ -69,6 +71,23 @@ impl Figures<'_> {
         Ok(Some("reward_vs_cost"))
     }
 
+    /// bars.png / .svg: the benchmark's bars of one task (nR above, nC below, per method);
+    /// returns the stem drawn.
+    pub fn bars(&self, bars: &[Bar]) -> anyhow::Result<Option<&'static str>> {
+        if bars.is_empty() {
+            return Ok(None);
+        }
+        let title = format!("{}: nR and nC averaged over kappa", self.env);
+        let size = (WIDE.0, WIDE.1 + 200);
+        self.both(
+            "bars",
+            size,
+            |root, path| bars::bars(root, path, &title, bars, self.unit),
+            |root, path| bars::bars(root, path, &title, bars, self.unit),
+        )?;
+        Ok(Some("bars"))
+    }
+
     /// lambda_sweep.png / .svg (nothing when no sweep was run at `kappa`); returns the stem drawn.
     pub fn lambda_sweep(&self, rows: &[Summary], kappa: f64) -> anyhow::Result<Option<&'static str>> {
         let rows: Vec<Summary> = rows.iter().filter(|r| r.kappa == kappa).cloned().collect();
@@ -109,7 +128,9 @@ impl Figures<'_> {
     }
 }
 
-const PALETTE: [RGBColor; 13] = [
+/// 24 colours no two of which are alike (Tableau's ten, their light partners, and four of
+/// Kelly's colours of maximum contrast), so a figure of up to 24 methods gives each its own.
+const PALETTE: [RGBColor; 24] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -120,9 +141,20 @@ const PALETTE: [RGBColor; 13] = [
     RGBColor(127, 127, 127),
     RGBColor(188, 189, 34),
     RGBColor(23, 190, 207),
-    RGBColor(0, 0, 0),
     RGBColor(174, 199, 232),
     RGBColor(255, 187, 120),
+    RGBColor(152, 223, 138),
+    RGBColor(255, 152, 150),
+    RGBColor(197, 176, 213),
+    RGBColor(196, 156, 148),
+    RGBColor(247, 182, 210),
+    RGBColor(199, 199, 199),
+    RGBColor(219, 219, 141),
+    RGBColor(158, 218, 229),
+    RGBColor(0, 0, 0),
+    RGBColor(243, 195, 0),
+    RGBColor(0, 103, 165),
+    RGBColor(136, 45, 23),
 ];
 
 /// Draws `path` into a temporary file beside it (`.STEM.tmp-PID.EXT`: the backends read the

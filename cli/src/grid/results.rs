@@ -95,16 +95,8 @@ pub fn publish(root: &Path, results: &Path, job: &Job) -> anyhow::Result<()> {
                 copy(&from.join(name), &to.join(name))?;
             }
         }
-        Stage::Report => {
-            for entry in std::fs::read_dir(&from).with_context(|| format!("reading {}", from.display()))? {
-                let path = entry?.path();
-                let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-                let small = [".md", ".csv", ".json", ".svg"].iter().any(|e| name.ends_with(e));
-                if path.is_file() && small && name != "log.txt" {
-                    copy(&path, &to.join(&name))?;
-                }
-            }
-        }
+        // The report's text and its figures as SVG (one directory per task).
+        Stage::Report => copy_small(&from, &to, 1)?,
         Stage::FitCost | Stage::Pretrain => {}
     }
     let marker = std::fs::read(super::plan::marker_path(root, job))
@@ -121,6 +113,23 @@ fn copy_records(from: &Path, to: &Path) -> anyhow::Result<()> {
         serde_json::from_str(&text).with_context(|| format!("{}: not a list of records", from.display()))?;
     let lines: Vec<String> = records.iter().map(serde_json::to_string).collect::<Result<_, _>>()?;
     write(to, format!("[\n{}\n]\n", lines.join(",\n")).as_bytes())
+}
+
+/// Copies the Markdown, CSV, JSON and SVG files of `from` (and of its directories, `depth`
+/// levels down) to `to`.
+fn copy_small(from: &Path, to: &Path, depth: usize) -> anyhow::Result<()> {
+    for entry in std::fs::read_dir(from).with_context(|| format!("reading {}", from.display()))? {
+        let path = entry?.path();
+        let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        if path.is_dir() && depth > 0 {
+            std::fs::create_dir_all(to.join(&name))
+                .with_context(|| format!("creating {}", to.join(&name).display()))?;
+            copy_small(&path, &to.join(&name), depth - 1)?;
+        } else if path.is_file() && [".md", ".csv", ".json", ".svg"].iter().any(|e| name.ends_with(e)) {
+            copy(&path, &to.join(&name))?;
+        }
+    }
+    Ok(())
 }
 
 fn copy(from: &Path, to: &Path) -> anyhow::Result<()> {

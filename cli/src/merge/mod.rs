@@ -272,6 +272,7 @@ fn write(runs: &[Run], groups: &[Group], group_by: &[String], out: &Path) -> any
         overview_rows.push((title_of(g, group_by), overview::cells(&records, g.range)));
     }
     md.push_str(&overview::table(&overview_rows));
+    let columns = overview::columns(&overview_rows);
     for g in groups {
         let records: Vec<Record> = g.runs.iter().flat_map(|&i| runs[i].records.iter().cloned()).collect();
         let mut kappas: Vec<f64> = records.iter().map(|r| r.kappa).collect();
@@ -325,7 +326,21 @@ fn write(runs: &[Run], groups: &[Group], group_by: &[String], out: &Path) -> any
         let figure_dir = out.join(title.replace(|c: char| !c.is_ascii_alphanumeric() && c != '-', "_"));
         std::fs::create_dir_all(&figure_dir).with_context(|| format!("creating {}", figure_dir.display()))?;
         let unit = crate::eval::RewardUnit::of(g.range);
-        crate::figures::Figures { out: &figure_dir, env: &title, unit }.reward_vs_cost(&rows)?;
+        let figures = crate::figures::Figures { out: &figure_dir, env: &title, unit };
+        figures.reward_vs_cost(&rows)?;
+        // The bars of the benchmark's table, each method in its column's colour in every task.
+        let cells = overview::cells(&records, g.range);
+        let bars: Vec<crate::figures::Bar> = cells
+            .into_iter()
+            .map(|(method, label, c)| crate::figures::Bar {
+                colour: columns.iter().position(|m| *m == method).unwrap_or(0),
+                label,
+                n_r: c.n_r,
+                n_r_sd: c.n_r_sd,
+                n_c: c.n_c,
+            })
+            .collect();
+        figures.bars(&bars)?;
         for r in records {
             all.push(serde_json::json!({ "task": g.task, "group": g.values, "record": r }));
         }

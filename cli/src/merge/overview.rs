@@ -81,8 +81,15 @@ pub fn cells(records: &[Record], range: Option<(f64, f64)>) -> Vec<(String, Stri
     out
 }
 
-/// The table: `rows` are (title, cells); the columns are every method met, in first-met order.
-pub fn table(rows: &[(String, Vec<(String, String, Cell)>)]) -> String {
+/// The table's rows: a title and its cells (method id, label, cell).
+pub type Rows = [(String, Vec<(String, String, Cell)>)];
+
+/// The method ids of the table's columns: every method met, in first-met order.
+pub fn columns(rows: &Rows) -> Vec<String> {
+    labelled_columns(rows).into_iter().map(|(m, _)| m).collect()
+}
+
+fn labelled_columns(rows: &Rows) -> Vec<(String, String)> {
     let mut methods: Vec<(String, String)> = Vec::new();
     for (_, cells) in rows {
         for (m, label, _) in cells {
@@ -91,6 +98,12 @@ pub fn table(rows: &[(String, Vec<(String, String, Cell)>)]) -> String {
             }
         }
     }
+    methods
+}
+
+/// The table: one row per entry of `rows`, one column per method.
+pub fn table(rows: &Rows) -> String {
+    let methods = labelled_columns(rows);
     let mut md = String::new();
     if methods.is_empty() {
         return md;
