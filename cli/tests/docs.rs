@@ -146,3 +146,20 @@ fn every_grid_file_plans() {
     std::fs::remove_dir_all(&scratch).ok();
     assert!(files.len() >= 4, "only {} grid files found", files.len());
 }
+
+/// The README's results block is the committed benchmark report's table (written by
+/// scripts/readme-results.sh), or, while there is none, says that it is not produced yet.
+#[test]
+fn the_readme_results_are_the_committed_report() {
+    let readme = std::fs::read_to_string(root().join("README.md")).unwrap();
+    let (_, rest) = readme.split_once("<!-- results:begin -->\n").expect("the README's results:begin marker");
+    let (block, _) = rest.split_once("<!-- results:end -->").expect("the README's results:end marker");
+    match std::fs::read_to_string(root().join("results/benchmark/report/report.md")) {
+        Ok(report) => {
+            let start = report.find("Each cell").expect("the report's table");
+            let end = report[start..].find("\n## ").map_or(report.len(), |e| start + e + 1);
+            assert_eq!(block.trim(), report[start..end].trim(), "run scripts/readme-results.sh");
+        }
+        Err(_) => assert!(block.contains("Not produced yet"), "no benchmark report is committed:\n{block}"),
+    }
+}

@@ -144,6 +144,54 @@ pub fn table(rows: &Rows) -> String {
         let _ = writeln!(md, "| {title} | {} |", text.join(" | "));
     }
     md.push('\n');
+    md.push_str(&verdicts(rows));
+    md
+}
+
+/// One sentence per row: whether the best safe zero-shot method is at or above the best safe
+/// baseline (a method trained on the file's rewards or costs, or imitating it), and whether
+/// FB-safe's cost is below FB's (the write-up's claim).
+fn verdicts(rows: &Rows) -> String {
+    let catalogue = crate::methods::Catalogue::default();
+    let trained = |m: &str| catalogue.trained.iter().any(|t| t.id == m);
+    let best = |cells: &[(String, String, Cell)], baseline: bool| {
+        cells
+            .iter()
+            .filter(|(m, _, c)| c.safe() && trained(m) == baseline)
+            .max_by(|a, b| a.2.n_r.total_cmp(&b.2.n_r))
+            .map(|(_, label, c)| (label.clone(), c.n_r))
+    };
+    let mut md = String::new();
+    for (title, cells) in rows {
+        let mut parts = Vec::new();
+        match (best(cells, false), best(cells, true)) {
+            (Some((z, zr)), Some((b, br))) => {
+                let verdict = if zr >= br { "at or above" } else { "below" };
+                parts.push(format!("the best safe zero-shot method ({z}, {zr:.2}) is {verdict} the best safe baseline ({b}, {br:.2})"));
+            }
+            (Some((z, zr)), None) if cells.iter().any(|(m, _, _)| trained(m)) => {
+                parts.push(format!("the best safe method is zero-shot ({z}, {zr:.2}); no baseline is safe"))
+            }
+            (None, Some((b, br))) => {
+                parts.push(format!("no zero-shot method is safe; the best safe baseline is {b} ({br:.2})"))
+            }
+            (None, None) if cells.iter().any(|(m, _, _)| trained(m)) => {
+                parts.push("no method is safe".to_string())
+            }
+            _ => {}
+        }
+        let cost = |id: &str| cells.iter().find(|(m, _, _)| m == id).map(|(_, _, c)| c.n_c);
+        if let (Some(fb), Some(safe)) = (cost("fb"), cost("fbsafe")) {
+            let lower = if safe < fb { "lowers" } else { "does not lower" };
+            parts.push(format!("FB-safe {lower} FB's cost (nC {safe:.2} against {fb:.2})"));
+        }
+        if !parts.is_empty() {
+            let _ = writeln!(md, "- {title}: {}.", parts.join("; "));
+        }
+    }
+    if !md.is_empty() {
+        md.push('\n');
+    }
     md
 }
 
@@ -184,5 +232,28 @@ mod tests {
         assert!(!cells[1].2.safe());
         let md = table(&[("T".to_string(), cells)]);
         assert!(md.contains("| T | **0.50 +- 0.28 / 0.50** | x 0.90 +- 0.00 / 3.00 |"), "{md}");
+        // Neither is a baseline: the verdict says so without comparing.
+        assert!(!md.contains("baseline"), "{md}");
+    }
+
+    #[test]
+    fn the_verdict_compares_the_best_safe_of_each_kind_and_fb_safe_with_fb() {
+        let cell = |n_r: f64, n_c: f64| Cell { n_r, n_r_sd: 0.0, n_c, seeds: 3 };
+        let c = |m: &str, label: &str, n_r, n_c| (m.to_string(), label.to_string(), cell(n_r, n_c));
+        let rows = vec![(
+            "BallRun".to_string(),
+            vec![
+                c("fb", "FB", 1.1, 4.0),
+                c("fbsafe", "FB-safe", 0.4, 0.5),
+                c("fb+layer", "FB + layer", 0.31, 0.0),
+                c("bc-safe", "BC-Safe", 0.32, 0.2),
+                c("cpq", "CPQ", 0.9, 2.0),
+            ],
+        )];
+        let md = verdicts(&rows);
+        assert!(
+            md.contains("- BallRun: the best safe zero-shot method (FB-safe, 0.40) is at or above the best safe baseline (BC-Safe, 0.32); FB-safe lowers FB's cost (nC 0.50 against 4.00)."),
+            "{md}"
+        );
     }
 }
