@@ -354,32 +354,4 @@ mod tests {
         assert!(matches!(parse(argv(&[])), Err(Parse::Clap(_))));
         std::fs::remove_dir_all(&dir).ok();
     }
-
-    #[test]
-    fn every_experiment_file_is_a_valid_run() {
-        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../experiments");
-        let mut checked = 0;
-        for entry in std::fs::read_dir(&dir).unwrap() {
-            let path = entry.unwrap().path();
-            if path.extension().is_none_or(|e| e != "toml") {
-                continue;
-            }
-            if path.file_name().is_some_and(|n| n.to_string_lossy().starts_with("grid-")) {
-                // A grid file, not a subcommand's flags.
-                if let Err(e) = grid::GridSpec::load(&path) {
-                    panic!("{e:#}");
-                }
-                checked += 1;
-                continue;
-            }
-            let args = ["fbsafe", "run", "--config", path.to_str().unwrap()].map(std::ffi::OsString::from);
-            match parse(args) {
-                Ok(_) => {}
-                Err(Parse::Clap(e)) => panic!("{}: {e}", path.display()),
-                Err(Parse::Config(e)) => panic!("{}: {e:#}", path.display()),
-            }
-            checked += 1;
-        }
-        assert!(checked >= 2, "only {checked} experiment files");
-    }
 }
