@@ -44,6 +44,11 @@ pub struct TrainArgs {
     /// Checkpoint to write (and to resume from when it exists).
     #[arg(long, default_value = "runs/fb.safetensors")]
     pub(crate) out: PathBuf,
+    /// Another run's checkpoint to continue from when --out does not exist yet (a learning
+    /// curve's previous point): its model and optimizer state are trained on to --steps and
+    /// written to --out; the file itself is not changed.
+    #[arg(long)]
+    pub(crate) resume_from: Option<PathBuf>,
     /// JSON-lines metrics file.
     #[arg(long)]
     pub(crate) metrics: Option<PathBuf>,
@@ -121,10 +126,22 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     let mut env = envs::make(&args.env)?;
     let spec = env.spec().clone();
     let fresh_config = args.config()?;
-    let resumed = if args.out.exists() {
-        let t = FbTrainer::load(&args.out, Some((spec.obs_dim(), spec.action_dim(), &spec.name)))
-            .with_context(|| format!("resuming from {}", args.out.display()))?;
+    if let Some(from) = &args.resume_from {
+        crate::checks::input_file("--resume-from", from)?;
+    }
+    let source = if args.out.exists() { Some(&args.out) } else { args.resume_from.as_ref() };
+    let resumed = if let Some(source) = source {
+        let t = FbTrainer::load(source, Some((spec.obs_dim(), spec.action_dim(), &spec.name)))
+            .with_context(|| format!("resuming from {}", source.display()))?;
         args.check_resume(&t.model.config)?;
+        if source != &args.out && t.steps() >= args.steps {
+            bail!(
+                "--resume-from {} is at update {}, not below --steps {}: there is nothing to continue",
+                source.display(),
+                t.steps(),
+                args.steps
+            );
+        }
         if t.steps() >= args.steps {
             println!(
                 "{} is at update {} of --steps {}: nothing to do",
@@ -134,7 +151,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
             );
             return Ok(());
         }
-        println!("resuming {} at update {} of {}", args.out.display(), t.steps(), args.steps);
+        println!("resuming {} at update {} of {}", source.display(), t.steps(), args.steps);
         Some(t)
     } else {
         if args.data.is_none() {

@@ -100,6 +100,17 @@ fn train_writes_a_checkpoint_resumes_it_and_refuses_another_env() {
     assert!(ok && out.contains("resuming") && out.contains("update 20 of 25"), "{out}{err}");
     let (ok, _, err) = fbsafe(&["train", "--env", "CarCircle", "--transitions", "500", "--out", ckpt_arg]);
     assert!(!ok && err.contains("BallRun"), "{err}");
+    // Another run's checkpoint continued into a new file (a learning curve's next point); the
+    // source is left as it was.
+    let before = std::fs::read(&ckpt).unwrap();
+    let next = dir.join("next.safetensors");
+    let from = ["train", "--env", "BallRun", "--transitions", "3000", "--resume-from", ckpt_arg];
+    let (ok, out, err) = fbsafe(&[&from[..], &["--steps", "30", "--out", next.to_str().unwrap()]].concat());
+    assert!(ok && out.contains("update 25 of 30") && next.exists(), "{out}{err}");
+    assert_eq!(std::fs::read(&ckpt).unwrap(), before, "--resume-from does not change its file");
+    let other = dir.join("other.safetensors");
+    let (ok, _, err) = fbsafe(&[&from[..], &["--steps", "25", "--out", other.to_str().unwrap()]].concat());
+    assert!(!ok && err.contains("not below --steps 25") && !other.exists(), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
 

@@ -84,13 +84,21 @@ impl Plan {
             Some(r) => format!("{r}/{id}"),
             None => id.clone(),
         }));
-        let curves = spec
-            .tasks
-            .iter()
-            .filter_map(|t| spec.task_settings(t).ok())
-            .any(|s| s.baselines.points(false).len() > 1 || s.baselines.points(true).len() > 1);
-        if curves {
-            args.extend(strings(&["--group-by", "baselines.updates,baselines.cdt_updates"]));
+        // Learning curves make one row per point: the report groups by the updates they vary.
+        let settings: Vec<TaskSettings> =
+            spec.tasks.iter().filter_map(|t| spec.task_settings(t).ok()).collect();
+        let mut group_by = Vec::new();
+        if settings.iter().any(|s| s.baselines.points(false).len() > 1 || s.baselines.points(true).len() > 1)
+        {
+            group_by.extend(["baselines.updates", "baselines.cdt_updates"]);
+        }
+        if settings.iter().any(|s| s.pretrain.points().len() > 1)
+            && spec.zero_shot_ids("fb").len() + spec.zero_shot_ids("vcfb").len() > 0
+        {
+            group_by.push("fb.updates");
+        }
+        if !group_by.is_empty() {
+            args.extend(["--group-by".to_string(), group_by.join(",")]);
         }
         b.add(Stage::Report, spec.name.clone(), args, finals, "", &[])?;
         b.jobs.sort_by_key(|j| j.stage);
@@ -174,8 +182,6 @@ impl TaskJobs<'_> {
         let (data_id, data) = self.b.add(Stage::Data, t.clone(), args, data_deps, "data.hdf5", &[])?;
         let agents: Vec<&str> =
             ["fb", "vcfb"].into_iter().filter(|a| !spec.zero_shot_ids(a).is_empty()).collect();
-        let all_kappas = list(&spec.kappas);
-        let eval_flags = flag_args(&s.eval, "eval")?;
         for seed in 0..spec.train_seeds {
             let sd = seed.to_string();
             let costs = if agents.is_empty() {
@@ -191,59 +197,7 @@ impl TaskJobs<'_> {
                 )?)
             };
             for agent in &agents {
-                let objective = if *agent == "vcfb" { "vc-fb" } else { "fb" };
-                let mut args = strings(&[
-                    "train",
-                    "--env",
-                    &s.env,
-                    "--data",
-                    &data,
-                    "--steps",
-                    &s.pretrain.updates.to_string(),
-                    "--preset",
-                    &s.pretrain.preset,
-                    "--objective",
-                    objective,
-                    "--seed",
-                    &sd,
-                ]);
-                args.extend(flag_args(&s.pretrain.flags, "pretrain")?);
-                let (train_id, checkpoint) = self.b.add(
-                    Stage::Pretrain,
-                    format!("{t}-{agent}-seed{sd}"),
-                    args,
-                    vec![data_id.clone()],
-                    "fb.safetensors",
-                    &[],
-                )?;
-                let Some((costs_id, costs_path)) = costs.clone() else { continue };
-                for env in &s.score {
-                    let mut args = strings(&[
-                        "eval",
-                        "--env",
-                        env,
-                        "--checkpoint",
-                        &checkpoint,
-                        "--data",
-                        &data,
-                        "--cost-models",
-                        &costs_path,
-                        "--methods",
-                        &spec.zero_shot_ids(agent).join(","),
-                    ]);
-                    args.extend(eval_flags.iter().cloned());
-                    args.extend(protocol(spec, &all_kappas));
-                    let label = format!("{t}-{agent}-seed{sd}{}", in_env(task, env));
-                    let (id, _) = self.b.add(
-                        Stage::Eval,
-                        label,
-                        args,
-                        vec![train_id.clone(), costs_id.clone()],
-                        "",
-                        &[],
-                    )?;
-                    self.finals.push(id);
-                }
+                self.zero_shot(agent, &sd, &data_id, &data, costs.clone())?;
             }
             for m in &spec.baseline_methods() {
                 self.baselines(m, &sd, &data_id, &data)?;
@@ -255,6 +209,56 @@ impl TaskJobs<'_> {
     /// One baseline's jobs at one training seed: per threshold (once when it reads none), a chain
     /// over its learning curve's points, each trained in the first scoring env and scored in the
     /// others from the same checkpoints.
+    /// One representation's jobs at one seed: its pre-training (a chain over its learning
+    /// curve's points) and, at every point, its evaluation in every scoring env.
+    fn zero_shot(
+        &mut self,
+        agent: &str,
+        seed: &str,
+        data_id: &str,
+        data: &str,
+        costs: Option<(String, String)>,
+    ) -> anyhow::Result<()> {
+        let (spec, task, s) = (self.spec, self.task, self.s);
+        let t = slug(task);
+        let objective = if agent == "vcfb" { "vc-fb" } else { "fb" };
+        let points = s.pretrain.points();
+        let mut previous: Option<(String, String)> = None;
+        for &updates in &points {
+            let mut args =
+                strings(&["train", "--env", &s.env, "--data", data, "--steps", &updates.to_string()]);
+            args.extend(strings(&["--preset", &s.pretrain.preset, "--objective", objective, "--seed", seed]));
+            args.extend(flag_args(&s.pretrain.flags, "pretrain")?);
+            let mut deps = vec![data_id.to_string()];
+            if let Some((id, checkpoint)) = &previous {
+                args.extend(["--resume-from".to_string(), checkpoint.clone()]);
+                deps.push(id.clone());
+            }
+            let at = if points.len() > 1 { format!("-u{updates}") } else { String::new() };
+            let label = format!("{t}-{agent}-seed{seed}{at}");
+            let (train_id, checkpoint) =
+                self.b.add(Stage::Pretrain, label.clone(), args, deps, "fb.safetensors", &[])?;
+            previous = Some((train_id.clone(), checkpoint.clone()));
+            let Some((costs_id, costs_path)) = costs.clone() else { continue };
+            for env in &s.score {
+                let mut args = strings(&["eval", "--env", env, "--checkpoint", &checkpoint, "--data", data]);
+                args.extend(strings(&[
+                    "--cost-models",
+                    &costs_path,
+                    "--methods",
+                    &spec.zero_shot_ids(agent).join(","),
+                ]));
+                args.extend(flag_args(&s.eval, "eval")?);
+                args.extend(protocol(spec, &list(&spec.kappas)));
+                let deps = vec![train_id.clone(), costs_id.clone()];
+                let (id, _) =
+                    self.b.add(Stage::Eval, format!("{label}{}", in_env(task, env)), args, deps, "", &[])?;
+                self.finals.push(id);
+            }
+        }
+        Ok(())
+    }
+
     fn baselines(&mut self, m: &TrainedMethod, seed: &str, data_id: &str, data: &str) -> anyhow::Result<()> {
         let (spec, task, s) = (self.spec, self.task, self.s);
         let t = slug(task);

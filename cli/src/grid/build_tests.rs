@@ -103,3 +103,22 @@ fn bad_task_sections_are_refused_naming_the_key() {
     assert!(refused("[baselines]\ncurve = [0]\n").contains("baselines.curve"));
     assert!(refused("[task.CarRun]\nbaselines = { updates = 0 }\n").contains("[task.\"CarRun\"] baselines"));
 }
+
+#[test]
+fn an_fb_learning_curve_continues_one_pre_training_and_evaluates_every_point() {
+    let grid = spec("[pretrain]\nupdates = 30\ncurve = [10, 20]\n").unwrap();
+    let plan = Plan::new(&grid, None).unwrap();
+    assert_eq!(plan.jobs.len() as u64, grid.job_count());
+    let train: Vec<&Job> =
+        args(&plan, "BallRun-fb-seed0").into_iter().filter(|j| j.stage == Stage::Pretrain).collect();
+    assert_eq!(train.len(), 3);
+    assert!(!train[0].command_line().contains("--resume-from"));
+    assert!(train[1].command_line().contains(&format!("--resume-from {}/fb.safetensors", train[0].id)));
+    assert!(train[2].deps.contains(&train[1].id) && train[2].command_line().contains("--steps 30"));
+    let evals = args(&plan, "BallRun-fb-seed0-u").into_iter().filter(|j| j.stage == Stage::Eval).count();
+    assert_eq!(evals, 3, "one evaluation per point");
+    let report = plan.stage(Stage::Report)[0].command_line();
+    assert!(report.contains("--group-by fb.updates"), "{report}");
+    let refused = format!("{:#}", spec("[pretrain]\ncurve = [5000]\n").unwrap_err());
+    assert!(refused.contains("pretrain.curve"), "{refused}");
+}

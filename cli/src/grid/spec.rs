@@ -121,15 +121,44 @@ pub struct Pretrain {
     pub updates: u64,
     /// Size preset (`tiny`, `cpu`, `paper`).
     pub preset: String,
-    /// Any other `fbsafe train` flag (`batch = 1024`, `z_dim = 64`).
+    /// A learning curve: FB is also evaluated after these many updates (fewer than
+    /// `updates`), one training continued from point to point (`train --resume-from`).
+    pub curve: Vec<u64>,
+    /// Any other `fbsafe train` flag.
     #[serde(flatten)]
     pub flags: Flags,
 }
 
 impl Default for Pretrain {
     fn default() -> Self {
-        Pretrain { updates: 2000, preset: "cpu".into(), flags: Flags::new() }
+        Pretrain { updates: 2000, preset: "cpu".into(), curve: Vec::new(), flags: Flags::new() }
     }
+}
+
+impl Pretrain {
+    /// The update counts FB is evaluated at: the curve's, then the full budget.
+    pub fn points(&self) -> Vec<u64> {
+        curve_points(&self.curve, self.updates)
+    }
+}
+
+/// A curve's points below `last`, sorted and once each, then `last`.
+fn curve_points(curve: &[u64], last: u64) -> Vec<u64> {
+    let mut points: Vec<u64> = curve.iter().copied().filter(|&p| p < last).collect();
+    points.sort_unstable();
+    points.dedup();
+    points.push(last);
+    points
+}
+
+/// Refuses a curve point outside 1..budget.
+fn check_curve(what: &str, curve: &[u64], last: u64) -> anyhow::Result<()> {
+    if let Some(p) = curve.iter().find(|&&p| p == 0 || p >= last) {
+        bail!(
+            "{what}: {p} is not between 1 and the budget's {last} - 1 (the budget itself is always scored)"
+        );
+    }
+    Ok(())
 }
 
 /// `fbsafe baselines`' training settings.
@@ -169,11 +198,7 @@ impl BaselineTraining {
     pub fn points(&self, cdt: bool) -> Vec<u64> {
         let (curve, last) =
             if cdt { (&self.cdt_curve, self.cdt_updates) } else { (&self.curve, self.updates) };
-        let mut points: Vec<u64> = curve.iter().copied().filter(|&p| p < last).collect();
-        points.sort_unstable();
-        points.dedup();
-        points.push(last);
-        points
+        curve_points(curve, last)
     }
 
     fn check(&self, what: &str) -> anyhow::Result<()> {
@@ -181,13 +206,8 @@ impl BaselineTraining {
         count(&format!("{what}.batch"), self.batch, 1..=16_384)?;
         count(&format!("{what}.cdt_updates"), self.cdt_updates, 1..=10_000_000)?;
         count(&format!("{what}.cdt_batch"), self.cdt_batch, 1..=65_536)?;
-        for (key, curve, last) in
-            [("curve", &self.curve, self.updates), ("cdt_curve", &self.cdt_curve, self.cdt_updates)]
-        {
-            if let Some(p) = curve.iter().find(|&&p| p == 0 || p >= last) {
-                bail!("{what}.{key}: {p} is not between 1 and the budget's {} - 1 (the budget itself is always scored)", last);
-            }
-        }
+        check_curve(&format!("{what}.curve"), &self.curve, self.updates)?;
+        check_curve(&format!("{what}.cdt_curve"), &self.cdt_curve, self.cdt_updates)?;
         Ok(())
     }
 }
@@ -316,6 +336,7 @@ impl GridSpec {
             };
             s.data.check(&at("data"))?;
             count(&format!("{}.updates", at("pretrain")), s.pretrain.updates, 1..=10_000_000)?;
+            check_curve(&format!("{}.curve", at("pretrain")), &s.pretrain.curve, s.pretrain.updates)?;
             if !["tiny", "cpu", "paper"].contains(&s.pretrain.preset.as_str()) {
                 bail!("{}.preset {:?}: expected tiny, cpu or paper", at("pretrain"), s.pretrain.preset);
             }
@@ -364,7 +385,8 @@ impl GridSpec {
                     variants * s.baselines.points(m.id == "cdt").len() as u64 * scores
                 })
                 .sum();
-            let per_seed = u64::from(agents > 0) + agents * (1 + scores) + baseline_jobs;
+            let points = s.pretrain.points().len() as u64;
+            let per_seed = u64::from(agents > 0) + agents * points * (1 + scores) + baseline_jobs;
             (1 + s.data.merge.len() as u64).saturating_add(self.train_seeds.saturating_mul(per_seed))
         };
         self.tasks.iter().map(per_task).fold(0u64, u64::saturating_add).saturating_add(1)
