@@ -97,7 +97,11 @@ pub fn job_secs(plan: &Plan, job: &Job) -> f64 {
         Stage::Pretrain => {
             let preset = arg(job, "--preset").unwrap_or("cpu");
             let per = FB_UPDATE.iter().find(|(p, _)| *p == preset).map_or(0.1, |p| p.1);
-            num(job, "--steps") * per
+            // A curve's point continues the previous point's checkpoint.
+            let from = arg(job, "--resume-from")
+                .and_then(|c| plan.jobs.iter().find(|j| arg(j, "--out") == Some(c)))
+                .map_or(0.0, |j| num(j, "--steps"));
+            (num(job, "--steps") - from).max(0.0) * per
         }
         Stage::Eval => {
             let catalogue = crate::methods::Catalogue::default();
