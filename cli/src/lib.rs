@@ -26,10 +26,10 @@ mod figures;
 mod fit_cost;
 mod grid;
 mod logging;
-mod merge;
 pub mod methods;
 mod offline;
 mod online;
+mod report;
 mod rollout;
 mod run;
 mod suite;
@@ -120,7 +120,7 @@ enum Command {
     #[command(subcommand)]
     Grid(grid::GridCommand),
     /// Merge the records of run directories (eval, baselines, run, grid jobs) into one report.
-    Report(merge::ReportArgs),
+    Report(report::ReportArgs),
 }
 
 /// The `fbsafe` binary: parses the command line (and `--config` files), installs the log
@@ -322,7 +322,7 @@ fn run_command(cli: Cli) -> anyhow::Result<()> {
         Command::Online(args) => online::run(&args),
         Command::Bench(cmd) => bench::run(&cmd),
         Command::Grid(cmd) => grid::run(&cmd),
-        Command::Report(args) => merge::run(&args),
+        Command::Report(args) => report::run(&args),
     }
 }
 
