@@ -271,6 +271,8 @@ fn write(runs: &[Run], groups: &[Group], group_by: &[String], out: &Path) -> any
         let records: Vec<Record> = g.runs.iter().flat_map(|&i| runs[i].records.iter().cloned()).collect();
         overview_rows.push((title_of(g, group_by), overview::cells(&records, g.range)));
     }
+    // A task's rows together (the real simulator beside the native env), a curve's points in order.
+    overview_rows.sort_by_key(|(title, _)| overview::natural_key(title));
     md.push_str(&overview::table(&overview_rows));
     let columns = overview::columns(&overview_rows);
     for g in groups {

@@ -101,6 +101,27 @@ fn labelled_columns(rows: &Rows) -> Vec<(String, String)> {
     methods
 }
 
+/// A key that orders titles with their numbers compared as numbers (`u2000` before `u10000`).
+pub fn natural_key(title: &str) -> Vec<(String, u64)> {
+    let mut key = Vec::new();
+    let mut text = String::new();
+    let mut chars = title.chars().peekable();
+    while let Some(c) = chars.next() {
+        if c.is_ascii_digit() {
+            let mut n = u64::from(c as u8 - b'0');
+            while let Some(d) = chars.peek().filter(|d| d.is_ascii_digit()) {
+                n = n.saturating_mul(10).saturating_add(u64::from(*d as u8 - b'0'));
+                chars.next();
+            }
+            key.push((std::mem::take(&mut text), n));
+        } else {
+            text.push(c);
+        }
+    }
+    key.push((text, 0));
+    key
+}
+
 /// The table: one row per entry of `rows`, one column per method.
 pub fn table(rows: &Rows) -> String {
     let methods = labelled_columns(rows);
@@ -172,10 +193,12 @@ fn verdicts(rows: &Rows) -> String {
             (Some((z, zr)), None) if cells.iter().any(|(m, _, _)| trained(m)) => {
                 parts.push(format!("the best safe method is zero-shot ({z}, {zr:.2}); no baseline is safe"))
             }
-            (None, Some((b, br))) => {
+            (None, Some((b, br))) if cells.iter().any(|(m, _, _)| !trained(m)) => {
                 parts.push(format!("no zero-shot method is safe; the best safe baseline is {b} ({br:.2})"))
             }
-            (None, None) if cells.iter().any(|(m, _, _)| trained(m)) => {
+            (None, None)
+                if cells.iter().any(|(m, _, _)| trained(m)) && cells.iter().any(|(m, _, _)| !trained(m)) =>
+            {
                 parts.push("no method is safe".to_string())
             }
             _ => {}
@@ -251,6 +274,9 @@ mod tests {
             ],
         )];
         let md = verdicts(&rows);
+        let mut titles = vec!["T (u = 10000)", "T (u = 2000)", "S"];
+        titles.sort_by_key(|t| natural_key(t));
+        assert_eq!(titles, ["S", "T (u = 2000)", "T (u = 10000)"]);
         assert!(
             md.contains("- BallRun: the best safe zero-shot method (FB-safe, 0.40) is at or above the best safe baseline (BC-Safe, 0.32); FB-safe lowers FB's cost (nC 0.50 against 4.00)."),
             "{md}"
