@@ -237,6 +237,9 @@ fn parse(args: impl IntoIterator<Item = std::ffi::OsString>) -> Result<Cli, Pars
             let filled = config::with_required_from_file(&Cli::command(), args);
             Cli::command().try_get_matches_from(filled).map_err(Parse::Clap)?
         }
+        Err(e) if e.kind() == clap::error::ErrorKind::UnknownArgument => {
+            return Err(negative_count(&args).map_or(Parse::Clap(e), Parse::Config));
+        }
         other => other.map_err(Parse::Clap)?,
     };
     let mut cli = Cli::from_arg_matches(&matches).map_err(Parse::Clap)?;
@@ -244,6 +247,20 @@ fn parse(args: impl IntoIterator<Item = std::ffi::OsString>) -> Result<Cli, Pars
         apply_config(&mut cli, &matches, &path).map_err(Parse::Config)?;
     }
     Ok(cli)
+}
+
+/// A negative number given to a flag that takes a count (`--episodes -1`), which clap reads as
+/// an unknown flag `-1`: said as what it is.
+fn negative_count(args: &[std::ffi::OsString]) -> Option<anyhow::Error> {
+    let args: Vec<String> = args.iter().map(|a| a.to_string_lossy().into_owned()).collect();
+    let i = args.iter().position(|a| {
+        a.strip_prefix('-').is_some_and(|n| !n.is_empty() && n.parse::<f64>().is_ok_and(f64::is_finite))
+    })?;
+    let flag = args.get(i.checked_sub(1)?).filter(|f| f.starts_with("--"))?;
+    Some(anyhow::anyhow!(
+        "{flag} {}: a negative number, where {flag} takes 0 or more",
+        args[i]
+    ))
 }
 
 fn apply_config(cli: &mut Cli, matches: &clap::ArgMatches, path: &std::path::Path) -> anyhow::Result<()> {
@@ -329,6 +346,22 @@ fn run_command(cli: Cli) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_negative_count_is_said_to_be_one() {
+        let argv = |a: &[&str]| a.iter().map(std::ffi::OsString::from).collect::<Vec<_>>();
+        let Err(Parse::Config(e)) =
+            parse(argv(&["fbsafe", "collect", "--out", "x.npz", "--transitions", "-5"]))
+        else {
+            panic!("not refused as a negative count")
+        };
+        assert!(e.to_string().contains("--transitions -5: a negative number"), "{e}");
+        // An unknown flag is still clap's error.
+        assert!(matches!(
+            parse(argv(&["fbsafe", "collect", "--out", "x.npz", "--nope"])),
+            Err(Parse::Clap(_))
+        ));
+    }
 
     #[test]
     fn a_config_file_supplies_flags_clap_requires() {
