@@ -257,10 +257,7 @@ fn negative_count(args: &[std::ffi::OsString]) -> Option<anyhow::Error> {
         a.strip_prefix('-').is_some_and(|n| !n.is_empty() && n.parse::<f64>().is_ok_and(f64::is_finite))
     })?;
     let flag = args.get(i.checked_sub(1)?).filter(|f| f.starts_with("--"))?;
-    Some(anyhow::anyhow!(
-        "{flag} {}: a negative number, where {flag} takes 0 or more",
-        args[i]
-    ))
+    Some(anyhow::anyhow!("{flag} {}: a negative number, where {flag} takes 0 or more", args[i]))
 }
 
 fn apply_config(cli: &mut Cli, matches: &clap::ArgMatches, path: &std::path::Path) -> anyhow::Result<()> {
