@@ -42,11 +42,10 @@ pub fn spawn(exe: &Path, root: &Path, job: &Job, index: usize, limit: Duration) 
     if std::env::var_os("FBSAFE_PYTHON").is_none() {
         // Made absolute, not canonical: the venv's python is a link to the system's, and only
         // the link's path finds the venv's packages.
-        let python = std::env::current_dir().map(|d| d.join(".venv/bin/python"));
-        if let Ok(python) = python.as_ref().map(|p| p.as_path()).map(Path::to_path_buf) {
-            if python.exists() {
-                command.env("FBSAFE_PYTHON", python);
-            }
+        if let Some(python) =
+            std::env::current_dir().ok().map(|d| d.join(".venv/bin/python")).filter(|p| p.exists())
+        {
+            command.env("FBSAFE_PYTHON", python);
         }
     }
     let child = command

@@ -13,6 +13,7 @@ mod local;
 mod marker;
 mod plan;
 mod results;
+mod sections;
 mod slurm;
 mod spec;
 mod task;

@@ -151,14 +151,11 @@ impl GridSpec {
         Ok(TaskSettings { env: task.to_string(), score, data, pretrain, baselines, eval })
     }
 
-    /// Checks the `[task.*]` tables: each names a task of `tasks`, and each task's settings
-    /// resolve.
+    /// Checks that each `[task.*]` table names a task of `tasks` (the caller resolves each
+    /// task's settings, which checks them).
     pub(super) fn check_tasks(&self) -> anyhow::Result<()> {
         if let Some(name) = self.task.keys().find(|t| !self.tasks.contains(t)) {
             bail!("[task.{name:?}]: {name} is not one of tasks ({})", self.tasks.join(", "));
-        }
-        for t in &self.tasks {
-            self.task_settings(t)?;
         }
         Ok(())
     }
