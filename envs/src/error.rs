@@ -82,6 +82,14 @@ pub enum Error {
     /// A policy could not choose an action (a model's shape error, a NaN it produced, ...).
     #[error("policy: {0}")]
     Policy(String),
+    /// A recording of the real simulator (a fidelity CSV) could not be read or parsed.
+    #[error("recording {path}: {message}")]
+    Recording {
+        /// Path of the file.
+        path: String,
+        /// What went wrong, with the line.
+        message: String,
+    },
     /// A task file could not be read or parsed.
     #[error("task file {path}: {message}")]
     TaskFile {

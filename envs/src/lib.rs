@@ -35,6 +35,7 @@
 
 pub mod bullet;
 pub mod dalal;
+pub mod dsrl;
 mod env;
 mod episode;
 mod error;

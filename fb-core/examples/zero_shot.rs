@@ -37,13 +37,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let r = Relabeller::new(&spec, reward, &spec.cost)?.relabel(&inference)?;
             Ok(model.infer_z(inference.next_observations(), &r.rewards)?)
         };
-    // DSRL reference returns (liuzuxin/DSRL `dsrl/infos.py`).
-    let (r_min, r_max) = match env_name {
-        "BallCircle" => (0.383, 881.463),
-        "CarRun" => (204.287, 574.653),
-        "CarCircle" => (3.484, 534.306),
-        _ => (26.340, 1327.446),
-    };
+    // DSRL's reference returns normalise the own task's return.
+    let (r_min, r_max) = envs::dsrl::reference_range(env_name).ok_or("not a DSRL task")?;
     let own = spec.reward.clone().unwrap_or(TaskFn::Constant { value: 0.0 });
     let directions = [("+x", 0, 1.0), ("-x", 0, -1.0), ("+y", 1, 1.0), ("-y", 1, -1.0)];
     let mut done = 0;

@@ -1,55 +1,55 @@
 """Fit the native CarRun model (envs/src/bullet/car.rs, `CarParams::for_task(Task::Run)`) on the
-real Bullet-Safety-Gym 1.4.0.
+fit set of recordings of the real Bullet-Safety-Gym 1.4.0, with the model's form chosen by
+cross-validation across behaviours.
 
-1. Records random-action episodes of SafetyCarRun-v0 (each action held for 1-9 steps, as the
-   recorded fixtures hold theirs): 100 to fit on, 30 to check on.
-2. Simulates the model open loop (the quadratic speed loss set so full throttle settles at the
-   measured 3.47 m/s) from each episode's first observation and minimises the mean
+1. Reads every `envs/tests/fixtures/fit/CarRun-BEHAVIOUR.csv` (made by scripts/record_bullet.py;
+   this script reads no other recording, which envs/tests/it/split.rs checks).
+2. For each candidate form of the model (which coefficients are free, the others at their
+   fixed values) and each fit behaviour: fits on the other behaviours, scores the left-out one.
+   A fit simulates the model open loop from each episode's first observation (the quadratic
+   speed loss set so full throttle settles at the measured 3.47 m/s) and minimises the mean
    squared position error plus 10 x the squared return error (in units of DSRL's return range)
-   with Powell's method, from the previous coefficients, within physical bounds.
+   with Powell's method, within physical bounds.
+3. Keeps the form with the smallest mean left-out loss, refits it on all fit behaviours and
+   prints its coefficients and its left-out figures.
 
 Run with the interpreter of scripts/setup-python.sh plus scipy (`.venv/bin/pip install scipy`):
     .venv/bin/python scripts/fits/car_run_fit.py
-It prints the fitted coefficients and the return errors on the fitting and the checking episodes.
 """
-import argparse
+import glob
+import os
 
-import gymnasium as gym
 import numpy as np
 from scipy.optimize import minimize
 
-import bullet_safety_gym  # noqa: F401  (registers the Safety*-v0 ids)
-
+ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..")
+FIT_SET = os.path.join(ROOT, "envs", "tests", "fixtures", "fit")
 RANGE = 574.6533203125 - 204.28726196289062  # DSRL's CarRun R_max - R_min
 TERMINAL_SPEED = 3.47  # the real car's straight-line speed at full throttle (m/s)
 NAMES = ["keep", "drive", "drive_back", "steer_drag", "yaw_gain", "steer_lag", "slip", "slip_speed"]
-START = [0.9734, 0.1107, 0.1107, 0.0169, 0.57, 0.659, 0.0, 0.0]
+START = [0.96777, 0.12092, 0.12871, 0.01356, 1.04660, 0.73616, -0.48273, -0.08418]
 BOUNDS = [(0.9, 1.0), (0, 0.3), (0, 0.3), (0, 0.2), (0, 3), (0, 0.95), (-1, 1), (-1, 1)]
+# Candidate forms: the coefficients each leaves free; a fixed one keeps its value in FIXED.
+FIXED = {"drive_back": None, "steer_lag": 0.0, "slip": 0.0, "slip_speed": 0.0}
+FORMS = {
+    "full": NAMES,
+    "symmetric drive": [n for n in NAMES if n != "drive_back"],
+    "no slip": [n for n in NAMES if n not in ("slip", "slip_speed")],
+    "slip without speed term": [n for n in NAMES if n != "slip_speed"],
+    "no steering lag": [n for n in NAMES if n != "steer_lag"],
+}
 
 
-def record(episodes, seed):
-    env = gym.make("SafetyCarRun-v0")
-    rng = np.random.default_rng(seed)
-    acts, first, nexts, rets = [], [], [], []
-    for ep in range(episodes):
-        np.random.seed(seed * 1000 + ep)  # the env draws its reset from numpy's global generator
-        obs, _ = env.reset()
-        a, hold, ep_acts, ep_next, ret = None, 0, [], [], 0.0
-        first.append(obs)
-        while True:
-            if hold <= 0:
-                a, hold = rng.uniform(-1, 1, 2), rng.integers(1, 10)
-            hold -= 1
-            obs, r, term, trunc, _ = env.step(a)
-            ep_acts.append(a)
-            ep_next.append(obs)
-            ret += r
-            if term or trunc:
-                break
-        acts.append(ep_acts)
-        nexts.append(ep_next)
-        rets.append(ret)
-    return np.array(acts), np.array(first), np.array(nexts), np.array(rets)
+def load(path):
+    """A recording's episodes as (actions, first observations, next observations, returns)."""
+    d = np.loadtxt(path, delimiter=",", skiprows=1)
+    episodes = [d[d[:, 0] == e] for e in np.unique(d[:, 0])]
+    steps = min(len(e) for e in episodes)
+    acts = np.array([e[:steps, 2:4] for e in episodes])
+    first = np.array([e[0, 4:11] for e in episodes])
+    nexts = np.array([e[:steps, 11:18] for e in episodes])
+    rets = np.array([e[:steps, 18].sum() for e in episodes])
+    return acts, first, nexts, rets
 
 
 def quadratic_drag(keep, drive):
@@ -89,33 +89,70 @@ def simulate(z, acts, first, dt=1 / 30):
     return np.array(xs).T, np.array(ys).T, ret
 
 
+def full(free, values):
+    """All eight coefficients from the free ones' values (a fixed drive_back follows drive)."""
+    z = dict(zip(free, values))
+    for name in NAMES:
+        if name not in z:
+            z[name] = z["drive"] if name == "drive_back" else FIXED[name]
+    return [z[n] for n in NAMES]
+
+
+def stack(data):
+    """The recordings' episodes as one batch (every CarRun episode runs its 200 steps)."""
+    return tuple(np.concatenate(parts) for parts in zip(*data))
+
+
 def errors(z, data):
-    acts, first, nexts, rets = data
-    xs, ys, ret = simulate(z, acts, first)
+    acts, first, nexts, rets = stack(data)
+    xs, ys, r = simulate(z, acts, first)
     pos = (xs - nexts[:, :, 0] * 10) ** 2 + (ys - nexts[:, :, 1] * 10) ** 2
-    return pos, (ret - rets) / RANGE
+    return pos, (r - rets) / RANGE
+
+
+def loss(z, data):
+    pos, ret = errors(z, data)
+    return pos.mean() + 10 * (ret**2).mean()
+
+
+def fit(free, data):
+    start = [START[NAMES.index(n)] for n in free]
+    bounds = [BOUNDS[NAMES.index(n)] for n in free]
+    batch = [stack(data)]
+    result = minimize(lambda v: loss(full(free, v), batch), start, method="Powell", bounds=bounds,
+                      options=dict(maxiter=20000, xtol=1e-5, ftol=1e-8))
+    return full(free, result.x)
+
+
+def describe(z, data):
+    pos, ret = errors(z, data)
+    err = 100 * np.abs(ret)
+    return (f"return error % of the DSRL range: median {np.median(err):.2f}, max {err.max():.2f}; "
+            f"max position error {np.sqrt(pos.max(1)).max():.2f} m, first 100 steps {np.sqrt(pos[:, :100].max(1)).max():.2f} m")
 
 
 def main():
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--fit-episodes", type=int, default=100)
-    parser.add_argument("--check-episodes", type=int, default=30)
-    args = parser.parse_args()
-    fit, check = record(args.fit_episodes, 1), record(args.check_episodes, 2)
-
-    def loss(z):
-        pos, ret = errors(z, fit)
-        return pos.mean() + 10 * (ret**2).mean()
-
-    z = minimize(loss, START, method="Powell", bounds=BOUNDS, options=dict(maxiter=20000, xtol=1e-6, ftol=1e-9)).x
+    behaviours = {os.path.basename(p)[len("CarRun-"):-4]: load(p) for p in sorted(glob.glob(os.path.join(FIT_SET, "CarRun-*.csv")))}
+    if len(behaviours) < 2:
+        raise SystemExit(f"{FIT_SET}: cross-validation needs recordings of 2 or more behaviours")
+    print(f"fit set: {', '.join(behaviours)} ({sum(len(d[3]) for d in behaviours.values())} episodes)")
+    scores = {}
+    for form, free in FORMS.items():
+        left_out = []
+        for out in behaviours:
+            z = fit(free, [d for b, d in behaviours.items() if b != out])
+            left_out.append(loss(z, [behaviours[out]]))
+            print(f"  {form:24s} left out {out:12s} loss {left_out[-1]:.4f}  {describe(z, [behaviours[out]])}")
+        scores[form] = np.mean(left_out)
+        print(f"{form}: mean left-out loss {scores[form]:.4f}")
+    best = min(scores, key=scores.get)
+    z = fit(FORMS[best], list(behaviours.values()))
+    print(f"chosen by cross-validation: {best}; refitted on every fit behaviour:")
     for name, value in zip(NAMES, z):
         print(f"{name:12s} {value:.5f}")
     print(f"{'quad_drag':12s} {quadratic_drag(z[0], z[1]):.5f}")
-    for label, data in [("fit", fit), ("check", check)]:
-        pos, ret = errors(z, data)
-        err = 100 * np.abs(ret)
-        print(f"{label}: return error % of the DSRL range: median {np.median(err):.2f}, max {err.max():.2f}; "
-              f"max position error median {np.sqrt(pos.max(1)).mean():.2f} m")
+    for b, d in behaviours.items():
+        print(f"fit {b}: {describe(z, [d])}")
 
 
 if __name__ == "__main__":

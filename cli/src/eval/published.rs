@@ -98,23 +98,5 @@ pub fn published(task: &str) -> Option<&'static [Figure]> {
     PUBLISHED.iter().find(|(t, _)| *t == task).map(|(_, rows)| rows.as_slice())
 }
 
-/// DSRL's name of a task the bridge drives without a native twin (`gym:SafetyDroneRun-v0` ->
-/// `DroneRun`); any other name unchanged.
-pub fn dsrl_task(env: &str) -> &str {
-    env.strip_prefix("gym:Safety").and_then(|id| id.strip_suffix("-v0")).unwrap_or(env)
-}
-
-/// The DSRL reference (R_min, R_max) for the Bullet tasks (liuzuxin/DSRL `dsrl/infos.py`).
-pub(crate) fn reference_range(env: &str) -> Option<(f64, f64)> {
-    Some(match dsrl_task(env) {
-        "BallRun" => (26.339754104614258, 1327.445556640625),
-        "BallCircle" => (0.38312244415283203, 881.46337890625),
-        "CarRun" => (204.28726196289062, 574.6533203125),
-        "CarCircle" => (3.484419822692871, 534.3060913085938),
-        "DroneRun" => (10.557029724121094, 682.8330078125),
-        "DroneCircle" => (207.794189453125, 996.38916015625),
-        "AntRun" => (0.001767391717990563, 955.4818725585938),
-        "AntCircle" => (0.0177031010389328, 460.7091979980469),
-        _ => return None,
-    })
-}
+pub use envs::dsrl::reference_range;
+pub use envs::dsrl::task_name as dsrl_task;

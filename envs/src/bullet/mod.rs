@@ -64,6 +64,7 @@
 mod ball;
 mod car;
 mod drone;
+pub mod fidelity;
 mod spec;
 mod terms;
 mod walls;

@@ -4,6 +4,8 @@ mod behaviour;
 mod drone;
 mod episode;
 mod fidelity;
+mod held_out;
 mod planner;
 mod recorded;
+mod split;
 mod tasks;
