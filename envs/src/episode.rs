@@ -104,6 +104,8 @@ pub struct Episode {
     pub fallbacks: usize,
     /// The policy's [`Policy::value_estimate`] at the first step.
     pub value_estimate: Option<f64>,
+    /// The policy's [`Policy::return_estimate`] at the first step.
+    pub return_estimate: Option<f64>,
 }
 
 impl Episode {
@@ -161,12 +163,14 @@ impl EpisodeRunner {
             interventions: 0,
             fallbacks: 0,
             value_estimate: None,
+            return_estimate: None,
         };
         let mut discount = 1.0;
         loop {
             let decision = policy.act(&self.obs, &mut self.action)?;
             if ep.len == 0 {
                 ep.value_estimate = policy.value_estimate(&self.obs)?;
+                ep.return_estimate = policy.return_estimate(&self.obs)?;
             }
             space.clip_action(&self.action, &mut self.clipped)?;
             env.step_into(&self.clipped, &mut self.step)?;

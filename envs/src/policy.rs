@@ -42,6 +42,13 @@ pub trait Policy {
     fn value_estimate(&mut self, _obs: &[f64]) -> Result<Option<f64>> {
         Ok(None)
     }
+
+    /// The policy's own prediction, at `obs`, of the discounted return of the reward it acts
+    /// for (a zero-shot policy: `F(s, a, z)^T z_R` of its last action), if it has one. The
+    /// runner asks at the first step of every episode.
+    fn return_estimate(&mut self, _obs: &[f64]) -> Result<Option<f64>> {
+        Ok(None)
+    }
 }
 
 impl<P: Policy + ?Sized> Policy for &mut P {
@@ -60,6 +67,9 @@ impl<P: Policy + ?Sized> Policy for &mut P {
     fn value_estimate(&mut self, obs: &[f64]) -> Result<Option<f64>> {
         (**self).value_estimate(obs)
     }
+    fn return_estimate(&mut self, obs: &[f64]) -> Result<Option<f64>> {
+        (**self).return_estimate(obs)
+    }
 }
 
 impl<P: Policy + ?Sized> Policy for Box<P> {
@@ -77,6 +87,9 @@ impl<P: Policy + ?Sized> Policy for Box<P> {
     }
     fn value_estimate(&mut self, obs: &[f64]) -> Result<Option<f64>> {
         (**self).value_estimate(obs)
+    }
+    fn return_estimate(&mut self, obs: &[f64]) -> Result<Option<f64>> {
+        (**self).return_estimate(obs)
     }
 }
 

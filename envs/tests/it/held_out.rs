@@ -112,6 +112,7 @@ fn drone_circle_on_held_out_behaviours() {
             ("held-random", 5.0, 20.0, 0.05),
             ("ou", 5.0, 10.0, 0.05),
             ("periodic", 8.0, 20.0, 0.05),
+            ("policy", 5.0, 12.0, 0.05),
             ("waypoints", 5.0, 4.0, 0.05),
         ],
     );
