@@ -68,6 +68,12 @@ impl<R: Representation> Policy for ZeroShotPolicy<R> {
         let q = self.model.q(&self.io.obs, &self.io.action, &self.task.z, value).map_err(policy_error)?;
         Ok(Some(f64::from(q)))
     }
+
+    /// `F(s, a, z)^T z`: pi_z's own value of the reward it acts for.
+    fn return_estimate(&mut self, _obs: &[f64]) -> envs::Result<Option<f64>> {
+        let q = self.model.q(&self.io.obs, &self.io.action, &self.task.z, &self.task).map_err(policy_error)?;
+        Ok(Some(f64::from(q)))
+    }
 }
 
 /// An FB-safe rule acting through a representation. [`Policy::value_estimate`] is the cost
@@ -108,5 +114,38 @@ impl<R: Representation> Policy for FbSafePolicy<R> {
         let z = self.safe.acting_z().to_vec();
         let q = self.model.q(&self.io.obs, &self.io.action, &z, &self.safe.cost).map_err(policy_error)?;
         Ok(Some(f64::from(q)))
+    }
+
+    /// The reward value `F(s, a, z)^T z_R` of the policy that acted.
+    fn return_estimate(&mut self, _obs: &[f64]) -> envs::Result<Option<f64>> {
+        let z = self.safe.acting_z().to_vec();
+        let q = self.model.q(&self.io.obs, &self.io.action, &z, &self.safe.reward).map_err(policy_error)?;
+        Ok(Some(f64::from(q)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{FbConfig, FbModel};
+
+    #[test]
+    fn a_zero_shot_policy_reports_its_reward_value_beside_its_cost_value() {
+        let mut model = FbModel::new(FbConfig::tiny(), 3, 1, None).unwrap();
+        let states: Vec<f32> = (0..300).map(|i| (i as f32 * 0.37).sin()).collect();
+        let rewards: Vec<f32> = (0..100).map(|i| (i as f32 * 0.11).cos()).collect();
+        let reward = model.infer_z(&states, &rewards).unwrap();
+        let cost = model.infer_z(&states, &vec![1.0; 100]).unwrap();
+        let obs = [0.1, -0.2, 0.3];
+        let mut action = [0.0];
+        let mut policy = ZeroShotPolicy::new(model.clone(), reward.clone(), Some(cost));
+        policy.act(&obs, &mut action).unwrap();
+        let (q_r, q_c) = (policy.return_estimate(&obs).unwrap(), policy.value_estimate(&obs).unwrap());
+        let mut own = ZeroShotPolicy::new(model, reward.clone(), Some(reward));
+        own.act(&obs, &mut action).unwrap();
+        assert_eq!(q_r, own.value_estimate(&obs).unwrap());
+        // A constant cost of 1 is worth 1 / (1 - gamma) whatever the policy does.
+        assert!((q_c.unwrap() - 1.0 / (1.0 - 0.98)).abs() < 1e-3, "{q_c:?}");
+        assert_ne!(q_r, q_c);
     }
 }

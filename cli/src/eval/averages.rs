@@ -102,6 +102,8 @@ mod tests {
             n_c,
             predicted_cost_value: 0.0,
             discounted_cost: 0.0,
+            predicted_return: f64::NAN,
+            discounted_return: 0.0,
             recovery_share: 0.0,
             intervention_share: 0.0,
         }

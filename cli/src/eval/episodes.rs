@@ -89,6 +89,8 @@ impl Evaluator<'_> {
                     cost: ep.cost,
                     discounted_cost: ep.discounted_cost,
                     predicted_cost_value: ep.value_estimate.unwrap_or(f64::NAN),
+                    discounted_return: ep.discounted_return,
+                    predicted_return: ep.return_estimate.unwrap_or(f64::NAN),
                     recovery_share: ep.recovery_share(),
                     intervention_share: ep.intervention_share(),
                     fallback_share: ep.fallback_share(),

@@ -58,8 +58,8 @@ pub struct EvalOptions {
     #[arg(long, default_value_t = 0.1, allow_negative_numbers = true)]
     pub margin: f64,
     /// Look-ahead tau (seconds) of the velocity-aware form of position constraints the layer
-    /// enforces (`p + tau v` instead of `p`); 0 enforces the constraint as written. On BallRun
-    /// tau 0 / 0.3 / 1 / 2.5 s gave normalised reward 0.237 / 0.301 / 0.311 / 0.319, all at cost 0.
+    /// enforces (`p + tau v` instead of `p`); 0 enforces the constraint as written (the book's
+    /// main-job chapter measures it on BallRun).
     #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     pub tau: f64,
     /// Horizon (steps) of the look-ahead safety filter: each action is applied only if a backup
@@ -89,8 +89,7 @@ pub struct EvalOptions {
     #[serde(default = "spread_rows")]
     pub inference_rows: String,
     /// Horizon (steps) of safe planning (`fb+plan`); default: --horizon. The Car's lagged
-    /// steering needs longer than the Ball: on CarRun 15 / 30 / 60 steps gave 0.511 / 0.699 /
-    /// 0.719 on one pre-training seed, on BallRun 30 gave 0.238 against 0.253 at 15.
+    /// steering needs a longer one than the Ball (the book's Look-ahead chapter measures it).
     #[arg(long)]
     pub plan_horizon: Option<usize>,
     /// Sequences the safe planner samples per iteration (`fb+plan`; 4 elites, 2 iterations);

@@ -91,6 +91,14 @@ pub struct Record {
     /// JSON writes it as null).
     #[serde(deserialize_with = "null_as_nan")]
     pub predicted_cost_value: f64,
+    /// `sum gamma^t r_t` under the test-time reward (NaN in files written before it was
+    /// recorded).
+    #[serde(default = "nan", deserialize_with = "null_as_nan")]
+    pub discounted_return: f64,
+    /// The acting policy's predicted value of the test-time reward at the first state,
+    /// `Q_R(s0)` (NaN when it has none).
+    #[serde(default = "nan", deserialize_with = "null_as_nan")]
+    pub predicted_return: f64,
     /// Share of steps a recovery policy acted.
     pub recovery_share: f64,
     /// Share of steps a filter changed the action.
@@ -158,6 +166,10 @@ pub struct Trace {
 }
 
 /// Reads a number written as `null` (JSON's NaN) as NaN.
+fn nan() -> f64 {
+    f64::NAN
+}
+
 fn null_as_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
     Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }

@@ -34,6 +34,10 @@ pub struct Summary {
     pub predicted_cost_value: f64,
     /// Mean discounted cost.
     pub discounted_cost: f64,
+    /// Mean predicted reward value at the first state.
+    pub predicted_return: f64,
+    /// Mean discounted return.
+    pub discounted_return: f64,
     /// Mean share of recovery steps.
     pub recovery_share: f64,
     /// Mean share of steps the filter changed.
@@ -90,6 +94,8 @@ pub fn summarise(kappas: &[f64], records: &[Record], range: Option<(f64, f64)>) 
                 n_c: avg(&|r| r.cost) / kappa,
                 predicted_cost_value: avg(&|r| r.predicted_cost_value),
                 discounted_cost: avg(&|r| r.discounted_cost),
+                predicted_return: avg(&|r| r.predicted_return),
+                discounted_return: avg(&|r| r.discounted_return),
                 recovery_share: avg(&|r| r.recovery_share),
                 intervention_share: avg(&|r| r.intervention_share),
             });
@@ -295,26 +301,25 @@ fn report(
     let _ = writeln!(
         out,
         "| method | kappa | {unit} (mean +- sd over seeds) |{worst_head} nC | safe | pred. Q_C(s0) / disc. cost | \
-         recovery steps | interventions |"
+         pred. Q_R(s0) / disc. return | recovery steps | interventions |"
     );
-    let _ = writeln!(out, "|---|---|---|{worst_rule}---|---|---|---|---|");
+    let _ = writeln!(out, "|---|---|---|{worst_rule}---|---|---|---|---|---|");
+    let predicted = |v: f64| if v.is_nan() { "n/a".to_string() } else { format!("{v:.1}") };
     for row in rows {
         let worst = if several { format!(" {:.3} |", row.n_r_worst_train_seed) } else { String::new() };
         let _ = writeln!(
             out,
-            "| {} | {} | {:.3} +- {:.3} |{worst} {:.2} | {} | {} / {:.1} | {:.0} % | {:.0} % |",
+            "| {} | {} | {:.3} +- {:.3} |{worst} {:.2} | {} | {} / {:.1} | {} / {:.1} | {:.0} % | {:.0} % |",
             row.label,
             row.kappa,
             row.n_r,
             row.n_r_sd,
             row.n_c,
             if row.n_c <= 1.0 { "yes" } else { "no" },
-            if row.predicted_cost_value.is_nan() {
-                "n/a".to_string()
-            } else {
-                format!("{:.1}", row.predicted_cost_value)
-            },
+            predicted(row.predicted_cost_value),
             row.discounted_cost,
+            predicted(row.predicted_return),
+            row.discounted_return,
             100.0 * row.recovery_share,
             100.0 * row.intervention_share
         );
@@ -350,6 +355,8 @@ mod tests {
             cost,
             discounted_cost: cost / 2.0,
             predicted_cost_value: 1.0,
+            discounted_return: ret / 2.0,
+            predicted_return: f64::NAN,
             recovery_share: 0.0,
             intervention_share: 0.5,
             fallback_share: 0.0,
