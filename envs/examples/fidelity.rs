@@ -23,9 +23,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
     println!("|---|---|---|---|---|---|---|---|");
     for folder in &folders {
-        let mut files: Vec<PathBuf> = std::fs::read_dir(folder)?
-            .map(|e| e.map(|e| e.path()))
-            .collect::<Result<_, _>>()?;
+        let mut files: Vec<PathBuf> =
+            std::fs::read_dir(folder)?.map(|e| e.map(|e| e.path())).collect::<Result<_, _>>()?;
         files.retain(|p| p.extension().is_some_and(|e| e == "csv"));
         files.sort();
         let set = folder.file_name().map_or_else(String::new, |n| n.to_string_lossy().into_owned());

@@ -33,7 +33,9 @@ mod tests {
         assert_eq!(task_name("BallRun"), "BallRun");
         assert_eq!(reference_range("gym:SafetyCarRun-v0"), reference_range("CarRun"));
         assert!(reference_range("Ball1D").is_none());
-        for task in ["BallRun", "BallCircle", "CarRun", "CarCircle", "DroneRun", "DroneCircle", "AntRun", "AntCircle"] {
+        for task in
+            ["BallRun", "BallCircle", "CarRun", "CarCircle", "DroneRun", "DroneCircle", "AntRun", "AntCircle"]
+        {
             let (lo, hi) = reference_range(task).unwrap();
             assert!(lo < hi, "{task}");
         }

@@ -71,7 +71,8 @@ impl<R: Representation> Policy for ZeroShotPolicy<R> {
 
     /// `F(s, a, z)^T z`: pi_z's own value of the reward it acts for.
     fn return_estimate(&mut self, _obs: &[f64]) -> envs::Result<Option<f64>> {
-        let q = self.model.q(&self.io.obs, &self.io.action, &self.task.z, &self.task).map_err(policy_error)?;
+        let q =
+            self.model.q(&self.io.obs, &self.io.action, &self.task.z, &self.task).map_err(policy_error)?;
         Ok(Some(f64::from(q)))
     }
 }

@@ -29,12 +29,13 @@ TERMINAL_SPEED = 3.47  # the real car's straight-line speed at full throttle (m/
 NAMES = ["keep", "drive", "drive_back", "steer_drag", "yaw_gain", "steer_lag", "slip", "slip_speed"]
 START = [0.96777, 0.12092, 0.12871, 0.01356, 1.04660, 0.73616, -0.48273, -0.08418]
 BOUNDS = [(0.9, 1.0), (0, 0.3), (0, 0.3), (0, 0.2), (0, 3), (0, 0.95), (-1, 1), (-1, 1)]
-# Candidate forms: the coefficients each leaves free; a fixed one keeps its value in FIXED.
+# Candidate forms: the coefficients each leaves free; a fixed one keeps its value in FIXED. Two
+# more (symmetric drive, no slip) lost the first round of cross-validation (on the held random,
+# periodic and Ornstein-Uhlenbeck recordings: mean left-out loss 0.071 and 0.034 against the
+# full form's 0.026) and are not tried again.
 FIXED = {"drive_back": None, "steer_lag": 0.0, "slip": 0.0, "slip_speed": 0.0}
 FORMS = {
     "full": NAMES,
-    "symmetric drive": [n for n in NAMES if n != "drive_back"],
-    "no slip": [n for n in NAMES if n not in ("slip", "slip_speed")],
     "slip without speed term": [n for n in NAMES if n != "slip_speed"],
     "no steering lag": [n for n in NAMES if n != "steer_lag"],
 }
@@ -120,7 +121,7 @@ def fit(free, data):
     bounds = [BOUNDS[NAMES.index(n)] for n in free]
     batch = [stack(data)]
     result = minimize(lambda v: loss(full(free, v), batch), start, method="Powell", bounds=bounds,
-                      options=dict(maxiter=20000, xtol=1e-5, ftol=1e-8))
+                      options=dict(maxiter=20000, xtol=1e-4, ftol=1e-7))
     return full(free, result.x)
 
 

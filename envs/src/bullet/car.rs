@@ -67,9 +67,11 @@ impl CarParams {
     /// recorded episodes of the real simulator).
     pub fn for_task(task: Task) -> Self {
         match task {
-            // `scripts/fits/car_run_fit.py`: fitted on open-loop rollouts of 100 random-action
-            // episodes of the real simulator (positions and returns over 200 steps), checked on
-            // 30 others and on the 5 recorded episodes.
+            // Fitted on open-loop rollouts of 100 random-action episodes of the real simulator
+            // (positions and returns over 200 steps; `scripts/fits/car_run_fit.py` before it
+            // read the fixtures). The cross-validated refits of today's script on the fit
+            // recordings were worse on the held-out ones (the book's fidelity table) and were not
+            // kept; `tests/it/held_out.rs` checks these on the held-out recordings.
             Task::Run => Self {
                 keep: 0.96777,
                 drive: 0.12092,

@@ -49,7 +49,9 @@ impl Recording {
         let mut lines = text.lines().enumerate();
         let (_, header) = lines.next().ok_or("empty file: expected a header line")?;
         let header: Vec<&str> = header.split(',').collect();
-        let count = |prefix: char| header.iter().filter(|h| h.starts_with(prefix) && h[1..].parse::<usize>().is_ok()).count();
+        let count = |prefix: char| {
+            header.iter().filter(|h| h.starts_with(prefix) && h[1..].parse::<usize>().is_ok()).count()
+        };
         let (act_dim, obs_dim) = (count('a'), count('o'));
         let width = 4 + act_dim + 2 * obs_dim;
         if act_dim == 0 || obs_dim == 0 || header.len() != width || count('n') != obs_dim {
@@ -70,7 +72,11 @@ impl Recording {
                 return Err(at(format!("{} values, the header has {width}", values.len())));
             }
             let episode = values[0] as usize;
-            if values[0] < 0.0 || values[0].fract() != 0.0 || episode > episodes.len() || episode + 1 < episodes.len() {
+            if values[0] < 0.0
+                || values[0].fract() != 0.0
+                || episode > episodes.len()
+                || episode + 1 < episodes.len()
+            {
                 return Err(at(format!("episode {} after episode {}", values[0], episodes.len().max(1) - 1)));
             }
             if episode == episodes.len() {
@@ -181,7 +187,8 @@ impl Fidelity {
     /// Replays `recording` in `env`.
     pub fn measure(env: &mut dyn Replay, recording: &Recording) -> Result<Self> {
         let (positions, predicted) = (env.position_dims(), env.predicted_dims());
-        let distance = |a: &[f64], b: &[f64]| 10.0 * (0..positions).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt();
+        let distance =
+            |a: &[f64], b: &[f64]| 10.0 * (0..positions).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt();
         let mut step = Step::default();
         let mut episodes = Vec::new();
         let mut one_step = Vec::new();

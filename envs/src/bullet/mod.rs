@@ -10,9 +10,13 @@
 //!
 //! # Fidelity against the real simulator
 //!
-//! `tests/it/fidelity.rs` replays the 5 recorded episodes per task of
-//! `tests/fixtures/*.csv` (recorded from bullet-safety-gym 1.4.0) open loop from the recorded
-//! first observation. Figures reached (max over the 5 episodes):
+//! [`fidelity`] replays any recording of the real simulator (bullet-safety-gym 1.4.0,
+//! `scripts/record_bullet.py`) open loop and one step ahead. `tests/it/held_out.rs` checks every
+//! task on recordings no fit read (`tests/fixtures/held-out/`: five behaviours, among them a
+//! trained policy's actions; the book's Environments chapter has the table), and
+//! `tests/it/fidelity.rs` the 5 original random-action episodes per task
+//! (`tests/fixtures/fit/*-held-random.csv`, which the models were tuned on) open loop from the
+//! recorded first observation. Figures reached on those (max over the 5 episodes):
 //!
 //! | task | figure | reached | target |
 //! |---|---|---|---|

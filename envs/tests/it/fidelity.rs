@@ -1,4 +1,4 @@
-//! Fidelity against the real Bullet-Safety-Gym 1.4.0: the fixtures hold 5 episodes per task
+//! Fidelity against the real Bullet-Safety-Gym 1.4.0 on the fit set: 5 episodes per task
 //! recorded from the real simulator (episode, t, action, obs before, obs after, reward, cost).
 
 use envs::bullet::BulletEnv;

@@ -1,7 +1,8 @@
 //! The recordings of the real Bullet-Safety-Gym 1.4.0 in `tests/fixtures/` (made by
 //! `scripts/record_bullet.py`), split by use: `fit/` holds what the models were fitted or tuned
-//! on (the original held random actions and two more behaviours), `held-out/` what no fit
-//! script reads (other seeds, and behaviours absent from `fit/`).
+//! on (the original held random actions, seed 1 of three more behaviours), `held-out/` what no
+//! fit script reads (seed 2 of every behaviour, and a trained policy's actions, absent from
+//! `fit/`).
 
 use std::path::PathBuf;
 

@@ -1,5 +1,6 @@
 //! The fixtures' split by use is kept: the fit scripts read only `fit/`, the held-out set has
-//! its own seeds and behaviours the fit set lacks, and every recording has at least 5 episodes.
+//! its own seeds and a behaviour the fit set lacks (a trained policy's actions), and every
+//! recording has at least 5 episodes.
 
 use std::collections::BTreeSet;
 
@@ -39,9 +40,12 @@ fn no_fit_script_reads_the_held_out_recordings() {
 fn every_task_has_held_out_behaviours_the_fit_set_lacks() {
     for task in TASKS {
         let (fit, held_out) = (behaviours("fit", task), behaviours("held-out", task));
-        assert!(fit.len() >= 3, "{task}: fit behaviours {fit:?}");
+        assert!(fit.len() >= 4, "{task}: fit behaviours {fit:?}");
         let unseen: Vec<_> = held_out.difference(&fit).collect();
-        assert!(unseen.len() >= 2, "{task}: held-out behaviours absent from fit/: {unseen:?}");
+        assert!(
+            unseen.contains(&&"policy".to_string()),
+            "{task}: held-out behaviours absent from fit/: {unseen:?}"
+        );
         for (set, names) in [("fit", &fit), ("held-out", &held_out)] {
             for behaviour in names {
                 let r = crate::recorded::recording(set, task, behaviour);
