@@ -337,6 +337,18 @@ fn runs_that_differ_in_a_setting_are_merged_only_when_grouped() {
             && out.contains("## BallRun (baselines.updates = 6)"),
         "{out}"
     );
+    // CDT's budget is no setting of BC-All's: it neither splits nor labels its rows.
+    let (code, out, err, _) = fbsafe(&[
+        "report",
+        &a,
+        &b,
+        "--out",
+        &merged,
+        "--group-by",
+        "baselines.updates,baselines.cdt_updates",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("## BallRun (baselines.updates = 4)\n") && !out.contains("cdt_updates ="), "{out}");
     let (code, _, err, _) = fbsafe(&["report", &a, "--group-by", "no.such", "--out", &merged]);
     assert!(code == 1 && err.contains("no run has that setting"), "{err}");
     // The same run twice would count its episodes twice.

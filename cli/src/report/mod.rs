@@ -108,6 +108,16 @@ fn relevant(key: &str, baseline: bool) -> bool {
         || key.starts_with(if baseline { "baselines." } else { "fb." })
 }
 
+/// Whether one of the run's methods uses a setting it records: a baselines run records CDT's
+/// budget (`baselines.cdt_*`) and the others' (`baselines.updates`, `baselines.batch`) whichever
+/// it trained, so a learning curve grouped by both keeps each method's points apart only by its
+/// own budget.
+fn uses(run: &Run, key: &str) -> bool {
+    let Some(setting) = key.strip_prefix("baselines.") else { return true };
+    let cdt = setting.starts_with("cdt_");
+    run.records.iter().any(|r| (r.method == "cdt") == cdt)
+}
+
 /// One task (and group) of the merged report.
 struct Group {
     task: String,
@@ -165,7 +175,10 @@ fn group(runs: &[Run], group_by: &[String]) -> anyhow::Result<Vec<Group>> {
     for (i, run) in runs.iter().enumerate() {
         let values: Vec<String> = group_by
             .iter()
-            .map(|k| run.info.settings.get(k).cloned().unwrap_or_else(|| "-".into()))
+            .map(|k| {
+                let used = uses(run, k);
+                run.info.settings.get(k).filter(|_| used).cloned().unwrap_or_else(|| "-".into())
+            })
             .collect();
         // The same task scored in two envs (the native one and the real simulator) is two groups.
         match groups
@@ -252,7 +265,8 @@ fn title_of(g: &Group, group_by: &[String]) -> String {
     if g.env != g.task {
         notes.push(format!("in {}", g.env));
     }
-    notes.extend(group_by.iter().zip(&g.values).map(|(k, v)| format!("{k} = {v}")));
+    notes
+        .extend(group_by.iter().zip(&g.values).filter(|(_, v)| *v != "-").map(|(k, v)| format!("{k} = {v}")));
     if notes.is_empty() {
         g.task.clone()
     } else {
