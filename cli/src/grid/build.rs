@@ -88,8 +88,7 @@ impl Plan {
         let settings: Vec<TaskSettings> =
             spec.tasks.iter().filter_map(|t| spec.task_settings(t).ok()).collect();
         let mut group_by = Vec::new();
-        if settings.iter().any(|s| s.baselines.points(false).len() > 1 || s.baselines.points(true).len() > 1)
-        {
+        if settings.iter().any(|s| s.baselines.has_curve()) {
             group_by.extend(["baselines.updates", "baselines.cdt_updates"]);
         }
         if settings.iter().any(|s| s.pretrain.points().len() > 1)
@@ -263,7 +262,7 @@ impl TaskJobs<'_> {
         let (spec, task, s) = (self.spec, self.task, self.s);
         let t = slug(task);
         let cdt = m.id == "cdt";
-        let points = s.baselines.points(cdt);
+        let points = s.baselines.points(m.id);
         let kappas: Vec<Option<f64>> = match m.thresholds {
             Thresholds::Free | Thresholds::Conditioned => vec![None],
             _ => spec.kappas.iter().map(|&k| Some(k)).collect(),

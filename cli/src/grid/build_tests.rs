@@ -72,6 +72,29 @@ fn a_learning_curve_is_one_training_continued_point_to_point() {
 }
 
 #[test]
+fn a_baseline_with_its_own_budget_stops_its_curve_there() {
+    let grid = spec(
+        "[baselines]\nupdates = 40\ncurve = [10, 20]\nbudget = { bc-all = 15 }\n\
+         [task.CarRun]\nbaselines = { budget = { bc-all = 40, cdt = 3 } }\n",
+    )
+    .unwrap();
+    let plan = Plan::new(&grid, None).unwrap();
+    assert_eq!(plan.jobs.len() as u64, grid.job_count());
+    let updates = |label: &str, flag: &str| -> Vec<String> {
+        args(&plan, label)
+            .iter()
+            .map(|j| j.args[j.args.iter().position(|a| a == flag).unwrap() + 1].clone())
+            .collect()
+    };
+    assert_eq!(updates("BallRun-bc-all-seed0", "--baseline-updates"), ["10", "15"]);
+    assert_eq!(updates("CarRun-bc-all-seed0", "--baseline-updates"), ["10", "20", "40"]);
+    assert_eq!(updates("CarRun-cdt-seed0", "--cdt-updates"), ["3"]);
+    let refused = |extra: &str| format!("{:#}", spec(extra).unwrap_err());
+    assert!(refused("[baselines]\nbudget = { fb = 5 }\n").contains("baselines.budget.fb: not a baseline"));
+    assert!(refused("[baselines]\nbudget = { cpq = 0 }\n").contains("baselines.budget.cpq"));
+}
+
+#[test]
 fn dsrl_runs_merged_into_a_file_are_jobs_of_their_own() {
     let spec = spec(
         "[data]\nbehaviour = \"dsrl\"\nepochs = 3\n[task.BallRun]\ndata = { merge = [{ epochs = 2, cost_limits = [10] }] }\n",

@@ -2,6 +2,8 @@
 //! `[pretrain]` (FB's training and its learning curve) and `[baselines]` (the baselines'
 //! training and theirs), with their checks. A `[task.NAME]` table replaces their keys per task.
 
+use std::collections::BTreeMap;
+
 use anyhow::bail;
 use serde::{Deserialize, Serialize};
 
@@ -115,6 +117,10 @@ pub struct BaselineTraining {
     pub curve: Vec<u64>,
     /// CDT's learning curve, the same way (fewer than `cdt_updates`).
     pub cdt_curve: Vec<u64>,
+    /// Budgets of single baselines (catalogue id -> updates; CDT's in its own updates), in place
+    /// of `updates` / `cdt_updates`, where a method's learning curve settles elsewhere. A curve
+    /// point at or above a method's budget is not scored for it.
+    pub budget: BTreeMap<String, u64>,
 }
 
 impl Default for BaselineTraining {
@@ -126,16 +132,23 @@ impl Default for BaselineTraining {
             cdt_batch: 2048,
             curve: Vec::new(),
             cdt_curve: Vec::new(),
+            budget: BTreeMap::new(),
         }
     }
 }
 
 impl BaselineTraining {
-    /// The update counts a baseline is scored at: the curve's, then the full budget.
-    pub fn points(&self, cdt: bool) -> Vec<u64> {
-        let (curve, last) =
-            if cdt { (&self.cdt_curve, self.cdt_updates) } else { (&self.curve, self.updates) };
-        curve_points(curve, last)
+    /// The update counts the baseline `id` is scored at: the curve's below its budget, then its
+    /// budget.
+    pub fn points(&self, id: &str) -> Vec<u64> {
+        let (curve, default) =
+            if id == "cdt" { (&self.cdt_curve, self.cdt_updates) } else { (&self.curve, self.updates) };
+        curve_points(curve, self.budget.get(id).copied().unwrap_or(default))
+    }
+
+    /// Whether a learning curve is asked for.
+    pub fn has_curve(&self) -> bool {
+        !self.curve.is_empty() || !self.cdt_curve.is_empty()
     }
 
     pub(super) fn check(&self, what: &str) -> anyhow::Result<()> {
@@ -145,6 +158,14 @@ impl BaselineTraining {
         count(&format!("{what}.cdt_batch"), self.cdt_batch, 1..=65_536)?;
         check_curve(&format!("{what}.curve"), &self.curve, self.updates)?;
         check_curve(&format!("{what}.cdt_curve"), &self.cdt_curve, self.cdt_updates)?;
+        let catalogue = crate::methods::Catalogue::default();
+        let ids: Vec<&str> = catalogue.trained.iter().map(|t| t.id).collect();
+        for (id, &updates) in &self.budget {
+            if !ids.contains(&id.as_str()) {
+                bail!("{what}.budget.{id}: not a baseline; budgets are set for {}", ids.join(", "));
+            }
+            count(&format!("{what}.budget.{id}"), updates, 1..=10_000_000)?;
+        }
         Ok(())
     }
 }

@@ -212,7 +212,7 @@ impl GridSpec {
                         crate::methods::Thresholds::Free | crate::methods::Thresholds::Conditioned => 1,
                         _ => self.kappas.len() as u64,
                     };
-                    variants * s.baselines.points(m.id == "cdt").len() as u64 * scores
+                    variants * s.baselines.points(m.id).len() as u64 * scores
                 })
                 .sum();
             let points = s.pretrain.points().len() as u64;
