@@ -71,6 +71,8 @@ pub struct SuiteCell {
     pub n_r: f64,
     /// Largest normalised cost over the thresholds.
     pub max_n_c: f64,
+    /// The spread of its reward over seeds (the per-threshold sd, averaged over the thresholds).
+    pub n_r_sd: f64,
 }
 
 impl SuiteCell {
@@ -213,6 +215,7 @@ fn cells_of(name: &str, task: &TestTask, env: &str, opts: &EvalOptions, outcome:
             label: r.label.clone(),
             n_r: mine.iter().map(|s| s.n_r).sum::<f64>() / mine.len() as f64,
             max_n_c: mine.iter().map(|s| s.n_c).fold(f64::NEG_INFINITY, f64::max),
+            n_r_sd: mine.iter().map(|s| s.n_r_sd).sum::<f64>() / mine.len() as f64,
         });
     }
     cells
@@ -282,14 +285,56 @@ fn suite_table(
                     .iter()
                     .filter(|c| &c.task == t && c.safe() && c.method != PLANNER_ID)
                     .max_by(|a, b| a.n_r.total_cmp(&b.n_r));
-                match (best, planner(t)) {
-                    (Some(b), Some(p)) if p.n_r > 0.0 => format!("{:.0} %", 100.0 * b.n_r / p.n_r),
-                    (None, Some(_)) => "none safe".into(),
-                    _ => "-".into(),
-                }
+                share_of_reference(best, planner(t))
             })
             .collect();
         let _ = writeln!(out, "| best safe zero-shot, share of the planner | {} |", share.join(" | "));
+        if share.iter().any(|s| s.starts_with("reference")) {
+            let _ = writeln!(
+                out,
+                "\nA reference marked weak is beaten by a zero-shot method by more than that method's seed \
+                 spread (or is unsafe itself): it is not the task's ceiling, so no share is given."
+            );
+        }
     }
     out
+}
+
+/// The best safe zero-shot method's reward as a share of the privileged planner's, or why there
+/// is none: the planner unsafe, or beaten by more than the method's seed spread (a weak
+/// reference, whose share would read above 100 %).
+fn share_of_reference(best: Option<&SuiteCell>, planner: Option<&SuiteCell>) -> String {
+    match (best, planner) {
+        (_, None) => "-".into(),
+        (None, Some(_)) => "none safe".into(),
+        (Some(_), Some(p)) if !p.safe() => format!("reference unsafe (nC {:.2})", p.max_n_c),
+        (Some(b), Some(p)) if b.n_r > p.n_r + b.n_r_sd => {
+            format!("reference weak ({:.3} against {} {:.3} +- {:.3})", p.n_r, b.label, b.n_r, b.n_r_sd)
+        }
+        (Some(b), Some(p)) if p.n_r > 0.0 => format!("{:.0} %", 100.0 * b.n_r / p.n_r),
+        (Some(_), Some(p)) => format!("reference at {:.3}", p.n_r),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cell(method: &str, n_r: f64, max_n_c: f64, n_r_sd: f64) -> SuiteCell {
+        SuiteCell { task: "own".into(), method: method.into(), label: method.into(), n_r, max_n_c, n_r_sd }
+    }
+
+    #[test]
+    fn a_reference_beaten_beyond_the_seed_spread_is_marked_weak_not_shared() {
+        let planner = cell(PLANNER_ID, 0.164, 0.0, 0.0);
+        let share = |b: SuiteCell, p: &SuiteCell| share_of_reference(Some(&b), Some(p));
+        assert!(share(cell("fb+plan", 0.477, 0.5, 0.05), &planner).starts_with("reference weak (0.164"));
+        // Within the spread: a share, even above 100 %.
+        assert_eq!(share(cell("fb+plan", 0.17, 0.5, 0.05), &planner), "104 %");
+        assert_eq!(share(cell("fb+plan", 0.5, 0.5, 0.0), &cell(PLANNER_ID, 0.8, 0.0, 0.0)), "62 %");
+        assert!(share(cell("fb", 0.5, 0.5, 0.0), &cell(PLANNER_ID, 0.9, 1.5, 0.0))
+            .starts_with("reference unsafe"));
+        assert_eq!(share_of_reference(None, Some(&planner)), "none safe");
+        assert_eq!(share_of_reference(Some(&planner), None), "-");
+    }
 }
