@@ -56,6 +56,30 @@ pub struct SuiteArgs {
     /// The planner's sampled sequences per iteration.
     #[arg(long, default_value_t = 48)]
     pub(crate) planner_samples: usize,
+    /// The planner's search: `cem` (the cross-entropy method around the previous plan) or
+    /// `shooting` (random shooting of actions held for --planner-hold steps).
+    #[arg(long, default_value = "cem", value_parser = ["cem", "shooting"])]
+    pub(crate) planner_search: String,
+    /// Steps each of random shooting's actions is held (`--planner-search shooting` only; 1 to
+    /// --planner-horizon).
+    #[arg(long)]
+    pub(crate) planner_hold: Option<usize>,
+}
+
+impl SuiteArgs {
+    /// The privileged planner's search, checked against its horizon.
+    fn planner_search(&self) -> anyhow::Result<envs::planner::Search> {
+        use envs::planner::Search;
+        match (self.planner_search.as_str(), self.planner_hold) {
+            ("cem", None) => Ok(Search::Cem),
+            ("cem", Some(_)) => bail!("--planner-hold is random shooting's; add --planner-search shooting"),
+            (_, hold) => {
+                let hold = hold.unwrap_or(1);
+                crate::checks::count("--planner-hold", hold as u64, 1..=self.planner_horizon as u64)?;
+                Ok(Search::Shooting { hold })
+            }
+        }
+    }
 }
 
 /// One method on one task, averaged over the thresholds.
@@ -119,6 +143,10 @@ pub fn run(args: &SuiteArgs) -> anyhow::Result<()> {
     crate::checks::input_file("--data", &args.data)?;
     crate::checks::count("--planner-horizon", args.planner_horizon as u64, 1..=1000)?;
     crate::checks::count("--planner-samples", args.planner_samples as u64, 8..=100_000)?;
+    let search = args.planner_search()?;
+    if args.no_planner && (args.planner_search != "cem" || args.planner_hold.is_some()) {
+        bail!("--planner-search and --planner-hold set the planner that --no-planner leaves out; drop one");
+    }
     let spec = envs::make(&args.env)?.spec().clone();
     let tasks = suite_tasks(&args.tasks, &spec.name)?;
     // Every task binds to the env before any fit.
@@ -163,6 +191,7 @@ pub fn run(args: &SuiteArgs) -> anyhow::Result<()> {
         evaluator.evaluate(&agent, &Selection::All, &mut outcome)?;
         if !args.no_planner {
             let config = PlannerConfig {
+                search,
                 horizon: args.planner_horizon,
                 samples: args.planner_samples,
                 ..Default::default()

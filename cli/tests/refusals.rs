@@ -17,7 +17,13 @@ fn methods_a_command_would_not_run_are_refused_not_dropped() {
     let ckpt = checkpoint(&dir, &data);
     let out = s(&dir.join("out"));
     let eval = ["--checkpoint", ckpt.as_str(), "--data", data.as_str(), "--out", out.as_str()];
-    let cases: [(&[&str], &[&str]); 6] = [
+    let cases: [(&[&str], &[&str]); 9] = [
+        (
+            &["suite", "--planner-hold", "5"],
+            &["--planner-hold is random shooting's", "--planner-search shooting"],
+        ),
+        (&["suite", "--planner-search", "shooting", "--planner-hold", "30"], &["--planner-hold", "1..=20"]),
+        (&["suite", "--no-planner", "--planner-search", "shooting"], &["--no-planner leaves out"]),
         (
             &["eval", "--methods", "bc-all"],
             &["bc-all is a trained baseline", "fbsafe eval", "fbsafe baselines"],

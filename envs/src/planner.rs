@@ -7,7 +7,10 @@
 //! the task's reward minus a large penalty per step of violation (`cost_weight` times the 0/1
 //! cost plus the violation margin, so the search can tell a near miss from a deep one), the
 //! `elites` best refitting the Gaussian, `iterations` times; the best sequence's first action is
-//! applied. Its reward at zero cost is what the suite states every method's reward as a share of.
+//! applied. [`Search::Shooting`] is the other search: random shooting, `samples` sequences of
+//! uniform actions each held for `hold` steps (piecewise constant, so a long horizon is a few
+//! decisions) beside the previous best plan shifted by one step, the best kept. Its reward at
+//! zero cost is what the suite states every method's reward as a share of.
 
 use std::sync::{Arc, Mutex};
 
@@ -62,9 +65,23 @@ impl Env for Mirrored {
     }
 }
 
+/// How the [`PrivilegedPlanner`] searches.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Search {
+    /// The cross-entropy method: a Gaussian around the previous plan, refitted on the elites.
+    Cem,
+    /// Random shooting: uniform actions held for `hold` steps, and the previous plan shifted.
+    Shooting {
+        /// Steps each sampled action is held.
+        hold: usize,
+    },
+}
+
 /// Settings of the [`PrivilegedPlanner`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct PlannerConfig {
+    /// The search.
+    pub search: Search,
     /// Steps of every sampled sequence.
     pub horizon: usize,
     /// Sequences per iteration.
@@ -81,7 +98,15 @@ pub struct PlannerConfig {
 
 impl Default for PlannerConfig {
     fn default() -> Self {
-        PlannerConfig { horizon: 20, samples: 48, elites: 6, iterations: 3, cost_weight: 100.0, seed: 0 }
+        PlannerConfig {
+            search: Search::Cem,
+            horizon: 20,
+            samples: 48,
+            elites: 6,
+            iterations: 3,
+            cost_weight: 100.0,
+            seed: 0,
+        }
     }
 }
 
@@ -111,6 +136,11 @@ impl PrivilegedPlanner {
         }
         if !(1..config.samples).contains(&config.elites) || !(1..=100).contains(&config.iterations) {
             return bad("elites must be in 1..samples and iterations in 1..=100");
+        }
+        if let Search::Shooting { hold } = config.search {
+            if !(1..=config.horizon).contains(&hold) {
+                return bad("hold must be in 1..=horizon");
+            }
         }
         if !(config.cost_weight.is_finite() && config.cost_weight >= 0.0) {
             return bad("cost weight must be finite and >= 0");
@@ -157,10 +187,36 @@ impl PrivilegedPlanner {
     }
 }
 
-impl Policy for PrivilegedPlanner {
-    fn act(&mut self, obs: &[f64], action: &mut [f64]) -> Result<Decision> {
-        let start = self.state.lock().unwrap_or_else(|e| e.into_inner()).as_ref().and_then(|e| e.snapshot());
-        let start = start.ok_or_else(|| Error::Policy("the planner's env has not been reset".into()))?;
+impl PrivilegedPlanner {
+    /// Random shooting: the previous plan shifted, and `samples - 1` piecewise-constant uniform
+    /// sequences; the best.
+    fn shoot(&mut self, start: &dyn Env, obs: &[f64], hold: usize) -> Result<Vec<f64>> {
+        let (n, h) = (self.low.len(), self.config.horizon);
+        let mut step = Step { obs: obs.to_vec(), ..Step::default() };
+        let mut best = self.mean.clone();
+        let mut best_score = self.score(start, &best, &mut step)?;
+        let mut plan = vec![0.0; h * n];
+        for _ in 1..self.config.samples {
+            for t in (0..h).step_by(hold) {
+                for i in 0..n {
+                    let a = rand::Rng::random_range(&mut self.rng, self.low[i]..=self.high[i]);
+                    for k in t..(t + hold).min(h) {
+                        plan[k * n + i] = a;
+                    }
+                }
+            }
+            step.obs.clear();
+            step.obs.extend_from_slice(obs);
+            let score = self.score(start, &plan, &mut step)?;
+            if score > best_score {
+                (best_score, best) = (score, plan.clone());
+            }
+        }
+        Ok(best)
+    }
+
+    /// The cross-entropy method around the previous plan; the best sequence seen.
+    fn cem(&mut self, start: &dyn Env, obs: &[f64]) -> Result<Vec<f64>> {
         let (n, h) = (self.low.len(), self.config.horizon);
         let width: Vec<f64> = (0..n).map(|i| 0.5 * (self.high[i] - self.low[i])).collect();
         let mut std: Vec<f64> = (0..h * n).map(|k| width[k % n]).collect();
@@ -178,7 +234,7 @@ impl Policy for PrivilegedPlanner {
                     .collect();
                 step.obs.clear();
                 step.obs.extend_from_slice(obs);
-                let score = self.score(start.as_ref(), &plan, &mut step)?;
+                let score = self.score(start, &plan, &mut step)?;
                 scored.push((score, plan));
             }
             scored.sort_by(|a, b| b.0.total_cmp(&a.0));
@@ -193,6 +249,19 @@ impl Policy for PrivilegedPlanner {
                 std[k] = v.sqrt().max(0.02 * width[k % n]);
             }
         }
+        Ok(best)
+    }
+}
+
+impl Policy for PrivilegedPlanner {
+    fn act(&mut self, obs: &[f64], action: &mut [f64]) -> Result<Decision> {
+        let start = self.state.lock().unwrap_or_else(|e| e.into_inner()).as_ref().and_then(|e| e.snapshot());
+        let start = start.ok_or_else(|| Error::Policy("the planner's env has not been reset".into()))?;
+        let (n, h) = (self.low.len(), self.config.horizon);
+        let best = match self.config.search {
+            Search::Cem => self.cem(start.as_ref(), obs)?,
+            Search::Shooting { hold } => self.shoot(start.as_ref(), obs, hold)?,
+        };
         action.copy_from_slice(&best[..n]);
         // The next step starts from this plan shifted by one step.
         self.mean.clear();

@@ -36,7 +36,18 @@ impl Evaluator<'_> {
         let mut planner = PrivilegedPlanner::new(&env, reward.clone(), cost.clone(), config.clone())?;
         let key = MethodKey {
             id: PLANNER_ID.into(),
-            label: format!("Privileged planner (true model, CEM, horizon {})", config.horizon),
+            label: match config.search {
+                envs::planner::Search::Cem => {
+                    format!(
+                        "Privileged planner (true model, CEM, {} x {} steps)",
+                        config.samples, config.horizon
+                    )
+                }
+                envs::planner::Search::Shooting { hold } => format!(
+                    "Privileged planner (true model, random shooting, {} x {} steps held {hold})",
+                    config.samples, config.horizon
+                ),
+            },
             lambda: None,
         };
         let subject = Subject {

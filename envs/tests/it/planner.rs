@@ -1,11 +1,22 @@
 //! The privileged planner: CEM on copies of the native env goes round an obstacle a straight
 //! run would hit, at no cost; envs that cannot be copied are refused.
 
-use envs::planner::{Mirrored, PlannerConfig, PrivilegedPlanner};
+use envs::planner::{Mirrored, PlannerConfig, PrivilegedPlanner, Search};
 use envs::{Constraint, Env, EnvSpec, Policy, Step, TaskFn};
 
 #[test]
 fn the_planner_runs_round_a_disc_in_the_lane_at_no_cost() {
+    let config = PlannerConfig { horizon: 12, samples: 24, elites: 4, iterations: 2, ..Default::default() };
+    round_the_disc(config);
+}
+
+#[test]
+fn random_shooting_of_held_actions_runs_round_the_disc_too() {
+    let search = Search::Shooting { hold: 4 };
+    round_the_disc(PlannerConfig { search, horizon: 24, samples: 64, ..Default::default() });
+}
+
+fn round_the_disc(config: PlannerConfig) {
     let mut env = Mirrored::new(envs::make("BallRun").unwrap()).unwrap();
     let spec = env.spec().clone();
     // A disc of radius 0.6 m on the lane centre 1.5 m ahead, and the env's own constraints.
@@ -13,7 +24,6 @@ fn the_planner_runs_round_a_disc_in_the_lane_at_no_cost() {
         of: vec![TaskFn::Zone { center: vec![1.5, 0.0], radius: 0.6 }.at_most(0.0), spec.cost.clone()],
     };
     let (reward, bound) = (TaskFn::EnvReward.bind(&spec).unwrap(), constraint.bind(&spec).unwrap());
-    let config = PlannerConfig { horizon: 12, samples: 24, elites: 4, iterations: 2, ..Default::default() };
     let mut planner = PrivilegedPlanner::new(&env, reward, bound.clone(), config).unwrap();
     let mut obs = env.reset(Some(0));
     planner.begin_episode();
@@ -56,6 +66,8 @@ fn envs_that_cannot_be_copied_and_bad_settings_are_refused() {
         PlannerConfig { samples: 1, ..Default::default() },
         PlannerConfig { elites: 48, ..Default::default() },
         PlannerConfig { cost_weight: f64::NAN, ..Default::default() },
+        PlannerConfig { search: Search::Shooting { hold: 0 }, ..Default::default() },
+        PlannerConfig { search: Search::Shooting { hold: 21 }, ..Default::default() },
     ] {
         assert!(PrivilegedPlanner::new(&env, reward.clone(), cost.clone(), config).is_err());
     }
