@@ -62,6 +62,10 @@ pub struct RunArgs {
     /// can so be run a part at a time, its cheap methods first.
     #[arg(long, value_delimiter = ',')]
     only: Vec<String>,
+    /// Run only the evaluations and baselines of these training seeds (of 0..train_seeds) and
+    /// the jobs they read; with --only, both apply. The merged report waits for a full run.
+    #[arg(long, value_delimiter = ',')]
+    only_seeds: Vec<u64>,
 }
 
 /// Arguments of `fbsafe grid job`.
@@ -165,6 +169,7 @@ pub fn run(cmd: &GridCommand) -> anyhow::Result<()> {
                 }
             }
             let plan = if args.only.is_empty() { plan } else { plan.only(&args.only)? };
+            let plan = if args.only_seeds.is_empty() { plan } else { plan.only_seeds(&args.only_seeds)? };
             let done = done(&plan, &root);
             let is_todo =
                 |j: &plan::Job| plan.jobs.iter().position(|x| x.id == j.id).is_some_and(|i| !done[i]);

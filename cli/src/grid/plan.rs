@@ -146,10 +146,35 @@ impl Plan {
                 m.split(',').any(|id| only.iter().any(|o| crate::methods::id_matches(o, id)))
             })
         };
+        Ok(self.keep(evaluates))
+    }
+
+    /// The evaluations and baselines of these training seeds and the jobs they read
+    /// (`grid run --only-seeds`).
+    pub fn only_seeds(&self, seeds: &[u64]) -> anyhow::Result<Plan> {
+        if let Some(bad) = seeds.iter().find(|&&s| s >= self.spec.train_seeds) {
+            anyhow::bail!(
+                "--only-seeds {bad}: the grid's training seeds are 0..={}",
+                self.spec.train_seeds - 1
+            );
+        }
+        // A job's label names its training seed: `TASK-METHOD[-kappaK]-seedN[-uU][-in-ENV]`.
+        let of_seed = |j: &Job| {
+            j.label.split('-').any(|part| {
+                part.strip_prefix("seed")
+                    .and_then(|n| n.parse::<u64>().ok())
+                    .is_some_and(|n| seeds.contains(&n))
+            })
+        };
+        Ok(self.keep(of_seed))
+    }
+
+    /// The evaluations and baselines `wanted` keeps, and every job they read.
+    fn keep(&self, wanted: impl Fn(&Job) -> bool) -> Plan {
         let mut wanted: Vec<bool> = self
             .jobs
             .iter()
-            .map(|j| matches!(j.stage, Stage::Eval | Stage::Baselines) && evaluates(j))
+            .map(|j| matches!(j.stage, Stage::Eval | Stage::Baselines) && wanted(j))
             .collect();
         // Dependencies come first in the plan: one pass from the end adds them all.
         for i in (0..self.jobs.len()).rev() {
@@ -162,7 +187,7 @@ impl Plan {
             }
         }
         let jobs = self.jobs.iter().zip(&wanted).filter(|(_, w)| **w).map(|(j, _)| j.clone()).collect();
-        Ok(Plan { name: self.name.clone(), spec: self.spec.clone(), jobs })
+        Plan { name: self.name.clone(), spec: self.spec.clone(), jobs }
     }
 
     /// The jobs of one stage, in plan order.
@@ -219,5 +244,21 @@ kappas = [10, 20]"#,
         assert_ne!(ids(&plan, Stage::Pretrain), ids(&changed, Stage::Pretrain));
         assert_ne!(ids(&plan, Stage::Eval), ids(&changed, Stage::Eval), "eval reads the new checkpoints");
         assert_eq!(ids(&plan, Stage::Baselines), ids(&changed, Stage::Baselines));
+    }
+
+    #[test]
+    fn only_seeds_keeps_the_jobs_of_those_training_seeds_and_what_they_read() {
+        let plan = Plan::new(&spec(), None).unwrap();
+        let part = plan.only_seeds(&[1]).unwrap();
+        let finals: Vec<&Job> =
+            part.jobs.iter().filter(|j| matches!(j.stage, Stage::Eval | Stage::Baselines)).collect();
+        assert!(!finals.is_empty() && finals.iter().all(|j| j.label.contains("-seed1")), "{finals:?}");
+        assert_eq!(part.stage(Stage::Data).len(), 2, "the data both read");
+        assert!(part.stage(Stage::Pretrain).iter().all(|j| j.label.contains("seed1")));
+        assert!(part.stage(Stage::Report).is_empty(), "the report waits for a full run");
+        let both = plan.only(&["bc-all".to_string()]).unwrap().only_seeds(&[0]).unwrap();
+        assert!(both.stage(Stage::Baselines).iter().all(|j| j.label.contains("bc-all-seed0")));
+        let refused = format!("{:#}", plan.only_seeds(&[2]).unwrap_err());
+        assert!(refused.contains("--only-seeds 2") && refused.contains("0..=1"), "{refused}");
     }
 }
