@@ -33,7 +33,7 @@ BOUNDS = [(0.9, 1.0), (0, 0.3), (0, 0.3), (0, 0.2), (0, 3), (0, 0.95), (-1, 1), 
 # more (symmetric drive, no slip) lost the first round of cross-validation (on the held random,
 # periodic and Ornstein-Uhlenbeck recordings: mean left-out loss 0.071 and 0.034 against the
 # full form's 0.026) and are not tried again.
-FIXED = {"drive_back": None, "steer_lag": 0.0, "slip": 0.0, "slip_speed": 0.0}
+FIXED = {"steer_lag": 0.0, "slip_speed": 0.0}
 FORMS = {
     "full": NAMES,
     "slip without speed term": [n for n in NAMES if n != "slip_speed"],
@@ -91,11 +91,11 @@ def simulate(z, acts, first, dt=1 / 30):
 
 
 def full(free, values):
-    """All eight coefficients from the free ones' values (a fixed drive_back follows drive)."""
+    """All eight coefficients from the free ones' values, the others at their FIXED values."""
     z = dict(zip(free, values))
     for name in NAMES:
         if name not in z:
-            z[name] = z["drive"] if name == "drive_back" else FIXED[name]
+            z[name] = FIXED[name]
     return [z[n] for n in NAMES]
 
 

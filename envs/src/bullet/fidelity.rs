@@ -153,7 +153,7 @@ pub fn native(task: &str) -> Option<Box<dyn Replay>> {
 /// One recorded episode replayed open loop.
 #[derive(Clone, Debug, PartialEq)]
 pub struct EpisodeReplay {
-    /// Recorded steps, and the steps the native env ran before it ended (at most as many).
+    /// Steps of the recorded episode.
     pub recorded_steps: usize,
     /// Steps the native env ran before it ended or the recording did.
     pub native_steps: usize,
