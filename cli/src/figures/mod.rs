@@ -10,6 +10,7 @@ use anyhow::Context;
 use envs::Constraint;
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use plotters_backend::DrawingErrorKind;
 
 use crate::eval::{Summary, Trace};
 
@@ -173,8 +174,27 @@ pub(crate) fn atomically(path: &Path, draw: impl FnOnce(&Path) -> anyhow::Result
     result
 }
 
-fn plot_err(e: impl std::fmt::Display) -> anyhow::Error {
-    anyhow::anyhow!("drawing a figure: {e}")
+/// The bitmap backend's error (plotters does not re-export its name).
+type BitmapError = <BitMapBackend<'static> as DrawingBackend>::ErrorType;
+
+/// A drawing error in words: plotters' bitmap backend displays its errors in Rust's debug form
+/// (`ImageError(IoError(Custom { .. }))`), so its causes are named here.
+fn plot_err<E: std::error::Error + Send + Sync + 'static>(e: DrawingAreaErrorKind<E>) -> anyhow::Error {
+    let detail = match &e {
+        DrawingAreaErrorKind::BackendError(DrawingErrorKind::DrawingError(inner)) => {
+            match (inner as &dyn std::any::Any).downcast_ref::<BitmapError>() {
+                Some(BitmapError::IOError(io)) => io.to_string(),
+                Some(BitmapError::ImageError(image)) => image.to_string(),
+                Some(BitmapError::InvalidBuffer) => "the pixel buffer has the wrong size".to_string(),
+                None => inner.to_string(),
+            }
+        }
+        DrawingAreaErrorKind::BackendError(DrawingErrorKind::FontError(font)) => {
+            format!("loading a font: {font}")
+        }
+        other => other.to_string(),
+    };
+    anyhow::anyhow!("drawing a figure: {detail}")
 }
 
 /// A chart on `area` with the figures' common caption, margin and label areas.
@@ -329,4 +349,24 @@ fn sweep_points(rows: &[Summary]) -> Vec<(f64, f64, f64)> {
         .collect();
     points.sort_by(|a, b| a.0.total_cmp(&b.0));
     points
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_drawing_error_is_said_in_words_not_in_rusts_debug_form() {
+        let full = std::io::Error::new(std::io::ErrorKind::StorageFull, "No space left on device");
+        let e =
+            DrawingAreaErrorKind::BackendError(DrawingErrorKind::DrawingError(BitmapError::IOError(full)));
+        let text = plot_err(e).to_string();
+        assert_eq!(text, "drawing a figure: No space left on device");
+        let io = std::io::Error::new(std::io::ErrorKind::PermissionDenied, "Permission denied");
+        let image = BitmapError::ImageError(io.into());
+        let text =
+            plot_err(DrawingAreaErrorKind::BackendError(DrawingErrorKind::DrawingError(image))).to_string();
+        assert!(!text.contains("ImageError(") && !text.contains("Custom {"), "{text}");
+        assert!(text.contains("Permission denied"), "{text}");
+    }
 }
