@@ -85,6 +85,11 @@ fn dsrl_collection_writes_the_file_its_figures_and_a_reusable_cache() {
     let (ok, _, err) = fbsafe(&car);
     assert!(!ok && err.contains("a run of BallRun"), "{err}");
     assert!(!other.exists());
+    // Other settings are named, each with the cached and the asked value.
+    let mut seeded = args.clone();
+    seeded.extend(["--seed", "7"]);
+    let (ok, _, err) = fbsafe(&seeded);
+    assert!(!ok && err.contains("trained with other settings (config.seed 0 (this run: 7))"), "{err}");
     if let Some(py) = python() {
         let code = "import h5py, sys; f = h5py.File(sys.argv[1]); print(sorted(f.keys()), f['rewards'].shape[0], f['costs'].dtype)";
         let o = Command::new(py).args(["-c", code, out_s]).output().unwrap();

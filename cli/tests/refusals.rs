@@ -255,6 +255,8 @@ fn grid_files_that_could_never_finish_are_refused_when_planned() {
         ("kappas = [10, 20, 10]", "kappas: 10 is listed twice"),
         ("tasks = [\"BallRun\", \"BallRun\"]", "tasks: BallRun is listed twice"),
         ("[data]\nbehaviour = \"bogus\"", "data.behaviour \"bogus\""),
+        // The grid writes --steps from `updates`; the parser kept the last of the two.
+        ("[pretrain]\nsteps = 4", "--steps is set twice"),
     ];
     let kappas: Vec<String> = (1..=80).map(|k| k.to_string()).collect();
     let huge = format!("train_seeds = 100\nkappas = [{}]\nmethods = [\"fb\", \"cpq\"]", kappas.join(", "));

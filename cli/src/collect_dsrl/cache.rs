@@ -66,10 +66,28 @@ pub(super) fn load(dir: &Path, key: &CacheKey) -> anyhow::Result<Option<(Vec<Dat
         bail!(
             "--cache {}: trained with other settings ({}); delete it or name another",
             dir.display(),
-            serde_json::to_string(&meta.key.config)?
+            differences(&serde_json::to_value(&meta.key)?, &serde_json::to_value(key)?, "").join(", ")
         );
     }
     Ok(Some((episodes, meta)))
+}
+
+/// The settings where `cached` and `wanted` differ, as `path cached (this run: wanted)`.
+fn differences(cached: &serde_json::Value, wanted: &serde_json::Value, path: &str) -> Vec<String> {
+    use serde_json::Value;
+    match (cached, wanted) {
+        (Value::Object(a), Value::Object(b)) => {
+            let keys: std::collections::BTreeSet<&String> = a.keys().chain(b.keys()).collect();
+            let at = |k: &str| if path.is_empty() { k.to_string() } else { format!("{path}.{k}") };
+            keys.into_iter()
+                .flat_map(|k| {
+                    differences(a.get(k).unwrap_or(&Value::Null), b.get(k).unwrap_or(&Value::Null), &at(k))
+                })
+                .collect()
+        }
+        (a, b) if a == b => Vec::new(),
+        (a, b) => vec![format!("{path} {a} (this run: {b})")],
+    }
 }
 
 /// Writes the cache: the episodes first, `run.json` (what marks the cache complete) last and

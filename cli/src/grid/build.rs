@@ -4,7 +4,7 @@
 //! the report over all of them. Every job's command line is parsed by the binary's own parser
 //! here, so a bad key of the grid file is refused before any job runs.
 
-use anyhow::Context;
+use anyhow::{bail, Context};
 
 use super::plan::{Job, Plan, Stage};
 use super::spec::GridSpec;
@@ -54,10 +54,26 @@ impl Builder {
         if matches!(stage, Stage::Data | Stage::FitCost | Stage::Pretrain | Stage::Eval | Stage::Baselines) {
             args.extend(["--threads".to_string(), self.threads.clone()]);
         }
+        if let Some(flag) = given_twice(&args) {
+            bail!(
+                "job {label} ({}): {flag} is set twice on its command line: a section's key `{}` repeats \
+                 a setting the grid writes itself (its own keys, such as `updates`, `transitions`, \
+                 `seed`, `kappas`); set it there and remove the key",
+                stage.name(),
+                flag.trim_start_matches('-').replace('-', "_")
+            );
+        }
         crate::check_command_line(&args).with_context(|| format!("job {label} ({})", stage.name()))?;
         self.jobs.push(Job { id: id.clone(), stage, label, args, deps });
         Ok((id, path))
     }
+}
+
+/// The first flag that appears twice in `args` (the parser keeps the last, so one of the two
+/// settings would be dropped without a word).
+fn given_twice(args: &[String]) -> Option<&str> {
+    let mut seen = std::collections::BTreeSet::new();
+    args.iter().filter(|a| a.starts_with("--")).find(|a| !seen.insert(a.as_str())).map(String::as_str)
 }
 
 /// The suffix of a job scored in `env` rather than in the task itself.
