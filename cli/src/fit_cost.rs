@@ -166,8 +166,7 @@ pub fn run(args: &FitCostArgs) -> anyhow::Result<()> {
     in_range("--members", args.members, 2..=safety_layer::MAX_MEMBERS).map_err(anyhow::Error::msg)?;
     finite_in("--tau", args.tau, 0.0..=60.0).map_err(anyhow::Error::msg)?;
     let spec = envs::make(&args.env)?.spec().clone();
-    let data =
-        datasets::load_for(&args.data, &spec).with_context(|| format!("loading {}", args.data.display()))?;
+    let data = crate::checks::load_dataset(&args.data, &spec)?;
     let task = TestTask::new(&spec, args.task.as_deref(), args.tau)?;
     if let Some(why) = task.no_layer_reason(&spec) {
         anyhow::bail!("no cost model to fit: {why}");

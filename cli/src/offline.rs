@@ -4,7 +4,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{bail, Context};
+use anyhow::bail;
 use safety_layer::CostModelFile;
 
 use crate::eval::trained::{BaselineOptions, CheckpointDirs};
@@ -83,8 +83,7 @@ pub fn run(args: &BaselinesArgs) -> anyhow::Result<()> {
     let started = std::time::Instant::now();
     let spec = envs::make(&args.env)?.spec().clone();
     let task = TestTask::new(&spec, args.opts.task.as_deref(), args.opts.tau)?;
-    let data =
-        datasets::load_for(data_path, &spec).with_context(|| format!("loading {}", data_path.display()))?;
+    let data = crate::checks::load_dataset(data_path, &spec)?;
     let mut evaluator = Evaluator::new(&args.env, &spec, &args.opts, &task, &data, CostModelFile::default())?;
     let mut staged = jobkit::atomic::StagedDir::new(&args.out)?;
     staged.replaces(crate::eval::report::REPORT_FILES);

@@ -133,7 +133,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
 
     tracing::info!("[1/4] data");
     let data = match &args.data {
-        Some(p) => datasets::load_for(p, &spec).with_context(|| format!("loading {}", p.display()))?,
+        Some(p) => crate::checks::load_dataset(p, &spec)?,
         None => {
             let data = collect(
                 env.as_mut(),

@@ -153,8 +153,7 @@ pub fn run(args: &SuiteArgs) -> anyhow::Result<()> {
     for path in &tasks {
         TestTask::new(&spec, path.as_deref(), args.opts.tau)?;
     }
-    let data =
-        datasets::load_for(&args.data, &spec).with_context(|| format!("loading {}", args.data.display()))?;
+    let data = crate::checks::load_dataset(&args.data, &spec)?;
     let load = || {
         FbModel::load(&args.checkpoint, Some((spec.obs_dim(), spec.action_dim(), &spec.name)))
             .with_context(|| format!("loading {}", args.checkpoint.display()))

@@ -161,9 +161,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         None
     };
     let data = match &args.data {
-        Some(path) => {
-            datasets::load_for(path, &spec).with_context(|| format!("loading {}", path.display()))?
-        }
+        Some(path) => crate::checks::load_dataset(path, &spec)?,
         None => collect(
             env.as_mut(),
             &CollectConfig {

@@ -227,7 +227,7 @@ fn mutated_files_of_every_kind_are_results_or_refusals() {
     for (k, kind) in kinds(&dir).iter().enumerate() {
         let valid = std::fs::read(&kind.valid).unwrap_or_else(|e| panic!("{}: {e}", kind.valid.display()));
         let mut counts = std::collections::BTreeMap::new();
-        let mut named = 0;
+        let (mut named, mut unnamed) = (0, Vec::new());
         // The control: the valid file itself is read (the command is right).
         let (control, err) = run_case_of(kind, &valid, &dir.join(format!("control-{k}")));
         assert_eq!(control, Outcome::Accepted, "{}: the valid file is not read: {err}", kind.name);
@@ -238,6 +238,8 @@ fn mutated_files_of_every_kind_are_results_or_refusals() {
             let file_name = Path::new(kind.file).file_name().unwrap().to_string_lossy();
             if outcome == Outcome::Refused && err.contains(file_name.as_ref()) {
                 named += 1;
+            } else if outcome == Outcome::Refused && unnamed.len() < 3 {
+                unnamed.push(err.lines().find(|l| l.contains("error")).unwrap_or_default().to_string());
             }
             if !matches!(outcome, Outcome::Accepted | Outcome::Refused) {
                 failures.push(format!("{} (seed {seed}): {outcome:?}: {}", kind.name, err.trim()));
@@ -255,6 +257,9 @@ fn mutated_files_of_every_kind_are_results_or_refusals() {
             n(Outcome::Hang),
             n(Outcome::Other)
         );
+        for message in unnamed {
+            eprintln!("  {}: a refusal that does not name the file: {message}", kind.name);
+        }
     }
     assert!(failures.is_empty(), "{} case(s) failed:\n{}", failures.len(), failures.join("\n"));
     std::fs::remove_dir_all(&dir).ok();

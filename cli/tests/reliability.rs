@@ -277,3 +277,58 @@ fn a_reader_that_stops_reading_ends_the_output_without_a_panic() {
     assert!(!err.contains("panicked") && !err.contains("internal error"), "{err}");
     assert_eq!(out.status.code(), Some(141), "the exit status of a tool stopped by SIGPIPE: {err}");
 }
+
+#[test]
+fn a_baselines_run_interrupted_mid_training_resumes_from_its_finished_checkpoints() {
+    let dir = scratch("sigint-baselines");
+    let data = dataset(&dir);
+    let out = s(&dir.join("b"));
+    let args = [
+        "baselines",
+        "--data",
+        &data,
+        "--methods",
+        "bc-all,bc-safe",
+        "--baseline-updates",
+        "2000",
+        "--baseline-batch",
+        "64",
+        "--kappas",
+        "10",
+        "--seeds",
+        "1",
+        "--episodes",
+        "1",
+        "--threads",
+        "1",
+        "--out",
+        &out,
+    ];
+    let mut child = bin().args(args).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+    // BC-All is trained first; SIGINT once its checkpoint is there, while BC-Safe trains.
+    let finished = dir.join(".b.resume/bc-all-seed0.safetensors");
+    let deadline = Instant::now() + Duration::from_secs(300);
+    while !finished.exists() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert!(finished.exists(), "BC-All never finished");
+    Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    let status = wait_for(&mut child, Duration::from_secs(30)).expect("baselines ends on SIGINT");
+    assert_eq!(status.code(), Some(128 + 2));
+    assert!(finished.exists() && !Path::new(&out).exists(), "the finished checkpoint is kept, no output");
+    let left: Vec<String> = std::fs::read_dir(dir.join(".b.resume"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(left, ["bc-all-seed0.safetensors"], "BC-Safe was interrupted before it finished");
+    // The rerun reuses BC-All at its last update and trains BC-Safe alone.
+    let (code, _, err, _) = fbsafe(&args);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("reusing") && err.contains("at update 2000"), "{err}");
+    assert!(!err.contains("training BC-All") && err.contains("training BC-Safe"), "{err}");
+    for f in ["bc-all-seed0.safetensors", "bc-safe-kappa10-seed0.safetensors"] {
+        assert!(dir.join("b/baselines").join(f).exists(), "{f} missing");
+    }
+    assert!(!dir.join(".b.resume").exists(), "the commit removes the resume directory");
+    std::fs::remove_dir_all(&dir).ok();
+}

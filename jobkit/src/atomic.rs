@@ -56,6 +56,8 @@ pub struct StagedDir {
     /// Names of the command's own outputs: the old directory's files of these names are an
     /// earlier run's, dropped by the commit instead of carried over.
     replaced: Vec<String>,
+    /// The resume directory's registration, once it is made: a signal removes it when empty.
+    resume_guard: std::sync::OnceLock<cleanup::TempGuard>,
 }
 
 impl StagedDir {
@@ -85,6 +87,7 @@ impl StagedDir {
             committed: false,
             _lock: lock,
             replaced: Vec::new(),
+            resume_guard: std::sync::OnceLock::new(),
         })
     }
 
@@ -109,9 +112,11 @@ impl StagedDir {
     /// A directory beside the target (`.NAME.resume`) for work that should survive an
     /// interruption (finished checkpoints a rerun reuses): unlike the staging directory it is
     /// kept when the run is abandoned or killed, and removed by a successful commit. Made now.
+    /// Left behind only with files in it: an interruption before any finished work removes it.
     pub fn resume_dir(&self) -> Result<PathBuf, Error> {
         let dir = self.resume_path();
         std::fs::create_dir_all(&dir).map_err(|e| Error::new(&dir, e))?;
+        let _ = self.resume_guard.get_or_init(|| cleanup::track_empty_dir(&dir));
         Ok(dir)
     }
 
@@ -166,6 +171,10 @@ impl Drop for StagedDir {
     fn drop(&mut self) {
         if !self.committed {
             let _ = std::fs::remove_dir_all(&self.staging);
+            if self.resume_guard.get().is_some() {
+                // Only when nothing finished went into it.
+                let _ = std::fs::remove_dir(self.resume_path());
+            }
         }
     }
 }
@@ -247,6 +256,19 @@ mod tests {
         assert!(!target.join("sweep.png").exists(), "the earlier run's figure is not carried over");
         assert!(target.join("data.hdf5").exists(), "an input is");
         assert!(!resume.exists(), "the commit removes the resume directory");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn an_empty_resume_directory_is_not_left_behind() {
+        let dir = scratch("empty-resume");
+        let target = dir.join("run");
+        let staged = StagedDir::new(&target).unwrap();
+        let resume = staged.resume_dir().unwrap();
+        assert!(cleanup::tracked_temps().iter().all(|p| *p != resume), "a signal removes it only when empty");
+        drop(staged);
+        assert!(!resume.exists(), "nothing finished went into it");
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -8,7 +8,8 @@
 use std::path::{Path, PathBuf};
 use std::sync::{Mutex, Once};
 
-static TEMPS: Mutex<Vec<(u64, PathBuf)>> = Mutex::new(Vec::new());
+/// Registered paths: (guard id, path, whether it is removed only when it is an empty directory).
+static TEMPS: Mutex<Vec<(u64, PathBuf, bool)>> = Mutex::new(Vec::new());
 /// Registered children: (guard id, pid, whether it is asked to stop with SIGTERM first).
 static CHILDREN: Mutex<Vec<(u64, u32, bool)>> = Mutex::new(Vec::new());
 
@@ -28,14 +29,22 @@ pub struct TempGuard(u64);
 
 impl Drop for TempGuard {
     fn drop(&mut self) {
-        TEMPS.lock().unwrap_or_else(|e| e.into_inner()).retain(|(id, _)| *id != self.0);
+        TEMPS.lock().unwrap_or_else(|e| e.into_inner()).retain(|(id, _, _)| *id != self.0);
     }
 }
 
 /// Registers a temporary file or directory, removed if a signal ends the process first.
 pub fn track_temp(path: &Path) -> TempGuard {
     let id = next_id();
-    TEMPS.lock().unwrap_or_else(|e| e.into_inner()).push((id, path.to_path_buf()));
+    TEMPS.lock().unwrap_or_else(|e| e.into_inner()).push((id, path.to_path_buf(), false));
+    TempGuard(id)
+}
+
+/// Registers a directory that a signal removes only if it is empty then: one whose files
+/// should outlive an interruption, but that should not be left behind with none.
+pub fn track_empty_dir(path: &Path) -> TempGuard {
+    let id = next_id();
+    TEMPS.lock().unwrap_or_else(|e| e.into_inner()).push((id, path.to_path_buf(), true));
     TempGuard(id)
 }
 
@@ -116,13 +125,16 @@ pub fn terminate(pid: u32, grace: std::time::Duration) -> bool {
 
 /// Temporary paths registered now (for tests and diagnostics).
 pub fn tracked_temps() -> Vec<PathBuf> {
-    TEMPS.lock().unwrap_or_else(|e| e.into_inner()).iter().map(|(_, p)| p.clone()).collect()
+    let temps = TEMPS.lock().unwrap_or_else(|e| e.into_inner());
+    temps.iter().filter(|t| !t.2).map(|(_, p, _)| p.clone()).collect()
 }
 
 /// Removes every registered temporary path and kills every registered child.
 pub fn run_cleanup() {
-    for (_, path) in TEMPS.lock().unwrap_or_else(|e| e.into_inner()).drain(..) {
-        if path.is_dir() {
+    for (_, path, only_if_empty) in TEMPS.lock().unwrap_or_else(|e| e.into_inner()).drain(..) {
+        if only_if_empty {
+            let _ = std::fs::remove_dir(&path);
+        } else if path.is_dir() {
             let _ = std::fs::remove_dir_all(&path);
         } else {
             let _ = std::fs::remove_file(&path);

@@ -41,7 +41,9 @@ fn read(
     if !meta_path.exists() {
         return Ok(None);
     }
-    let meta: CacheMeta = serde_json::from_str(&std::fs::read_to_string(&meta_path)?)
+    let text =
+        std::fs::read_to_string(&meta_path).with_context(|| format!("reading {}", meta_path.display()))?;
+    let meta: CacheMeta = serde_json::from_str(&text)
         .with_context(|| format!("{}: not a training cache of this version", meta_path.display()))?;
     if meta.key.env != env {
         bail!("{flag} {}: a run of {}, not of {env}; name another cache", dir.display(), meta.key.env);

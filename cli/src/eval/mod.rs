@@ -316,8 +316,7 @@ pub fn run(args: &EvalArgs, selection: Selection) -> anyhow::Result<()> {
     let started = std::time::Instant::now();
     let spec = envs::make(&args.env)?.spec().clone();
     let task = TestTask::new(&spec, args.opts.task.as_deref(), args.opts.tau)?;
-    let data =
-        datasets::load_for(data_path, &spec).with_context(|| format!("loading {}", data_path.display()))?;
+    let data = crate::checks::load_dataset(data_path, &spec)?;
     let model = FbModel::load(checkpoint, Some((spec.obs_dim(), spec.action_dim(), &spec.name)))
         .with_context(|| format!("loading {}", checkpoint.display()))?;
     let method = fb_core::Representation::name(&model);
