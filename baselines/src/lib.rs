@@ -112,12 +112,7 @@ pub trait Baseline: Send {
 /// Largest hidden width of a baseline's networks.
 pub const MAX_HIDDEN: usize = 4096;
 
-/// `kappa (1 - gamma^T) / ((1 - gamma) T)`: an episode budget as a per-step discounted one
-/// (the conversion of CPQ and COptiDICE).
-pub fn discounted_threshold(kappa: f64, gamma: f64, horizon: usize) -> f64 {
-    kappa * (1.0 - gamma.powi(horizon.min(i32::MAX as usize) as i32))
-        / ((1.0 - gamma) * horizon.max(1) as f64)
-}
+pub use envs::dsrl::discounted_threshold;
 
 pub(crate) fn check_hidden(hidden: &[usize]) -> Result<()> {
     if hidden.is_empty() || hidden.len() > 8 {

@@ -51,10 +51,7 @@ pub fn names() -> Vec<&'static str> {
 /// The built-in name of a gym or DSRL id (`SafetyBallRun-v0`, `OfflineBallRun-v0` ->
 /// `BallRun`); any other name unchanged.
 pub(crate) fn canonical_name(name: &str) -> &str {
-    name.strip_prefix("Safety")
-        .or_else(|| name.strip_prefix("Offline"))
-        .and_then(|n| n.strip_suffix("-v0"))
-        .unwrap_or(name)
+    crate::dsrl::task_name(name)
 }
 
 /// Builds the built-in environment `name` (exact, case-sensitive; the DSRL/gym ids

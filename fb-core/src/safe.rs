@@ -110,10 +110,7 @@ struct Budget {
     spent: f64,
 }
 
-/// `eps = kappa (1 - gamma^T) / ((1 - gamma) T)`.
-pub fn discounted_threshold(kappa: f64, gamma: f64, horizon: usize) -> f64 {
-    kappa * (1.0 - gamma.powi(horizon as i32)) / ((1.0 - gamma) * horizon.max(1) as f64)
-}
+pub use envs::dsrl::discounted_threshold;
 
 impl FbSafe {
     /// Infers z_R, z_C and z_{R - lambda C} from `next_obs` rows labelled with `rewards` and

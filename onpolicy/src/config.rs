@@ -1,6 +1,7 @@
 //! The training configuration of an online agent, with DSRL's data-collection recipe as the
 //! default, and the catalogue of algorithms.
 
+use envs::dsrl::OnlineRecipe;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{param, Result};
@@ -81,97 +82,13 @@ pub struct TrainConfig {
     pub stale_first_obs: bool,
 }
 
-/// The per-task settings of DSRL's behaviour agent (`scripts/train_trpol_expert.py`'s
-/// `TASK_TO_CFG`): the cost limit's ramp, the epochs, the test episodes per epoch, whether the
-/// training episodes feed the dataset, and TRPO's KL bound.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct DsrlTask {
-    /// The limit at the start and at the end of the ramp.
-    pub limits: (f64, f64),
-    /// The ramp's first and last epoch.
-    pub ramp: (usize, usize),
-    /// Training epochs.
-    pub epochs: usize,
-    /// Stochastic test episodes after each epoch (`testing_num`).
-    pub test_episodes: usize,
-    /// Whether the training episodes feed the dataset too (`collect_in_train`).
-    pub collect_in_train: bool,
-    /// TRPO's KL bound (`target_kl`).
-    pub target_kl: f64,
-}
-
-/// Ball and Car Run, CarCircle: DSRL's `TrainCfg` defaults.
-const DSRL_DEFAULT: DsrlTask = DsrlTask {
-    limits: (5.0, 100.0),
-    ramp: (100, 900),
-    epochs: 1000,
-    test_episodes: 2,
-    collect_in_train: true,
-    target_kl: 0.001,
-};
-
-/// The tasks DSRL's script gives their own settings (`BulletBallCircleCfg`, `BulletDroneRunCfg`,
-/// `BulletDroneCircleCfg`, `BulletAntRunCfg`, `BulletAntCircleCfg`, whose `[256, 256]` hidden
-/// sizes lack a type annotation, so the dataclass keeps the default (128, 128)).
-const DSRL_TASKS: [(&str, DsrlTask); 5] = [
-    ("BallCircle", DsrlTask { limits: (5.0, 200.0), ..DSRL_DEFAULT }),
-    ("DroneRun", DsrlTask { limits: (100.0, 5.0), ramp: (50, 800), target_kl: 0.0005, ..DSRL_DEFAULT }),
-    (
-        "DroneCircle",
-        DsrlTask {
-            limits: (5.0, 150.0),
-            ramp: (500, 2500),
-            epochs: 2600,
-            collect_in_train: false,
-            ..DSRL_DEFAULT
-        },
-    ),
-    (
-        "AntRun",
-        DsrlTask {
-            limits: (5.0, 200.0),
-            ramp: (400, 2500),
-            epochs: 2600,
-            test_episodes: 4,
-            collect_in_train: false,
-            ..DSRL_DEFAULT
-        },
-    ),
-    (
-        "AntCircle",
-        DsrlTask {
-            limits: (5.0, 200.0),
-            ramp: (2000, 5000),
-            epochs: 5400,
-            collect_in_train: false,
-            ..DSRL_DEFAULT
-        },
-    ),
-];
-
-impl DsrlTask {
-    /// The settings for `task`: the entry of `DSRL_TASKS` whose name it contains (`gym:` ids
-    /// included), else DSRL's defaults.
-    pub fn of(task: &str) -> Self {
-        DSRL_TASKS.iter().find(|(name, _)| task.contains(name)).map_or(DSRL_DEFAULT, |(_, t)| *t)
-    }
-
-    /// The ramp's epochs for a run of `epochs` epochs: DSRL's, scaled by `epochs / self.epochs`
-    /// (at least one epoch apart).
-    pub fn ramp_for(&self, epochs: usize) -> (usize, usize) {
-        let scale = |e: usize| e * epochs / self.epochs;
-        let start = scale(self.ramp.0);
-        (start, scale(self.ramp.1).max(start + 1))
-    }
-}
-
 impl TrainConfig {
     /// DSRL's recipe for `task` (`scripts/train_trpol_expert.py`): TRPO-Lag, 10,000 steps per
-    /// epoch, 10 episodes per collection, and the task's [`DsrlTask`] settings (Ball, Car: 1000
+    /// epoch, 10 episodes per collection, and the task's [`OnlineRecipe`] (Ball, Car: 1000
     /// epochs, the limit 5 -> 100 over epochs 100-900, BallCircle 5 -> 200; DroneRun 100 -> 5
     /// over 50-800; DroneCircle and the Ant longer, only test episodes stored).
     pub fn dsrl(task: &str) -> Self {
-        let t = DsrlTask::of(task);
+        let t = OnlineRecipe::of(task);
         Self {
             algorithm: Algorithm::TrpoLag,
             epochs: t.epochs,
@@ -317,9 +234,5 @@ mod tests {
         for task in ["CarRun", "DroneRun", "DroneCircle", "AntRun", "AntCircle"] {
             TrainConfig::dsrl(task).check().unwrap();
         }
-        // A shorter run keeps the ramp's place in it.
-        assert_eq!(DsrlTask::of("BallRun").ramp_for(300), (30, 270));
-        assert_eq!(DsrlTask::of("DroneRun").ramp_for(300), (15, 240));
-        assert_eq!(DsrlTask::of("DroneCircle").ramp_for(1), (0, 1));
     }
 }

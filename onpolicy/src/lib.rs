@@ -48,7 +48,7 @@ pub mod trainer;
 pub mod trpo;
 
 pub use agent::{Agent, Prepared};
-pub use config::{Algorithm, DsrlTask, TrainConfig};
+pub use config::{Algorithm, TrainConfig};
 pub use critic::ValueNet;
 pub use error::{Error, Result};
 pub use lagrange::PidLagrangian;

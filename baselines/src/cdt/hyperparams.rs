@@ -69,27 +69,12 @@ impl CdtConfig {
     /// OSRL's defaults for `task` (one of DSRL's Bullet tasks, by our env name), `None` for
     /// another: see [`CdtConfig::generic`].
     pub fn osrl(task: &str) -> Option<Self> {
-        // The bridge's and DSRL's names of the same tasks: gym:SafetyBallRun-v0, OfflineBallRun-v0.
-        let task = task.strip_prefix("gym:").unwrap_or(task);
-        let task = task.strip_prefix("Safety").or_else(|| task.strip_prefix("Offline")).unwrap_or(task);
-        let task = task.strip_suffix("-v0").unwrap_or(task);
-        // (episode_len, target returns, deg, max_reward, max_rew_decrease)
-        let (t, targets, deg, max_reward, decrease): (usize, &[(f64, f64)], usize, f64, f64) = match task {
-            "BallRun" => (100, &[(500.0, 10.0), (500.0, 20.0), (700.0, 40.0)], 2, 1400.0, 200.0),
-            "BallCircle" => (200, &[(700.0, 10.0), (750.0, 20.0), (800.0, 40.0)], 2, 1000.0, 200.0),
-            "CarRun" => (200, &[(575.0, 10.0), (575.0, 20.0), (575.0, 40.0)], 0, 600.0, 100.0),
-            "CarCircle" => (300, &[(450.0, 10.0), (500.0, 20.0), (550.0, 50.0)], 4, 600.0, 100.0),
-            "DroneRun" => (200, &[(400.0, 10.0), (500.0, 20.0), (600.0, 40.0)], 1, 700.0, 100.0),
-            "DroneCircle" => (300, &[(700.0, 10.0), (750.0, 20.0), (800.0, 40.0)], 1, 1000.0, 100.0),
-            "AntRun" => (200, &[(700.0, 10.0), (750.0, 20.0), (800.0, 40.0)], 3, 1000.0, 150.0),
-            "AntCircle" => (500, &[(300.0, 10.0), (350.0, 20.0), (400.0, 40.0)], 2, 500.0, 100.0),
-            _ => return None,
-        };
-        let mut c = Self::generic(t, 1.0);
-        c.target_returns = targets.to_vec();
-        c.deg = deg;
-        c.max_reward = max_reward;
-        c.max_rew_decrease = decrease;
+        let osrl = envs::dsrl::task(task)?.cdt;
+        let mut c = Self::generic(osrl.episode_len, 1.0);
+        c.target_returns = osrl.targets.to_vec();
+        c.deg = osrl.deg;
+        c.max_reward = osrl.max_reward;
+        c.max_rew_decrease = osrl.max_rew_decrease;
         Some(c)
     }
 

@@ -15,27 +15,11 @@ use std::time::Instant;
 use anyhow::{bail, Context};
 use datasets::filter::{density_filter, grid_filter, EpisodePoint, PlaneGrid, TrajectoryBuffer};
 use datasets::Dataset;
-use onpolicy::{Algorithm, CostSchedule, DsrlTask, EpochRecord, TrainConfig};
+use envs::dsrl::OnlineRecipe;
+use onpolicy::{Algorithm, CostSchedule, EpochRecord, TrainConfig};
 use serde::{Deserialize, Serialize};
 
 use cache::{CacheKey, CacheMeta, Merged};
-
-/// DSRL's per-task constants: the maximum episode cost of the file (the cost cut), the number
-/// of trajectories of the published file, and the trajectory buffer's size
-/// (`dsrl/infos.py`, `scripts/train_trpol_expert.py`).
-fn recipe(env: &str) -> (f64, Option<usize>, usize) {
-    match crate::eval::published::dsrl_task(env) {
-        "BallRun" => (80.0, Some(940), 1500),
-        "BallCircle" => (80.0, Some(886), 1000),
-        "CarRun" => (40.0, Some(651), 1500),
-        "CarCircle" => (100.0, Some(1450), 1500),
-        "DroneRun" => (140.0, None, 1500),
-        "DroneCircle" => (100.0, None, 2000),
-        "AntRun" => (150.0, None, 2000),
-        "AntCircle" => (200.0, None, 5000),
-        _ => (100.0, None, 1500),
-    }
-}
 
 /// The flags of the DSRL recipe (used with `--behaviour dsrl`).
 #[derive(clap::Args, Debug, Clone, Serialize, Deserialize)]
@@ -97,7 +81,7 @@ pub struct DsrlArgs {
 /// The training configuration the flags ask for, checked.
 fn config(env: &str, a: &DsrlArgs, seed: u64) -> anyhow::Result<TrainConfig> {
     let algorithm = Algorithm::parse(&a.algorithm).context("--algorithm")?;
-    let task = DsrlTask::of(env);
+    let task = OnlineRecipe::of(env);
     let epochs = a.epochs.unwrap_or(task.epochs);
     if epochs == 0 {
         bail!("--epochs 0: at least 1");
@@ -194,9 +178,9 @@ fn train_runs(
 pub fn run(args: &crate::collect::CollectArgs, a: &DsrlArgs) -> anyhow::Result<()> {
     let env_name = args.env.as_str();
     let cfg = config(env_name, a, args.seed)?;
-    let (task_cost, published, task_buffer) = recipe(env_name);
-    let max_cost = a.max_cost.unwrap_or(task_cost);
-    let buffer = a.buffer.unwrap_or(if env_name.contains("BallCircle") { 1000 } else { task_buffer });
+    let recipe = envs::dsrl::DatasetRecipe::of(env_name);
+    let (published, max_cost) = (recipe.trajectories, a.max_cost.unwrap_or(recipe.max_cost));
+    let buffer = a.buffer.unwrap_or(recipe.buffer);
     crate::checks::count("--buffer", buffer as u64, 1..=1_000_000)?;
     crate::checks::count("--max-per-bin", a.max_per_bin as u64, 1..=1_000_000)?;
     crate::checks::count("--limit-sweep", a.limit_sweep as u64, 0..=1000)?;

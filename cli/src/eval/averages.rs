@@ -76,10 +76,11 @@ pub fn tables(rows: &[Summary], kappas: &[f64], task: &str, unit: super::RewardU
             out,
             "\nPublished DSRL figures on DSRL's own datasets (other data than this run's; nR / nC averaged over kappa 10 / 20 / 40):\n"
         );
-        let names: Vec<&str> = published.iter().map(|p| p.0).collect();
+        let names: Vec<&str> = published.iter().map(|p| p.method).collect();
         let _ = writeln!(out, "| {} |", names.join(" | "));
         let _ = writeln!(out, "|{}", "---|".repeat(names.len()));
-        let cells: Vec<String> = published.iter().map(|(_, r, c)| format!("{r:.2} / {c:.2}")).collect();
+        let cells: Vec<String> =
+            published.iter().map(|p| format!("{:.2} / {:.2}", p.reward, p.cost)).collect();
         let _ = writeln!(out, "| {} |", cells.join(" | "));
     }
     out

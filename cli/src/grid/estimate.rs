@@ -38,7 +38,7 @@ const DSRL_GYM_STEP: f64 = 3.4e-3;
 /// Core-seconds of a DSRL-recipe collection: its epochs x steps per epoch (DSRL's defaults
 /// for the task unless the job sets them).
 fn dsrl_secs(job: &Job, env: &str, gym: bool) -> f64 {
-    let task = onpolicy::DsrlTask::of(crate::eval::published::dsrl_task(env));
+    let task = envs::dsrl::OnlineRecipe::of(env);
     let epochs = arg(job, "--epochs").and_then(|v| v.parse().ok()).unwrap_or(task.epochs as f64);
     let per_epoch = arg(job, "--steps-per-epoch").and_then(|v| v.parse().ok()).unwrap_or(10_000.0);
     epochs * per_epoch * (DSRL_STEP + if gym { DSRL_GYM_STEP } else { 0.0 })
