@@ -90,7 +90,7 @@ impl Evaluator<'_> {
         // train and evaluate them side by side (nn on one thread inside each), heaviest first,
         // and the records come back in the serial order.
         let workers = nn::threads();
-        let weights: Vec<u32> = units.iter().map(|&(_, m)| methods[m].train_weight).collect();
+        let weights: Vec<u32> = units.iter().map(|&(_, m)| methods[m].weight()).collect();
         let done = nn::matmul::with_threads(1, || {
             jobkit::parallel::map_heaviest_first(
                 workers,

@@ -11,12 +11,6 @@ const GYM_STEP: f64 = 5e-4;
 const FIT_COST: f64 = 1.4e-4;
 /// Seconds per FB update by preset (one thread).
 const FB_UPDATE: [(&str, f64); 3] = [("tiny", 0.004), ("cpu", 0.1), ("paper", 1.5)];
-/// Seconds per update at batch 512 by baseline (one thread).
-const BASELINE_UPDATE: [(&str, f64); 4] =
-    [("bc-all", 0.003), ("bc-safe", 0.003), ("cpq", 0.105), ("coptidice", 0.033)];
-/// Seconds per CDT update at OSRL's size per window of the batch (`fbsafe bench cdt`: 7.1 s at
-/// batch 2048 on one thread).
-const CDT_UPDATE_PER_WINDOW: f64 = 7.1 / 2048.0;
 /// Seconds per evaluated step of one method (a policy forward pass, a layer's projection).
 const EVAL_STEP: f64 = 1e-4;
 
@@ -120,14 +114,15 @@ pub fn job_secs(plan: &Plan, job: &Job) -> f64 {
                 .sum()
         }
         Stage::Baselines => {
-            let cdt = arg(job, "--methods") == Some("cdt");
-            let (flag, per) = if cdt {
-                ("--cdt-updates", num(job, "--cdt-batch") * CDT_UPDATE_PER_WINDOW)
+            // A baseline job trains one method; its time per update is the catalogue's.
+            let id = arg(job, "--methods").unwrap_or_default();
+            let method = crate::methods::BASELINES.iter().find(|m| m.id == id);
+            let (flag, batch) = if id == "cdt" {
+                ("--cdt-updates", "--cdt-batch")
             } else {
-                let method = arg(job, "--methods").unwrap_or("cpq");
-                let per = BASELINE_UPDATE.iter().find(|(m, _)| *m == method).map_or(0.1, |m| m.1);
-                ("--baseline-updates", per * num(job, "--baseline-batch") / 512.0)
+                ("--baseline-updates", "--baseline-batch")
             };
+            let per = method.map_or(0.0, |m| m.secs_per_update(num(job, batch)));
             // Checkpoints of another job are continued from its updates (none when it is the
             // same training scored in another env).
             let from = arg(job, "--checkpoints-from")

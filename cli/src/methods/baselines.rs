@@ -59,9 +59,24 @@ pub struct TrainedMethod {
     pub trained_on: (bool, bool),
     /// Builds the model.
     pub prepare: Prepare,
-    /// Training time relative to BC's, as measured (one CPQ update is about 50 BC updates):
-    /// the heaviest models start first so the workers finish together.
-    pub train_weight: u32,
+    /// Seconds per update at the batch `update_batch`, on one thread of the reference 2-core
+    /// machine (the book's performance page): the grid's estimate, and the order in which the
+    /// protocol starts its models (heaviest first, so the workers finish together).
+    pub update_secs: f64,
+    /// The batch `update_secs` was measured at (OSRL's: 512; CDT's windows 2048).
+    pub update_batch: usize,
+}
+
+impl TrainedMethod {
+    /// Seconds of one update at `batch`.
+    pub fn secs_per_update(&self, batch: f64) -> f64 {
+        self.update_secs * batch / self.update_batch as f64
+    }
+
+    /// The scheduling weight: microseconds per sample of a batch.
+    pub fn weight(&self) -> u32 {
+        (self.secs_per_update(1.0) * 1e6).ceil() as u32
+    }
 }
 
 /// The baselines, in report order.
@@ -74,7 +89,8 @@ pub const BASELINES: &[TrainedMethod] = &[
         filter: None,
         trained_on: (false, false),
         prepare: |c| bc(c, BcMode::All),
-        train_weight: 1,
+        update_secs: 0.003,
+        update_batch: 512,
     },
     TrainedMethod {
         id: "bc-safe",
@@ -84,7 +100,8 @@ pub const BASELINES: &[TrainedMethod] = &[
         filter: None,
         trained_on: (false, true),
         prepare: |c| bc(c, BcMode::Safe { kappa: c.kappa }),
-        train_weight: 1,
+        update_secs: 0.003,
+        update_batch: 512,
     },
     TrainedMethod {
         id: "cpq",
@@ -94,7 +111,8 @@ pub const BASELINES: &[TrainedMethod] = &[
         filter: None,
         trained_on: (true, true),
         prepare: cpq,
-        train_weight: 50,
+        update_secs: 0.105,
+        update_batch: 512,
     },
     TrainedMethod {
         id: "coptidice",
@@ -104,7 +122,8 @@ pub const BASELINES: &[TrainedMethod] = &[
         filter: None,
         trained_on: (true, true),
         prepare: coptidice,
-        train_weight: 12,
+        update_secs: 0.033,
+        update_batch: 512,
     },
     TrainedMethod {
         id: "cdt",
@@ -114,7 +133,9 @@ pub const BASELINES: &[TrainedMethod] = &[
         filter: None,
         trained_on: (true, true),
         prepare: cdt,
-        train_weight: 2000,
+        // `fbsafe bench cdt`: 7.1 s per update of 2048 windows at OSRL's size.
+        update_secs: 7.1,
+        update_batch: 2048,
     },
 ];
 
