@@ -111,6 +111,14 @@ fn a_label_constant_on_every_inference_row_is_refused_with_what_would_help() {
     let run =
         ["run", "--data", &data, "--task", &s(&task), "--updates", "1000000", "--out", &s(&dir.join("r"))];
     refused(&run, &["test-time cost is 0 on every one of the 2000 inference rows"]);
+    // `suite` checks every task's labels before its first fit.
+    let tasks = dir.join("tasks");
+    std::fs::create_dir_all(&tasks).unwrap();
+    let text = std::fs::read_to_string(&task).unwrap();
+    std::fs::write(tasks.join("never.toml"), format!("env = \"BallRun\"\n{text}")).unwrap();
+    let suite =
+        ["suite", "--checkpoint", &ckpt, "--data", &data, "--tasks", &s(&tasks), "--out", &s(&dir.join("s"))];
+    refused(&suite, &["task never", "test-time cost is 0 on every one of the 2000 inference rows"]);
     std::fs::remove_dir_all(&dir).ok();
 }
 

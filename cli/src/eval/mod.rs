@@ -332,6 +332,9 @@ pub fn run(args: &EvalArgs, selection: Selection) -> anyhow::Result<()> {
     args.opts.check_methods(&crate::methods::Runs::zero_shot(command, &agent_id, selection.clone()))?;
     let mut lines =
         vec![format!("Checkpoint {} ({method}), dataset {}.", checkpoint.display(), data_path.display())];
+    // Labels z cannot be inferred from are refused now, not after the cost models' fit.
+    let labels = protocol::test_time_labels(&spec, &args.opts, &task, &data)?;
+    agent::InferenceSample::new(args.opts.inference_rows()?, data.len()).check_labels(&labels)?;
     let (costs, r2) = match (&args.cost_models, &selection) {
         (_, Selection::Sweep) => (CostModelFile::default(), Vec::new()),
         (Some(path), _) => {

@@ -48,6 +48,13 @@ pub fn refused_with(cmd: &mut Command, args: &[&str], says: &[&str]) {
     }
     assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
     assert!(secs < 20.0, "{args:?} was refused only after {secs:.0} s");
+    // FBSAFE_REFUSAL_LOG=FILE: every refusal's time, for the reliability chapter's figure.
+    if let Ok(log) = std::env::var("FBSAFE_REFUSAL_LOG") {
+        use std::io::Write as _;
+        if let Ok(mut f) = std::fs::OpenOptions::new().create(true).append(true).open(log) {
+            let _ = writeln!(f, "{secs:.4}\t{}", args.join(" "));
+        }
+    }
 }
 
 /// An empty scratch directory for one test.
