@@ -12,7 +12,7 @@ use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 mod common;
-use common::{bin, checkpoint, dataset, exec, s, scratch};
+use common::{bin, checkpoint, dataset, exec, s, scratch, words};
 
 /// How one mutated file was met.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
@@ -38,10 +38,6 @@ struct Kind {
     beside: Vec<PathBuf>,
     /// The command, `{F}` the mutated file, `{D}` the case directory.
     args: Vec<String>,
-}
-
-fn words(text: &str) -> Vec<String> {
-    text.split_whitespace().map(str::to_string).collect()
 }
 
 /// Runs one case; stdout and stderr go to files, so a chatty command cannot block on a pipe.

@@ -8,7 +8,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 mod common;
-use common::{bin, dataset, exec as fbsafe, refused, s, scratch};
+use common::{bin, dataset, exec as fbsafe, refused, s, scratch, words};
 
 #[test]
 fn sizes_and_counts_out_of_range_are_refused_before_any_work() {
@@ -283,28 +283,13 @@ fn a_baselines_run_interrupted_mid_training_resumes_from_its_finished_checkpoint
     let dir = scratch("sigint-baselines");
     let data = dataset(&dir);
     let out = s(&dir.join("b"));
-    let args = [
-        "baselines",
-        "--data",
-        &data,
-        "--methods",
-        "bc-all,bc-safe",
-        "--baseline-updates",
-        "2000",
-        "--baseline-batch",
-        "64",
-        "--kappas",
-        "10",
-        "--seeds",
-        "1",
-        "--episodes",
-        "1",
-        "--threads",
-        "1",
-        "--out",
-        &out,
-    ];
-    let mut child = bin().args(args).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+    let line = format!(
+        "baselines --data {data} --methods bc-all,bc-safe --baseline-updates 2000 --baseline-batch 64 \
+         --kappas 10 --seeds 1 --episodes 1 --threads 1 --out {out}"
+    );
+    let args = words(&line);
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let mut child = bin().args(&args).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
     // BC-All is trained first; SIGINT once its checkpoint is there, while BC-Safe trains.
     let finished = dir.join(".b.resume/bc-all-seed0.safetensors");
     let deadline = Instant::now() + Duration::from_secs(300);

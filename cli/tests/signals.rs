@@ -8,7 +8,7 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 mod common;
-use common::{bin, checkpoint, dataset, s, scratch};
+use common::{bin, checkpoint, dataset, s, scratch, words};
 
 /// Every file and directory under `dir`, relative.
 fn contents(dir: &Path) -> Vec<String> {
@@ -27,36 +27,24 @@ fn a_signal_to_any_writer_ends_it_and_leaves_nothing_behind() {
     std::fs::create_dir_all(&outs).unwrap();
     let o = |name: &str| s(&outs.join(name));
     let (file, run, fb, costs) = (o("x.hdf5"), o("run"), o("fb.safetensors"), o("c.safetensors"));
-    let eval = ["--checkpoint", ckpt.as_str(), "--data", data.as_str(), "--episodes", "500"];
-    let cases: Vec<(&str, Vec<&str>)> = vec![
-        ("collect", vec!["collect", "--transitions", "3000000", "--out", &file]),
-        ("collect dsrl", vec!["collect", "--behaviour", "dsrl", "--epochs", "1000", "--out", &file]),
-        ("train", vec!["train", "--data", &data, "--steps", "1000000", "--out", &fb]),
-        (
-            "fit-cost",
-            vec!["fit-cost", "--data", &data, "--members", "64", "--hidden", "1024", "--out", &costs],
-        ),
-        ("eval", [&["eval"][..], &eval, &["--out", &run]].concat()),
-        ("sweep", [&["sweep"][..], &eval, &["--out", &run]].concat()),
-        ("suite", [&["suite"][..], &eval, &["--out", &run]].concat()),
-        ("run", vec!["run", "--data", &data, "--updates", "1000000", "--out", &run]),
+    let eval = format!("--checkpoint {ckpt} --data {data} --episodes 500 --out {run}");
+    let cases: Vec<(&str, String)> = vec![
+        ("collect", format!("collect --transitions 3000000 --out {file}")),
+        ("collect dsrl", format!("collect --behaviour dsrl --epochs 1000 --out {file}")),
+        ("train", format!("train --data {data} --steps 1000000 --out {fb}")),
+        ("fit-cost", format!("fit-cost --data {data} --members 64 --hidden 1024 --out {costs}")),
+        ("eval", format!("eval {eval}")),
+        ("sweep", format!("sweep {eval}")),
+        ("suite", format!("suite {eval}")),
+        ("run", format!("run --data {data} --updates 1000000 --out {run}")),
         (
             "baselines",
-            vec![
-                "baselines",
-                "--data",
-                &data,
-                "--methods",
-                "bc-all",
-                "--baseline-updates",
-                "1000000",
-                "--out",
-                &run,
-            ],
+            format!("baselines --data {data} --methods bc-all --baseline-updates 1000000 --out {run}"),
         ),
-        ("online", vec!["online", "--epochs", "1000", "--out", &run]),
+        ("online", format!("online --epochs 1000 --out {run}")),
     ];
-    for (i, (name, args)) in cases.iter().enumerate() {
+    for (i, (name, line)) in cases.iter().enumerate() {
+        let args = words(line);
         let signal = if i % 2 == 0 { "INT" } else { "TERM" };
         let mut child = bin().args(args).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
         // Work has begun once the process has used a second of CPU (its refusals come first).

@@ -65,6 +65,11 @@ pub fn scratch(name: &str) -> PathBuf {
     dir
 }
 
+/// A command line's words (no quoting: paths here have no spaces).
+pub fn words(line: &str) -> Vec<String> {
+    line.split_whitespace().map(str::to_string).collect()
+}
+
 /// A path as an argument.
 pub fn s(p: &Path) -> String {
     p.to_str().unwrap().to_string()
