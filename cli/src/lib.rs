@@ -159,6 +159,7 @@ pub fn main() -> std::process::ExitCode {
     // A panic is a bug, never an answer to input: it is reported as one, with exit status 70,
     // after the temporary files and children are cleaned up.
     let log_json = cli.log_json.clone();
+    let config_file = cli.config.clone();
     match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run_command(cli))) {
         // The work is done, but its log is not all there: say so, and fail.
         Ok(Ok(())) if logging::json_log_error().is_some() => {
@@ -173,6 +174,10 @@ pub fn main() -> std::process::ExitCode {
         Ok(Ok(())) => std::process::ExitCode::SUCCESS,
         Ok(Err(e)) => {
             eprintln!("error: {e:#}");
+            // A value read from the file is named in the message, the file may not be.
+            if let Some(path) = config_file.filter(|p| !format!("{e:#}").contains(&p.display().to_string())) {
+                eprintln!("  (the settings were read from --config {})", path.display());
+            }
             std::process::ExitCode::FAILURE
         }
         Err(payload) if stdout_failure(payload.as_ref()).is_some() => {

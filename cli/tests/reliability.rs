@@ -113,6 +113,9 @@ fn bad_paths_are_refused_before_the_work_with_clear_messages() {
     let config = dir.join("exp.toml");
     std::fs::write(&config, "updats = 4000\n").unwrap();
     refused(&["run", "--config", &s(&config)], &["exp.toml", "updats"]);
+    // A value of the file refused where it is used names the file too.
+    std::fs::write(&config, "env = \"BahlRun\"\nepisodes = 1\n").unwrap();
+    refused(&["rollout", "--config", &s(&config)], &["\"BahlRun\"", "read from --config", "exp.toml"]);
     std::fs::remove_dir_all(&dir).ok();
 }
 
