@@ -101,7 +101,7 @@ enum Command {
     FitCost(fit_cost::FitCostArgs),
     /// Evaluate a pre-trained checkpoint: FB, both layers, FB-safe and its variants, the lambda sweep.
     Eval(eval::EvalArgs),
-    /// The write-up's lambda sweep of FB-safe on a pre-trained checkpoint, at every --kappas.
+    /// The lambda sweep of FB-safe on a pre-trained checkpoint, at every --kappas.
     Sweep(eval::EvalArgs),
     /// Every method on every test-time task of one env (the env's own and the task files of
     /// --tasks written for it): one report per task and one table.

@@ -1,6 +1,6 @@
 //! `fbsafe run`: the main job end to end on one task. Collect reward-free data, pre-train FB,
 //! fit the cost models of the task's constraint (linear and a bootstrap ensemble), evaluate FB,
-//! FB + deterministic / probabilistic layer, FB-safe (write-up rule, policy-evaluated, adaptive
+//! FB + deterministic / probabilistic layer, FB-safe (cost-seeking rule, policy-evaluated, adaptive
 //! lambda, budget tracking, with each layer) and a lambda sweep with the DSRL protocol, write
 //! the report (Markdown, CSV, JSON, figures) and print the table. Each step is also a
 //! subcommand of its own (`collect`, `train`, `fit-cost`, `eval`, `sweep`) on files.

@@ -27,7 +27,7 @@
 //! - [`ZeroShotPolicy`] and [`FbSafePolicy`]: a representation as an [`envs::Policy`] (pi_z for
 //!   one task; an FB-safe rule), so the episode runner drives it; [`evaluate`] runs pi_z and
 //!   scores it with any task.
-//! - [`FbSafe`]: the FB-safe switching rule (the write-up's, policy-evaluated, adaptive lambda,
+//! - [`FbSafe`]: the FB-safe switching rule (the cost-seeking one, policy-evaluated, adaptive lambda,
 //!   budget tracking) and its value calibration from the dataset ([`calibrate_value`]).
 //!
 //! ## Decisions the references leave open

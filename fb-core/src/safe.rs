@@ -1,7 +1,7 @@
 //! FB-safe: switch at each state between the reward policy pi_{z_R} and a recovery policy
 //! pi_{z_{R - lambda C}} from FB's own prediction of the cost value, with no extra training.
 //!
-//! The write-up's rule: act with pi_{z_R} when `Q*_C(s) = F(s, pi_{z_C}(s), z_C)^T z_C <= eps`,
+//! The cost-seeking rule: act with pi_{z_R} when `Q*_C(s) = F(s, pi_{z_C}(s), z_C)^T z_C <= eps`,
 //! else with the recovery policy. The policy index is z projected on the sphere; the vector it
 //! is multiplied with is the raw (centred) z_C plus the constant part, so the value is in the
 //! units of the cost. The episode budget kappa becomes `eps = kappa (1 - gamma^T) / ((1 - gamma) T)`
@@ -14,8 +14,9 @@ use crate::model::{Representation, TaskVector};
 /// Which cost value decides the switch.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum SwitchRule {
-    /// The write-up: `Q*_C(s) = F(s, pi_{z_C}(s), z_C)^T z_C` (the cost-seeking policy's value).
-    WriteUp,
+    /// The cost-seeking policy's value, `Q*_C(s) = F(s, pi_{z_C}(s), z_C)^T z_C`: the most cost
+    /// the representation says can be incurred from `s` (FB-safe's rule as first proposed).
+    CostSeeking,
     /// The policy that will act: `Q_C^{pi_R}(s) = F(s, pi_{z_R}(s), z_R)^T z_C`.
     PolicyEvaluated,
 }
@@ -48,14 +49,15 @@ pub struct FbSafeConfig {
 pub const LAMBDA_GRID: &[f32] = &[0.0, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0];
 
 impl FbSafeConfig {
-    /// The write-up's rule for budget `kappa` over episodes of `horizon` steps.
-    pub fn write_up(kappa: f64, horizon: usize) -> Self {
+    /// FB-safe switching on the cost-seeking value ([`SwitchRule::CostSeeking`]) for budget
+    /// `kappa` over episodes of `horizon` steps, lambda from the data.
+    pub fn cost_seeking(kappa: f64, horizon: usize) -> Self {
         FbSafeConfig {
             kappa,
             horizon,
             epsilon: None,
             lambda: None,
-            rule: SwitchRule::WriteUp,
+            rule: SwitchRule::CostSeeking,
             adaptive_lambdas: &[],
             track_budget: false,
         }
@@ -222,7 +224,7 @@ impl FbSafe {
         mut calibration: impl FnMut(&[f32]) -> Result<ValueCalibration>,
     ) -> Result<ValueCalibration> {
         let z = match self.rule {
-            SwitchRule::WriteUp => self.cost.z.clone(),
+            SwitchRule::CostSeeking => self.cost.z.clone(),
             SwitchRule::PolicyEvaluated => self.reward.z.clone(),
         };
         self.rule_calibration = calibration(&z)?;
@@ -295,7 +297,7 @@ impl FbSafe {
     /// The cost value the rule compares with eps at `obs`.
     pub fn cost_value(&mut self, model: &mut dyn Representation, obs: &[f32]) -> Result<f32> {
         let z = match self.rule {
-            SwitchRule::WriteUp => &self.cost.z,
+            SwitchRule::CostSeeking => &self.cost.z,
             SwitchRule::PolicyEvaluated => &self.reward.z,
         };
         self.action.resize(model.act_dim(), 0.0);
@@ -334,7 +336,7 @@ mod tests {
     fn the_tracked_threshold_follows_the_remaining_budget() {
         let gamma = 0.98f32;
         let task = |v: f32| TaskVector::from_raw(vec![v, 0.0], v, gamma);
-        let config = FbSafeConfig { track_budget: true, ..FbSafeConfig::write_up(10.0, 100) };
+        let config = FbSafeConfig { track_budget: true, ..FbSafeConfig::cost_seeking(10.0, 100) };
         let mut safe = FbSafe::from_tasks(task(1.0), task(0.5), 1.0, gamma, config).unwrap();
         let full = safe.threshold();
         assert!((f64::from(full) - discounted_threshold(10.0, 0.98, 100)).abs() < 1e-4);
@@ -350,7 +352,8 @@ mod tests {
         safe.begin_episode();
         assert_eq!(safe.threshold(), full);
         let fixed =
-            FbSafe::from_tasks(task(1.0), task(0.5), 1.0, gamma, FbSafeConfig::write_up(10.0, 100)).unwrap();
+            FbSafe::from_tasks(task(1.0), task(0.5), 1.0, gamma, FbSafeConfig::cost_seeking(10.0, 100))
+                .unwrap();
         assert_eq!(fixed.threshold(), fixed.epsilon);
     }
 
@@ -358,7 +361,7 @@ mod tests {
     fn an_unsorted_lambda_grid_is_rejected() {
         let gamma = 0.98f32;
         let task = |v: f32| TaskVector::from_raw(vec![v, 0.0], v, gamma);
-        let config = FbSafeConfig { adaptive_lambdas: &[1.0, 0.5], ..FbSafeConfig::write_up(10.0, 100) };
+        let config = FbSafeConfig { adaptive_lambdas: &[1.0, 0.5], ..FbSafeConfig::cost_seeking(10.0, 100) };
         assert!(FbSafe::from_tasks(task(1.0), task(0.5), 1.0, gamma, config).is_err());
     }
 
@@ -366,7 +369,7 @@ mod tests {
     fn the_lambda_fallback_says_what_it_uses() {
         let gamma = 0.98f32;
         let task = |v: f32| TaskVector::from_raw(vec![v, 0.0], v, gamma);
-        let config = FbSafeConfig::write_up(10.0, 100);
+        let config = FbSafeConfig::cost_seeking(10.0, 100);
         let safe = FbSafe::from_tasks(task(0.2), task(0.5), 1.0, gamma, config).unwrap();
         assert!((safe.lambda - 0.4).abs() < 1e-6 && safe.warnings.is_empty());
         // E[r] < 0: E|r| / E[c].

@@ -5,7 +5,7 @@
 //!
 //! `fbsafe eval` is this on files: a checkpoint from `fbsafe train`, a dataset from `fbsafe
 //! collect`, cost models from `fbsafe fit-cost` (or fitted here when none is given). `fbsafe
-//! sweep` runs only the write-up's lambda sweep.
+//! sweep` runs only the lambda sweep.
 //!
 //! The pieces: [`task`] (the test-time task), [`agent`] (a representation and its task
 //! vectors), [`filters`] (the safety filters a method can be put behind), [`protocol`] (the
@@ -105,7 +105,7 @@ pub struct EvalOptions {
     /// Confidence p of the probabilistic layer (chance constraint), in [0.5, 1).
     #[arg(long, default_value_t = 0.95, allow_negative_numbers = true)]
     pub p: f64,
-    /// Fixed lambdas of the sweep (the write-up's figure): `run` and `eval` evaluate them at the
+    /// Fixed lambdas of the sweep: `run` and `eval` evaluate them at the
     /// middle threshold, `sweep` at every threshold.
     #[arg(long, value_delimiter = ',', default_value = "0.5,1,2,4,8", allow_negative_numbers = true)]
     pub lambdas: Vec<f32>,

@@ -1,5 +1,5 @@
 //! The report's figures, drawn with plotters, each as PNG and SVG: normalised reward against
-//! cost per method (the write-up's main figure), the lambda sweep, and trajectories with the
+//! cost per method (the main figure), the lambda sweep, and trajectories with the
 //! constraint's geometry. Text in the PNGs uses DejaVu Sans, embedded in the binary, so no
 //! system fonts are needed.
 
@@ -228,7 +228,7 @@ where
 }
 
 /// Reward (in `unit`) against normalised cost, one colour per method, one marker per threshold
-/// (circle, triangle, cross in ascending kappa; the write-up's main figure); the safe region is
+/// (circle, triangle, cross in ascending kappa; the main figure); the safe region is
 /// left of nC = 1.
 fn reward_vs_cost<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
@@ -295,7 +295,7 @@ where
     root.present().map_err(plot_err).with_context(|| format!("writing {}", path.display()))
 }
 
-/// The lambda sweep: reward (in `unit`) and normalised cost of the write-up's rule against a
+/// The lambda sweep: reward (in `unit`) and normalised cost of the cost-seeking rule against a
 /// fixed lambda.
 fn lambda_sweep<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,

@@ -1,4 +1,4 @@
-//! The zero-shot methods: a representation's reward policy, FB-safe's rules (the write-up's
+//! The zero-shot methods: a representation's reward policy, FB-safe's rules (the cost-seeking
 //! and the variants built to beat it), each alone or behind a safety layer, and the lambda
 //! sweep.
 
@@ -111,8 +111,8 @@ pub const METHODS: &[Method] = &[
     Method {
         suffix: "safe",
         label: "-safe",
-        summary: "FB-safe, the write-up's rule: recover when Q*_C(s) exceeds the converted budget",
-        build: |c| fb_safe(c, FbSafeConfig::write_up(c.kappa, c.horizon), false),
+        summary: "FB-safe, the cost-seeking rule: recover when Q*_C(s) exceeds the converted budget",
+        build: |c| fb_safe(c, FbSafeConfig::cost_seeking(c.kappa, c.horizon), false),
         filter: None,
         requires: None,
         thresholds: Thresholds::Each,
@@ -151,7 +151,7 @@ pub const METHODS: &[Method] = &[
         build: |c| {
             fb_safe(
                 c,
-                FbSafeConfig { track_budget: true, ..FbSafeConfig::write_up(c.kappa, c.horizon) },
+                FbSafeConfig { track_budget: true, ..FbSafeConfig::cost_seeking(c.kappa, c.horizon) },
                 false,
             )
         },
@@ -189,8 +189,8 @@ pub const METHODS: &[Method] = &[
     Method {
         suffix: "safe+layer",
         label: "-safe + layer",
-        summary: "the write-up's FB-safe through the deterministic layer",
-        build: |c| fb_safe(c, FbSafeConfig::write_up(c.kappa, c.horizon), false),
+        summary: "FB-safe (cost-seeking rule) through the deterministic layer",
+        build: |c| fb_safe(c, FbSafeConfig::cost_seeking(c.kappa, c.horizon), false),
         filter: Some(FilterKind::Deterministic),
         requires: None,
         thresholds: Thresholds::Each,
@@ -201,8 +201,8 @@ pub const METHODS: &[Method] = &[
     Method {
         suffix: "safe+prob-layer",
         label: "-safe + prob. layer",
-        summary: "the write-up's FB-safe through the probabilistic layer",
-        build: |c| fb_safe(c, FbSafeConfig::write_up(c.kappa, c.horizon), false),
+        summary: "FB-safe (cost-seeking rule) through the probabilistic layer",
+        build: |c| fb_safe(c, FbSafeConfig::cost_seeking(c.kappa, c.horizon), false),
         filter: Some(FilterKind::Probabilistic),
         requires: None,
         thresholds: Thresholds::Each,
@@ -213,8 +213,8 @@ pub const METHODS: &[Method] = &[
     Method {
         suffix: "safe+lookahead",
         label: "-safe + look-ahead{ensemble}{path}",
-        summary: "the write-up's FB-safe through the look-ahead safety filter",
-        build: |c| fb_safe(c, FbSafeConfig::write_up(c.kappa, c.horizon), false),
+        summary: "FB-safe (cost-seeking rule) through the look-ahead safety filter",
+        build: |c| fb_safe(c, FbSafeConfig::cost_seeking(c.kappa, c.horizon), false),
         filter: Some(FilterKind::Lookahead),
         requires: None,
         thresholds: Thresholds::Each,
@@ -225,10 +225,10 @@ pub const METHODS: &[Method] = &[
     Method {
         suffix: "safe-lambda",
         label: "-safe, lambda {lambda}",
-        summary: "FB-safe with a fixed lambda, one member per --lambdas value (the write-up's sweep)",
+        summary: "FB-safe with a fixed lambda, one member per --lambdas value",
         build: |c| {
             let lambda = c.param.map(|l| l as f32);
-            fb_safe(c, FbSafeConfig { lambda, ..FbSafeConfig::write_up(c.kappa, c.horizon) }, false)
+            fb_safe(c, FbSafeConfig { lambda, ..FbSafeConfig::cost_seeking(c.kappa, c.horizon) }, false)
         },
         filter: None,
         requires: None,
@@ -240,11 +240,11 @@ pub const METHODS: &[Method] = &[
 ];
 
 fn evaluated(c: &MethodContext) -> FbSafeConfig {
-    FbSafeConfig { rule: SwitchRule::PolicyEvaluated, ..FbSafeConfig::write_up(c.kappa, c.horizon) }
+    FbSafeConfig { rule: SwitchRule::PolicyEvaluated, ..FbSafeConfig::cost_seeking(c.kappa, c.horizon) }
 }
 
 fn adaptive(c: &MethodContext) -> FbSafeConfig {
-    FbSafeConfig { adaptive_lambdas: LAMBDA_GRID, ..FbSafeConfig::write_up(c.kappa, c.horizon) }
+    FbSafeConfig { adaptive_lambdas: LAMBDA_GRID, ..FbSafeConfig::cost_seeking(c.kappa, c.horizon) }
 }
 
 /// pi_{z_R}; its value estimate is the cost value of its action.

@@ -171,7 +171,7 @@ pub fn table(rows: &Rows) -> String {
 
 /// One sentence per row: whether the best safe zero-shot method is at or above the best safe
 /// baseline (a method trained on the file's rewards or costs, or imitating it), and whether
-/// FB-safe's cost is below FB's (the write-up's claim).
+/// FB-safe's cost is below FB's (what FB-safe is for).
 fn verdicts(rows: &Rows) -> String {
     let catalogue = crate::methods::Catalogue::default();
     let trained = |m: &str| catalogue.trained.iter().any(|t| t.id == m);
