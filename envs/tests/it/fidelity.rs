@@ -191,3 +191,24 @@ fn recorded_rewards_and_costs_follow_the_task_functions() {
         assert!(cost_mismatch <= 2, "{task}: {cost_mismatch} cost mismatches");
     }
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(128))]
+    /// The recording reader's fuzz target: a mutated recording (the first 60 lines of a fit
+    /// file, Ball and Drone) parses or is an error naming its line; one that parses replays
+    /// natively to a measurement or an error, never a panic.
+    #[test]
+    fn mutated_recordings_are_errors_or_measurements(seed in 0u64..u64::MAX, which in 0usize..2) {
+        let task = ["BallRun", "DroneCircle"][which];
+        let path = crate::recorded::folder("fit").join(format!("{task}-ou.csv"));
+        let text = std::fs::read_to_string(&path).unwrap_or_default();
+        let valid: String = text.lines().take(60).map(|l| format!("{l}\n")).collect();
+        // The control: the valid part is a recording.
+        let control = envs::bullet::fidelity::Recording::parse(&valid);
+        proptest::prop_assert!(control.is_ok_and(|r| r.episodes[0].len() == 59), "{}", path.display());
+        let mutated = String::from_utf8_lossy(&jobkit::mutate::mutate(valid.as_bytes(), seed)).into_owned();
+        let Ok(recording) = envs::bullet::fidelity::Recording::parse(&mutated) else { return Ok(()) };
+        let mut env = envs::bullet::fidelity::native(task).unwrap();
+        let _ = envs::bullet::fidelity::Fidelity::measure(env.as_mut(), &recording);
+    }
+}
