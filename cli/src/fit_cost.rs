@@ -113,6 +113,10 @@ pub(crate) fn fit(
         let (model, report) = DynamicsEnsemble::fit(data, &config)?;
         let worst = report.r2.iter().copied().fold(f64::INFINITY, f64::min);
         tracing::info!(epochs = report.epochs, worst_r2 = worst, "dynamics ensemble fitted");
+        tracing::info!(
+            "dynamics open-loop error on held-out episodes (members' mean, relative to each component's spread): {}",
+            safety_layer::lookahead::horizon_error::describe(&report.horizon_error)
+        );
         tracing::debug!(r2 = ?report.r2, "dynamics validation R^2 per observation component");
         file.dynamics = Some(model);
     }

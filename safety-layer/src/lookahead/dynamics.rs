@@ -119,6 +119,9 @@ pub struct DynamicsReport {
     pub epochs: usize,
     /// Validation R^2 of the members' mean prediction of `s' - s`, per observation component.
     pub r2: Vec<f64>,
+    /// The members' mean open loop on the held-out episodes, at each of
+    /// [`HORIZONS`](super::horizon_error::HORIZONS) an episode is long enough for.
+    pub horizon_error: Vec<super::HorizonError>,
 }
 
 /// `M` MLP dynamics models, each on its own bootstrap resample of the training episodes' rows
@@ -176,7 +179,16 @@ impl DynamicsEnsemble {
         let epochs = results.iter().map(|r| r.1).max().unwrap_or(0);
         let mut model = DynamicsEnsemble { members: results.into_iter().map(|r| r.0).collect() };
         let r2 = model.validation_r2(data, &val)?;
-        Ok((model, DynamicsReport { epochs, r2 }))
+        let held_out: std::collections::HashSet<usize> = val.iter().copied().collect();
+        let episodes: Vec<_> = data.episodes().into_iter().filter(|e| held_out.contains(&e.start)).collect();
+        let horizon_error = super::horizon_error::horizon_errors(
+            &mut model,
+            data,
+            &episodes,
+            &super::horizon_error::HORIZONS,
+            super::horizon_error::STRIDE,
+        )?;
+        Ok((model, DynamicsReport { epochs, r2, horizon_error }))
     }
 
     /// R^2 of the members' mean prediction of `s' - s` per component on `rows`.

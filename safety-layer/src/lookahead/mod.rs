@@ -15,6 +15,7 @@
 //! nearest one and every safe backup.
 
 mod dynamics;
+pub mod horizon_error;
 mod linear;
 mod member;
 mod mpc;
@@ -25,6 +26,7 @@ mod store;
 mod value;
 
 pub use dynamics::{Dynamics, DynamicsConfig, DynamicsEnsemble, DynamicsReport};
+pub use horizon_error::HorizonError;
 pub use linear::LinearDynamics;
 pub use mpc::{MpcConfig, MpcOutcome, SafeMpc};
 pub use rollout::EnsembleRule;
