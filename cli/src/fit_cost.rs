@@ -70,10 +70,12 @@ impl Kinds {
     }
 }
 
-/// The validation R^2 per constraint of the models fitted.
+/// The models fitted, the validation R^2 per constraint of the cost models, and the dynamics'
+/// open-loop error against the horizon (empty when none was fitted).
 pub(crate) struct Fitted {
     pub file: CostModelFile,
     pub r2: Vec<f64>,
+    pub horizon_error: Vec<safety_layer::lookahead::HorizonError>,
 }
 
 /// Fits the cost models of `task`'s layer constraint on `data` and notes what they were fitted
@@ -88,6 +90,7 @@ pub(crate) fn fit(
 ) -> anyhow::Result<Fitted> {
     let labels = Relabeller::new(spec, &task.reward, &task.layer_constraint)?.relabel(data)?;
     let mut file = CostModelFile::default();
+    let mut horizon_error = Vec::new();
     // --threads workers fit the ensemble's members (handed out as they free up) and, with more
     // than one, the linear model beside them; nn on one thread inside each.
     let threads = nn::threads();
@@ -119,6 +122,7 @@ pub(crate) fn fit(
         );
         tracing::debug!(r2 = ?report.r2, "dynamics validation R^2 per observation component");
         file.dynamics = Some(model);
+        horizon_error = report.horizon_error;
     }
     let mut r2 = Vec::new();
     if let Some(fitted) = linear {
@@ -134,7 +138,7 @@ pub(crate) fn fit(
         }
     }
     file.notes = task.notes(spec);
-    Ok(Fitted { file, r2 })
+    Ok(Fitted { file, r2, horizon_error })
 }
 
 /// Every model with the default settings, as `run` and `eval` fit them.
@@ -149,6 +153,7 @@ pub(crate) fn fit_default(
         return Ok(Fitted {
             file: CostModelFile { notes: task.notes(spec), ..Default::default() },
             r2: Vec::new(),
+            horizon_error: Vec::new(),
         });
     }
     fit(spec, data, task, Kinds::ALL, member_config(spec, 64, seed), 5)
@@ -183,13 +188,21 @@ pub fn run(args: &FitCostArgs) -> anyhow::Result<()> {
     }
     fitted.file.save(&args.out)?;
     println!(
-        "fitted {} cost model(s) of {} on {} transitions in {:.1} s; validation R^2 per constraint {:.3?}",
+        "fitted {} model(s) of {} on {} transitions in {:.1} s",
         args.kind,
         task.describe_constraint(),
         data.len(),
         started.elapsed().as_secs_f64(),
-        fitted.r2
     );
+    if !fitted.r2.is_empty() {
+        println!("cost models' validation R^2 per constraint {:.3?}", fitted.r2);
+    }
+    if !fitted.horizon_error.is_empty() {
+        println!(
+            "dynamics' open-loop error on held-out episodes, relative to each component's spread: {}",
+            safety_layer::lookahead::horizon_error::describe(&fitted.horizon_error)
+        );
+    }
     println!("cost models: {}", args.out.display());
     Ok(())
 }

@@ -237,6 +237,10 @@ fn the_steps_compose_through_files_collect_train_fit_cost_eval_sweep() {
     let (ok, out, err) = fbsafe(&["fit-cost", "--data", &data, "--out", &costs, "--members", "2"]);
     assert!(ok, "{err}");
     assert!(out.contains("validation R^2"), "{out}");
+    assert!(
+        out.contains("open-loop error on held-out episodes, relative to each component's spread: 1 step "),
+        "{out}"
+    );
     let common =
         ["--checkpoint", &ckpt, "--data", &data, "--seeds", "1", "--episodes", "1", "--kappas", "20"];
     let eval_dir = p("eval");
