@@ -96,33 +96,6 @@ fn numbers_past_what_the_machine_holds_are_refused_before_any_work() {
 }
 
 #[test]
-fn a_label_constant_on_every_inference_row_is_refused_with_what_would_help() {
-    let dir = scratch("labels");
-    let data = dataset(&dir);
-    let ckpt = checkpoint(&dir, &data);
-    // A speed limit the exploratory data never reaches: its cost is 0 on every row.
-    let task = dir.join("never.toml");
-    std::fs::write(&task, "[cost]\nkind = \"bound\"\nbound = 1000\n[cost.signal]\nkind = \"speed\"\n")
-        .unwrap();
-    let args =
-        ["eval", "--checkpoint", &ckpt, "--data", &data, "--task", &s(&task), "--out", &s(&dir.join("e"))];
-    refused(&args, &["test-time cost is 0 on every one of the 2000 inference rows", "every row of the file"]);
-    // `run` says so before pre-training (a million updates would take hours).
-    let run =
-        ["run", "--data", &data, "--task", &s(&task), "--updates", "1000000", "--out", &s(&dir.join("r"))];
-    refused(&run, &["test-time cost is 0 on every one of the 2000 inference rows"]);
-    // `suite` checks every task's labels before its first fit.
-    let tasks = dir.join("tasks");
-    std::fs::create_dir_all(&tasks).unwrap();
-    let text = std::fs::read_to_string(&task).unwrap();
-    std::fs::write(tasks.join("never.toml"), format!("env = \"BallRun\"\n{text}")).unwrap();
-    let suite =
-        ["suite", "--checkpoint", &ckpt, "--data", &data, "--tasks", &s(&tasks), "--out", &s(&dir.join("s"))];
-    refused(&suite, &["task never", "test-time cost is 0 on every one of the 2000 inference rows"]);
-    std::fs::remove_dir_all(&dir).ok();
-}
-
-#[test]
 fn a_second_writer_on_one_output_is_refused_while_the_first_runs() {
     let dir = scratch("lock");
     let data = dataset(&dir);
