@@ -18,6 +18,10 @@ pub const HORIZONS: [usize; 8] = [1, 5, 10, 20, 40, 80, 120, 200];
 /// Held-out rollouts start every this many steps of an episode.
 pub const STRIDE: usize = 10;
 
+/// Most rollouts per horizon (an even subset of the start states beyond that): the measure
+/// costs about a second on one core whatever the data's size.
+pub const MAX_ROLLOUTS: usize = 256;
+
 /// The open-loop error after `steps` steps.
 #[derive(Clone, Debug, PartialEq)]
 pub struct HorizonError {
@@ -52,6 +56,11 @@ pub fn horizon_errors(
         if starts.is_empty() || h == 0 {
             continue;
         }
+        let starts: Vec<usize> = if starts.len() > MAX_ROLLOUTS {
+            (0..MAX_ROLLOUTS).map(|i| starts[i * starts.len() / MAX_ROLLOUTS]).collect()
+        } else {
+            starts
+        };
         let rows = starts.len();
         let mut state: Vec<f64> =
             starts.iter().flat_map(|&t| data.obs(t).iter().map(|&v| f64::from(v))).collect();
