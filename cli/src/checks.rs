@@ -63,23 +63,15 @@ fn writable_parent(flag: &str, path: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Names `path` in a reader's error, unless the error names it already.
-pub fn naming<T, E: std::fmt::Display + Send + Sync + 'static>(
-    result: Result<T, E>,
-    path: &Path,
-) -> anyhow::Result<T> {
-    result.map_err(|e| {
-        let text = e.to_string();
-        let shown = path.display().to_string();
+/// A dataset for `spec`'s env, its errors naming the file once (most of the reader's errors
+/// name it already).
+pub fn load_dataset(path: &Path, spec: &envs::EnvSpec) -> anyhow::Result<datasets::Dataset> {
+    datasets::load_for(path, spec).map_err(|e| {
+        let (text, shown) = (e.to_string(), path.display().to_string());
         if text.contains(&shown) {
             anyhow::anyhow!(text)
         } else {
             anyhow::anyhow!("loading {shown}: {text}")
         }
     })
-}
-
-/// A dataset for `spec`'s env, its errors naming the file once.
-pub fn load_dataset(path: &Path, spec: &envs::EnvSpec) -> anyhow::Result<datasets::Dataset> {
-    naming(datasets::load_for(path, spec), path)
 }

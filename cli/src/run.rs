@@ -146,9 +146,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         }
     };
     // Labels z cannot be inferred from are refused now, not after pre-training.
-    let labels = crate::eval::protocol::test_time_labels(&spec, &args.opts, &task, &data)?;
-    crate::eval::agent::InferenceSample::new(args.opts.inference_rows()?, data.len())
-        .check_labels(&labels)?;
+    crate::eval::protocol::check_inference_labels(&spec, &args.opts, &task, &data)?;
     let base = FbConfig::preset(&args.preset)?;
     let name = trained_by;
     let mut outcome = Outcome::default();

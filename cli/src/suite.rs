@@ -163,12 +163,11 @@ pub fn run(args: &SuiteArgs) -> anyhow::Result<()> {
     args.opts.check_methods(&crate::methods::Runs::zero_shot("suite", &agent_id, Selection::All))?;
     // Every task's labels are checked before any fit: one z cannot be inferred from is
     // refused now, not after the tasks before it.
-    let rows = eval::agent::InferenceSample::new(args.opts.inference_rows()?, data.len());
     for path in &tasks {
         let opts = EvalOptions { task: path.clone(), ..args.opts.clone() };
         let task = TestTask::new(&spec, path.as_deref(), opts.tau)?;
-        let labels = eval::protocol::test_time_labels(&spec, &opts, &task, &data)?;
-        rows.check_labels(&labels).with_context(|| format!("task {}", task_name(path)))?;
+        eval::protocol::check_inference_labels(&spec, &opts, &task, &data)
+            .with_context(|| format!("task {}", task_name(path)))?;
     }
     let started = std::time::Instant::now();
     tracing::info!(tasks = tasks.len(), "fitting the dynamics model once for every task");

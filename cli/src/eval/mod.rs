@@ -333,8 +333,7 @@ pub fn run(args: &EvalArgs, selection: Selection) -> anyhow::Result<()> {
     let mut lines =
         vec![format!("Checkpoint {} ({method}), dataset {}.", checkpoint.display(), data_path.display())];
     // Labels z cannot be inferred from are refused now, not after the cost models' fit.
-    let labels = protocol::test_time_labels(&spec, &args.opts, &task, &data)?;
-    agent::InferenceSample::new(args.opts.inference_rows()?, data.len()).check_labels(&labels)?;
+    protocol::check_inference_labels(&spec, &args.opts, &task, &data)?;
     let (costs, r2) = match (&args.cost_models, &selection) {
         (_, Selection::Sweep) => (CostModelFile::default(), Vec::new()),
         (Some(path), _) => {

@@ -65,6 +65,18 @@ pub(crate) struct TrainingLabels {
     pub costs: Vec<f32>,
 }
 
+/// Refuses a test-time task whose reward or cost is constant on the rows z would be inferred
+/// from: cheap, so a command checks it before any fit or pre-training.
+pub fn check_inference_labels(
+    spec: &EnvSpec,
+    opts: &EvalOptions,
+    task: &TestTask,
+    data: &Dataset,
+) -> anyhow::Result<()> {
+    let labels = test_time_labels(spec, opts, task, data)?;
+    InferenceSample::new(opts.inference_rows()?, data.len()).check_labels(&labels)
+}
+
 /// The dataset relabelled with the test-time task (an env without a description of its task:
 /// its recorded labels), refused when a label is not finite.
 pub fn test_time_labels(
