@@ -1,10 +1,10 @@
-//! # fbsafe-cli: the `fbsafe` command-line tool, and the pieces it composes
+//! # fbsafe-cli: the `fbsafe` command-line tool
 //!
-//! The library behind the binary: the method catalogue ([`methods`]: every method an entry
-//! with a stable id, what acts and which filter corrects it), the evaluation protocol
-//! ([`eval`]: the catalogue's methods at every threshold through the one episode runner, the
-//! DSRL averages, the report and the figures). The book's "Extending" page adds a method and an
-//! environment with them (`cli/examples/extending.rs`).
+//! The subcommands over the library crates: each parses its flags into the `protocol` crate's
+//! typed settings (the evaluation protocol and the method catalogue, re-exported here as
+//! [`eval`] and [`methods`]), runs it, draws the figures and prints the report. The book's
+//! "Extending" page adds a method and an environment from the library crates alone
+//! (`protocol/examples/extending.rs`).
 //!
 //! Subcommands: `envs` (list the built-in environments), `rollout` (random-policy episodes,
 //! optionally scored with a test-time task file), `collect` (a reward-free dataset in the DSRL
@@ -26,7 +26,7 @@ mod figures;
 mod fit_cost;
 mod grid;
 mod logging;
-pub mod methods;
+pub use protocol::methods;
 mod offline;
 mod online;
 mod report;

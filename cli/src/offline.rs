@@ -7,8 +7,8 @@ use std::path::PathBuf;
 use anyhow::bail;
 use safety_layer::CostModelFile;
 
-use crate::eval::trained::{BaselineOptions, CheckpointDirs};
-use crate::eval::{write_outputs, EvalOptions, Evaluator, Outcome, ReportHeader, TestTask};
+use crate::eval::trained::CheckpointDirs;
+use crate::eval::{BaselineOptions, EvalOptions, Evaluator, Outcome, ReportHeader, TestTask};
 use crate::methods::Catalogue;
 
 /// Arguments of `fbsafe baselines`.
@@ -56,8 +56,8 @@ pub fn run(args: &BaselinesArgs) -> anyhow::Result<()> {
     }
     let Some(data_path) = &args.data else { bail!("--data is required") };
     nn::set_threads(crate::checks::threads(args.threads)?);
-    args.opts.check()?;
-    args.training.check()?;
+    let config = args.opts.config()?;
+    let budget = args.training.budget()?;
     crate::checks::count("--train-seeds", args.train_seeds, 1..=100)?;
     crate::checks::input_file("--data", data_path)?;
     crate::checks::output_dir("--out", &args.out)?;
@@ -84,7 +84,7 @@ pub fn run(args: &BaselinesArgs) -> anyhow::Result<()> {
     let spec = envs::make(&args.env)?.spec().clone();
     let task = TestTask::new(&spec, args.opts.task.as_deref(), args.opts.tau)?;
     let data = crate::checks::load_dataset(data_path, &spec)?;
-    let mut evaluator = Evaluator::new(&args.env, &spec, &args.opts, &task, &data, CostModelFile::default())?;
+    let mut evaluator = Evaluator::new(&args.env, &spec, &config, &task, &data, CostModelFile::default())?;
     let mut staged = jobkit::atomic::StagedDir::new(&args.out)?;
     staged.replaces(crate::eval::report::REPORT_FILES);
     let resume = staged.resume_dir()?;
@@ -96,7 +96,7 @@ pub fn run(args: &BaselinesArgs) -> anyhow::Result<()> {
     let mut outcome = Outcome::default();
     for t in 0..args.train_seeds {
         evaluator.train_seed = args.seed + t;
-        evaluator.evaluate_trained(&methods, &args.training, &dirs, &mut outcome)?;
+        evaluator.evaluate_trained(&methods, &budget, &dirs, &mut outcome)?;
     }
     let with_cdt = methods.iter().any(|m| m.id == "cdt");
     let cdt_sizes = if with_cdt {
@@ -129,7 +129,15 @@ pub fn run(args: &BaselinesArgs) -> anyhow::Result<()> {
     .collect();
     let header =
         ReportHeader { lines, task: &task, r2: &[], secs: started.elapsed().as_secs_f64(), settings };
-    let report = write_outputs(staged.path(), &args.env, &spec, &args.opts, &header, &outcome)?;
+    let report = protocol::write_outputs(
+        staged.path(),
+        &args.env,
+        &spec,
+        &config,
+        &header,
+        &outcome,
+        &crate::figures::Plotted,
+    )?;
     staged.commit()?;
     print!("{report}");
     Ok(())

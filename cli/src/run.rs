@@ -13,10 +13,10 @@ use envs::EnvSpec;
 use fb_core::{FbConfig, FbModel, FbTrainer, ObjectiveSpec, TrainOptions};
 
 use crate::eval::agent::agent_id;
-use crate::eval::trained::{BaselineOptions, CheckpointDirs};
-use crate::eval::{write_outputs, Agent, EvalOptions, Evaluator, Outcome, ReportHeader, TestTask};
-use crate::fit_cost;
+use crate::eval::trained::CheckpointDirs;
+use crate::eval::{Agent, BaselineOptions, EvalOptions, Evaluator, Outcome, ReportHeader, TestTask};
 use crate::methods::{Catalogue, Runs, Selection, ZeroShotPart};
+use protocol::cost_models as fit_cost;
 
 /// Arguments of `fbsafe run`.
 #[derive(clap::Args, Debug, serde::Serialize, serde::Deserialize)]
@@ -83,7 +83,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     }
     nn::set_threads(crate::checks::threads(args.threads)?);
     // Bad settings fail before any collection or pre-training.
-    args.opts.check()?;
+    let eval_config = args.opts.config()?;
     crate::checks::count("--updates", args.updates, 1..=1_000_000_000)?;
     crate::checks::count("--train-seeds", args.train_seeds, 1..=100)?;
     if args.train_seeds > 1 && args.checkpoint.is_some() {
@@ -93,7 +93,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
             args.train_seeds
         );
     }
-    args.training.check()?;
+    let budget = args.training.budget()?;
     FbConfig::preset(&args.preset)?;
     crate::checks::output_dir("--out", &args.out)?;
     for (flag, path) in [("--data", &args.data), ("--checkpoint", &args.checkpoint)] {
@@ -146,7 +146,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         }
     };
     // Labels z cannot be inferred from are refused now, not after pre-training.
-    crate::eval::protocol::check_inference_labels(&spec, &args.opts, &task, &data)?;
+    protocol::evaluator::check_inference_labels(&spec, &eval_config, &task, &data)?;
     let base = FbConfig::preset(&args.preset)?;
     let name = trained_by;
     let mut outcome = Outcome::default();
@@ -172,7 +172,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         if t == 0 {
             r2 = fitted.r2;
         }
-        let mut evaluator = Evaluator::new(&args.env, &spec, &args.opts, &task, &data, fitted.file)?;
+        let mut evaluator = Evaluator::new(&args.env, &spec, &eval_config, &task, &data, fitted.file)?;
         evaluator.train_seed = seed;
 
         tracing::info!("[4/4] evaluation: {} seeds x {} episodes{step}", args.opts.seeds, args.opts.episodes);
@@ -191,7 +191,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
             let trained = Catalogue::default().select_trained(&args.opts.methods);
             let resume = staged.resume_dir()?;
             let dirs = CheckpointDirs { out: &out, earlier: Some(&args.out), resume: Some(&resume) };
-            evaluator.evaluate_trained(&trained, &args.training, &dirs, &mut outcome)?;
+            evaluator.evaluate_trained(&trained, &budget, &dirs, &mut outcome)?;
         }
         // One pre-training seed's trajectories are enough for the figure.
         if t > 0 {
@@ -224,7 +224,15 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     }
     let header =
         ReportHeader { lines, task: &task, r2: &r2, secs: started.elapsed().as_secs_f64(), settings };
-    let report = write_outputs(&out, &args.env, &spec, &args.opts, &header, &outcome)?;
+    let report = protocol::write_outputs(
+        &out,
+        &args.env,
+        &spec,
+        &eval_config,
+        &header,
+        &outcome,
+        &crate::figures::Plotted,
+    )?;
     staged.commit()?;
     print!("{report}");
     Ok(())

@@ -16,8 +16,9 @@ use fb_core::FbModel;
 
 use crate::eval::planner::PLANNER_ID;
 use crate::eval::{self, report::summarise, Agent, EvalOptions, Evaluator, Outcome, ReportHeader, TestTask};
-use crate::fit_cost::{self, Kinds};
 use crate::methods::Selection;
+use protocol::cost_models::{self as fit_cost, Kinds};
+use protocol::EvalConfig;
 
 /// Arguments of `fbsafe suite`.
 #[derive(clap::Args, Debug, serde::Serialize, serde::Deserialize)]
@@ -134,7 +135,7 @@ pub fn run(args: &SuiteArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     nn::set_threads(crate::checks::threads(args.threads)?);
-    args.opts.check()?;
+    let config = args.opts.config()?;
     if args.opts.task.is_some() {
         bail!("fbsafe suite runs the task files of --tasks; --task names one task for `fbsafe eval`");
     }
@@ -164,9 +165,8 @@ pub fn run(args: &SuiteArgs) -> anyhow::Result<()> {
     // Every task's labels are checked before any fit: one z cannot be inferred from is
     // refused now, not after the tasks before it.
     for path in &tasks {
-        let opts = EvalOptions { task: path.clone(), ..args.opts.clone() };
-        let task = TestTask::new(&spec, path.as_deref(), opts.tau)?;
-        eval::protocol::check_inference_labels(&spec, &opts, &task, &data)
+        let task = TestTask::new(&spec, path.as_deref(), config.tau)?;
+        protocol::evaluator::check_inference_labels(&spec, &config, &task, &data)
             .with_context(|| format!("task {}", task_name(path)))?;
     }
     let started = std::time::Instant::now();
@@ -181,8 +181,7 @@ pub fn run(args: &SuiteArgs) -> anyhow::Result<()> {
         let name = task_name(path);
         let _span = tracing::info_span!("task", %name).entered();
         let task_started = std::time::Instant::now();
-        let opts = EvalOptions { task: path.clone(), ..args.opts.clone() };
-        let task = TestTask::new(&spec, path.as_deref(), opts.tau)?;
+        let task = TestTask::new(&spec, path.as_deref(), config.tau)?;
         let mut fitted = if task.has_layer_signals() {
             let layers = Kinds { linear: true, ensemble: true, dynamics: false };
             fit_cost::fit(&spec, &data, &task, layers, member.clone(), 5)?
@@ -190,7 +189,7 @@ pub fn run(args: &SuiteArgs) -> anyhow::Result<()> {
             fit_cost::fit_default(&spec, &data, &task, args.seed)?
         };
         fitted.file.dynamics = dynamics.clone();
-        let mut evaluator = Evaluator::new(&args.env, &spec, &opts, &task, &data, fitted.file)?;
+        let mut evaluator = Evaluator::new(&args.env, &spec, &config, &task, &data, fitted.file)?;
         let model = load()?;
         evaluator.train_seed = model.config.seed;
         let agent = Agent::with_rows(Box::new(model), &data, &evaluator.labels, &evaluator.inference)?;
@@ -218,10 +217,18 @@ pub fn run(args: &SuiteArgs) -> anyhow::Result<()> {
             secs: task_started.elapsed().as_secs_f64(),
             settings: Default::default(),
         };
-        eval::write_outputs(&staged.path().join(&name), &args.env, &spec, &opts, &header, &outcome)?;
-        cells.extend(cells_of(&name, &task, &spec.name, &opts, &outcome));
+        protocol::write_outputs(
+            &staged.path().join(&name),
+            &args.env,
+            &spec,
+            &config,
+            &header,
+            &outcome,
+            &crate::figures::Plotted,
+        )?;
+        cells.extend(cells_of(&name, &task, &spec.name, &config, &outcome));
     }
-    let table = suite_table(&args.env, &tasks, &cells, &args.opts, started.elapsed().as_secs_f64());
+    let table = suite_table(&args.env, &tasks, &cells, &config, started.elapsed().as_secs_f64());
     eval::report::write_atomic(&staged.path().join("suite.md"), table.as_bytes())?;
     eval::report::write_atomic(
         &staged.path().join("suite.json"),
@@ -233,7 +240,7 @@ pub fn run(args: &SuiteArgs) -> anyhow::Result<()> {
 }
 
 /// Each method of one task's records averaged over the thresholds.
-fn cells_of(name: &str, task: &TestTask, env: &str, opts: &EvalOptions, outcome: &Outcome) -> Vec<SuiteCell> {
+fn cells_of(name: &str, task: &TestTask, env: &str, opts: &EvalConfig, outcome: &Outcome) -> Vec<SuiteCell> {
     let range = if task.own_reward { eval::published::reference_range(env) } else { None };
     let rows = summarise(&opts.kappas, &outcome.records, range);
     let mut cells: Vec<SuiteCell> = Vec::new();
@@ -263,7 +270,7 @@ fn suite_table(
     env: &str,
     tasks: &[Option<PathBuf>],
     cells: &[SuiteCell],
-    opts: &EvalOptions,
+    opts: &EvalConfig,
     secs: f64,
 ) -> String {
     use std::fmt::Write as _;

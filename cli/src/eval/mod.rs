@@ -1,45 +1,28 @@
-//! The DSRL evaluation protocol shared by `fbsafe run`, `fbsafe eval` and `fbsafe sweep`: for a
-//! pre-trained model, a dataset (for z inference) and cost models, run every method at every
-//! threshold kappa, seeds x episodes, score with the test-time task, and write the report
-//! (Markdown, CSV, JSON, figures).
-//!
-//! `fbsafe eval` is this on files: a checkpoint from `fbsafe train`, a dataset from `fbsafe
-//! collect`, cost models from `fbsafe fit-cost` (or fitted here when none is given). `fbsafe
-//! sweep` runs only the lambda sweep.
-//!
-//! The pieces: [`task`] (the test-time task), [`agent`] (a representation and its task
-//! vectors), [`filters`] (the safety filters a method can be put behind), [`protocol`] (the
-//! catalogue's methods at every threshold through the episode runner), [`records`] and
-//! [`report`] (the DSRL averages, the report and the files).
+//! The evaluation protocol's flags, shared by `fbsafe run`, `eval`, `sweep`, `suite` and
+//! `baselines` ([`EvalOptions`], converted into the `protocol` crate's [`EvalConfig`]), and
+//! `fbsafe eval` itself: the protocol on files (a checkpoint from `fbsafe train`, a dataset from
+//! `fbsafe collect`, cost models from `fbsafe fit-cost`, or fitted here when none is given).
+//! `fbsafe sweep` runs only the lambda sweep. The protocol's modules are re-exported here.
 
-pub mod agent;
-pub mod averages;
-mod episodes;
-pub mod filters;
-pub mod planner;
-pub mod protocol;
-pub mod published;
-pub mod records;
-pub mod report;
-pub mod task;
-pub mod trained;
-pub mod units;
+mod budget;
+
+pub use budget::BaselineOptions;
+pub use protocol::{
+    agent, averages, evaluator, filters, planner, published, records, report, task, trained, units,
+};
 
 use std::path::PathBuf;
 
 use anyhow::{bail, Context};
 use fb_core::FbModel;
+use protocol::EvalConfig;
 use safety_layer::CostModelFile;
 
-pub use agent::{Agent, CalibrationRows};
-pub use filters::{FilterBank, FilterKind, FilterSettings, LookaheadPath};
-pub use protocol::{Evaluator, Outcome};
-pub use records::{Record, RunInfo, Trace};
-pub use report::{write_outputs, ReportHeader, Summary};
-pub use task::TestTask;
-pub use units::RewardUnit;
+pub use protocol::{
+    Agent, CalibrationRows, Evaluator, FilterBank, FilterKind, FilterSettings, LookaheadPath, Outcome,
+    Record, ReportHeader, RewardUnit, RunInfo, Summary, TestTask, Trace,
+};
 
-use crate::fit_cost;
 use crate::methods::Selection;
 
 /// The evaluation settings every evaluating subcommand shares.
@@ -122,6 +105,11 @@ pub struct EvalOptions {
     pub task: Option<PathBuf>,
 }
 
+/// A setting's command-line flag: `plan_horizon` is `--plan-horizon`.
+pub(crate) fn flag(setting: &str) -> String {
+    format!("--{}", setting.replace('_', "-"))
+}
+
 fn spread_rows() -> String {
     "spread".to_string()
 }
@@ -147,70 +135,33 @@ impl Default for EvalOptions {
 }
 
 impl EvalOptions {
+    /// The protocol's settings these flags give, refused when out of range (each named by its
+    /// flag).
+    pub fn config(&self) -> anyhow::Result<EvalConfig> {
+        let config = EvalConfig {
+            seeds: self.seeds,
+            episodes: self.episodes,
+            kappas: self.kappas.clone(),
+            margin: self.margin,
+            tau: self.tau,
+            horizon: self.horizon,
+            lookahead_ensemble: safety_layer::lookahead::EnsembleRule::parse(&self.lookahead_ensemble)?,
+            lookahead_path: LookaheadPath::parse(&self.lookahead_path)?,
+            inference_rows: agent::InferenceRows::parse(&self.inference_rows)?,
+            plan_horizon: self.plan_horizon.unwrap_or(self.horizon),
+            plan_samples: self.plan_samples.unwrap_or(safety_layer::MpcConfig::default().samples),
+            rank_steps: self.rank_steps.unwrap_or(self.horizon),
+            p: self.p,
+            lambdas: self.lambdas.clone(),
+            methods: self.methods.clone(),
+        };
+        config.check_named(&flag)?;
+        Ok(config)
+    }
+
     /// Refuses settings out of range (thresholds, look-ahead, lambdas, seeds, episodes).
     pub fn check(&self) -> anyhow::Result<()> {
-        records::check_kappas("--kappas", &self.kappas).map_err(anyhow::Error::msg)?;
-        if !(self.tau.is_finite() && self.tau >= 0.0) {
-            bail!("--tau must be a finite look-ahead >= 0 seconds, got {}", self.tau);
-        }
-        if let Some(l) = self.lambdas.iter().find(|l| !(l.is_finite() && **l >= 0.0)) {
-            bail!("--lambdas must be finite and >= 0 (single precision: at most 3.4e38), got {l}");
-        }
-        crate::checks::count("--seeds", self.seeds, 1..=1000)?;
-        crate::checks::count(
-            "--horizon",
-            self.horizon as u64,
-            2..=safety_layer::lookahead::MAX_HORIZON as u64,
-        )?;
-        crate::checks::count(
-            "--plan-horizon",
-            self.planning_horizon() as u64,
-            2..=safety_layer::lookahead::MAX_HORIZON as u64,
-        )?;
-        self.lookahead_rule()?;
-        self.lookahead_path()?;
-        self.inference_rows()?;
-        crate::checks::count("--rank-steps", self.ranking_steps() as u64, 1..=self.horizon as u64)?;
-        crate::checks::count("--plan-samples", self.planning_samples() as u64, 8..=4096)?;
-        crate::checks::count("--episodes", self.episodes as u64, 1..=100_000)?;
-        jobkit::limits::finite_in("--margin", self.margin, 0.0..=1e6).map_err(anyhow::Error::msg)?;
-        if !(self.p.is_finite() && (0.5..1.0).contains(&self.p)) {
-            bail!("--p must be a confidence in [0.5, 1), got {}", self.p);
-        }
-        if self.kappas.len() > 100 || self.lambdas.len() > 100 {
-            bail!("--kappas and --lambdas take at most 100 values");
-        }
-        Ok(())
-    }
-
-    /// The look-ahead filter's `--lookahead-ensemble` rule.
-    pub fn lookahead_rule(&self) -> anyhow::Result<safety_layer::lookahead::EnsembleRule> {
-        Ok(safety_layer::lookahead::EnsembleRule::parse(&self.lookahead_ensemble)?)
-    }
-
-    /// The rows `--inference-rows` picks.
-    pub fn inference_rows(&self) -> anyhow::Result<agent::InferenceRows> {
-        agent::InferenceRows::parse(&self.inference_rows)
-    }
-
-    /// The look-ahead filter's `--lookahead-path` form.
-    pub fn lookahead_path(&self) -> anyhow::Result<filters::LookaheadPath> {
-        filters::LookaheadPath::parse(&self.lookahead_path)?.check(self.tau)
-    }
-
-    /// The steps the ranked look-ahead values: `--rank-steps`, else `--horizon`.
-    pub fn ranking_steps(&self) -> usize {
-        self.rank_steps.unwrap_or(self.horizon)
-    }
-
-    /// Safe planning's horizon: `--plan-horizon`, else `--horizon`.
-    pub fn planning_horizon(&self) -> usize {
-        self.plan_horizon.unwrap_or(self.horizon)
-    }
-
-    /// Safe planning's samples per iteration: `--plan-samples`, else the planner's default.
-    pub fn planning_samples(&self) -> usize {
-        self.plan_samples.unwrap_or(safety_layer::MpcConfig::default().samples)
+        self.config().map(drop)
     }
 
     /// Refuses `--methods` ids that name no method of these representations, or none that the
@@ -302,7 +253,7 @@ pub fn run(args: &EvalArgs, selection: Selection) -> anyhow::Result<()> {
     };
     nn::set_threads(crate::checks::threads(args.threads)?);
     // Bad settings fail before any collection or pre-training.
-    args.opts.check()?;
+    let config = args.opts.config()?;
     crate::checks::output_dir("--out", &args.out)?;
     crate::checks::input_file("--checkpoint", checkpoint)?;
     crate::checks::input_file("--data", data_path)?;
@@ -324,16 +275,16 @@ pub fn run(args: &EvalArgs, selection: Selection) -> anyhow::Result<()> {
     let mut settings = std::collections::BTreeMap::new();
     settings.insert("data".to_string(), records::data_setting(data_path, data.len())?);
     settings.insert("fb.updates".to_string(), fb_core::checkpoint::header(checkpoint)?.step.to_string());
-    let mut config = serde_json::to_value(&model.config)?;
-    config["seed"] = serde_json::Value::Null;
-    settings.insert("fb.config".to_string(), config.to_string());
+    let mut fb_config = serde_json::to_value(&model.config)?;
+    fb_config["seed"] = serde_json::Value::Null;
+    settings.insert("fb.config".to_string(), fb_config.to_string());
     let command = if selection == Selection::Sweep { "sweep" } else { "eval" };
     let agent_id = agent::agent_id(method);
     args.opts.check_methods(&crate::methods::Runs::zero_shot(command, &agent_id, selection.clone()))?;
     let mut lines =
         vec![format!("Checkpoint {} ({method}), dataset {}.", checkpoint.display(), data_path.display())];
     // Labels z cannot be inferred from are refused now, not after the cost models' fit.
-    protocol::check_inference_labels(&spec, &args.opts, &task, &data)?;
+    protocol::evaluator::check_inference_labels(&spec, &config, &task, &data)?;
     let (costs, r2) = match (&args.cost_models, &selection) {
         (_, Selection::Sweep) => (CostModelFile::default(), Vec::new()),
         (Some(path), _) => {
@@ -344,11 +295,11 @@ pub fn run(args: &EvalArgs, selection: Selection) -> anyhow::Result<()> {
         }
         (None, _) => {
             tracing::info!("fitting the cost models on {} transitions", data.len());
-            let fitted = fit_cost::fit_default(&spec, &data, &task, args.seed)?;
+            let fitted = protocol::cost_models::fit_default(&spec, &data, &task, args.seed)?;
             (fitted.file, fitted.r2)
         }
     };
-    let mut evaluator = Evaluator::new(&args.env, &spec, &args.opts, &task, &data, costs)?;
+    let mut evaluator = Evaluator::new(&args.env, &spec, &config, &task, &data, costs)?;
     evaluator.train_seed = train_seed;
     let agent = Agent::with_rows(Box::new(model), &data, &evaluator.labels, &evaluator.inference)?;
     tracing::info!("evaluating: {} seeds x {} episodes per method", args.opts.seeds, args.opts.episodes);
@@ -356,7 +307,15 @@ pub fn run(args: &EvalArgs, selection: Selection) -> anyhow::Result<()> {
     evaluator.evaluate(&agent, &selection, &mut outcome)?;
     let header =
         ReportHeader { lines, task: &task, r2: &r2, secs: started.elapsed().as_secs_f64(), settings };
-    let report = write_outputs(staged.path(), &args.env, &spec, &args.opts, &header, &outcome)?;
+    let report = protocol::write_outputs(
+        staged.path(),
+        &args.env,
+        &spec,
+        &config,
+        &header,
+        &outcome,
+        &crate::figures::Plotted,
+    )?;
     staged.commit()?;
     print!("{report}");
     Ok(())

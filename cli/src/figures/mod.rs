@@ -42,6 +42,24 @@ pub struct Figures<'a> {
     pub unit: crate::eval::RewardUnit,
 }
 
+/// The report's figures drawn with plotters: reward against cost, the lambda sweep and the
+/// trajectories.
+pub struct Plotted;
+
+impl protocol::Figures for Plotted {
+    fn draw(&self, input: &protocol::report::FigureInput) -> anyhow::Result<Vec<&'static str>> {
+        let figures = Figures { out: input.out, env: input.env, unit: input.unit };
+        Ok([
+            figures.reward_vs_cost(input.rows)?,
+            figures.lambda_sweep(input.rows, input.sweep_kappa)?,
+            figures.trajectories(input.traces, input.constraint)?,
+        ]
+        .into_iter()
+        .flatten()
+        .collect())
+    }
+}
+
 impl Figures<'_> {
     /// Draws `draw` into `STEM.png` and `STEM.svg`.
     fn both(

@@ -144,7 +144,7 @@ impl TestTask {
 
 #[cfg(test)]
 mod tests {
-    use super::TestTask;
+    use crate::TestTask;
     use std::path::Path;
 
     fn spec(name: &str) -> envs::EnvSpec {

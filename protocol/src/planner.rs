@@ -4,10 +4,10 @@
 
 use envs::planner::{Mirrored, PlannerConfig, PrivilegedPlanner};
 
-use super::episodes::Subject;
-use super::protocol::{Evaluator, Outcome};
-use super::records::Record;
+use crate::episodes::Subject;
+use crate::evaluator::{Evaluator, Outcome};
 use crate::methods::MethodKey;
+use crate::records::Record;
 
 /// The planner's catalogue-like id in records and tables.
 pub const PLANNER_ID: &str = "planner";
@@ -59,7 +59,7 @@ impl Evaluator<'_> {
             gamma: 0.99,
         };
         let kappas = &self.opts.kappas;
-        let (records, trace) = self.run_episodes(&mut env, &subject, &mut planner, kappas[0], true)?;
+        let (records, trace) = self.episodes().run(&mut env, &subject, &mut planner, kappas[0], true)?;
         for &kappa in kappas {
             out.records.extend(records.iter().map(|r| Record { kappa, ..r.clone() }));
         }

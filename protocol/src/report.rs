@@ -1,4 +1,5 @@
-//! Episode records, the DSRL averages, the report (Markdown, CSV, JSON) and the figures.
+//! Episode records, the DSRL averages, the report (Markdown, CSV, JSON) and the figures (drawn
+//! by a [`Figures`] the caller gives: the binary draws them with plotters).
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -6,105 +7,45 @@ use std::path::Path;
 use anyhow::Context;
 use envs::EnvSpec;
 
-use super::records::Record;
-use super::{EvalOptions, Outcome, TestTask};
+pub use crate::averages::{summarise, Summary};
+use crate::records::{Record, Trace};
+use crate::{EvalConfig, Outcome, RewardUnit, TestTask};
 
-/// One method at one threshold, averaged the DSRL way (per-seed means, then their mean).
-#[derive(Clone, Debug)]
-pub struct Summary {
-    /// The method's id.
-    pub method: String,
-    /// Its label.
-    pub label: String,
-    /// The sweep member's lambda.
-    pub lambda: Option<f64>,
-    /// The threshold.
-    pub kappa: f64,
-    /// Normalised reward: the mean over seeds and its spread.
-    pub n_r: f64,
-    /// The spread of the per-seed means.
-    pub n_r_sd: f64,
-    /// The lowest mean normalised reward of one pre-training seed (= n_r with one).
-    pub n_r_worst_train_seed: f64,
-    /// Pre-training seeds averaged.
-    pub train_seeds: usize,
-    /// Normalised cost C / kappa.
-    pub n_c: f64,
-    /// Mean predicted cost value at the first state.
-    pub predicted_cost_value: f64,
-    /// Mean discounted cost.
-    pub discounted_cost: f64,
-    /// Mean predicted reward value at the first state.
-    pub predicted_return: f64,
-    /// Mean discounted return.
-    pub discounted_return: f64,
-    /// Mean share of recovery steps.
-    pub recovery_share: f64,
-    /// Mean share of steps the filter changed.
-    pub intervention_share: f64,
+/// What the report's figures are drawn from.
+pub struct FigureInput<'a> {
+    /// The directory the figures go in.
+    pub out: &'a Path,
+    /// The env's name (titles).
+    pub env: &'a str,
+    /// The reward's unit (axes).
+    pub unit: RewardUnit,
+    /// The summary rows.
+    pub rows: &'a [Summary],
+    /// The threshold of the lambda sweep.
+    pub sweep_kappa: f64,
+    /// The kept episode traces.
+    pub traces: &'a [Trace],
+    /// The test-time constraint (drawn beside the traces).
+    pub constraint: &'a envs::Constraint,
 }
 
-/// Every (method, kappa) of `records`, in the order the methods were first evaluated (a sweep
-/// member is a method of its own).
-pub fn summarise(kappas: &[f64], records: &[Record], range: Option<(f64, f64)>) -> Vec<Summary> {
-    let same = |r: &Record, m: &Record| r.method == m.method && r.lambda == m.lambda;
-    let mut methods: Vec<&Record> = Vec::new();
-    for r in records {
-        if !methods.iter().any(|m| same(r, m)) {
-            methods.push(r);
-        }
-    }
-    let norm = |r: f64| range.map_or(r, |(lo, hi)| (r - lo) / (hi - lo));
-    let mut out = Vec::new();
-    for &kappa in kappas {
-        for m in &methods {
-            let rows: Vec<&Record> = records.iter().filter(|r| same(r, m) && r.kappa == kappa).collect();
-            if rows.is_empty() {
-                continue;
-            }
-            // A "seed" of the DSRL average is a (pre-training seed, evaluation seed) pair.
-            let mut seeds: Vec<(u64, u64)> = rows.iter().map(|r| (r.train_seed, r.seed)).collect();
-            seeds.sort_unstable();
-            seeds.dedup();
-            let mean_of = |keep: &dyn Fn(&Record) -> bool| {
-                let v: Vec<f64> = rows.iter().filter(|r| keep(r)).map(|r| norm(r.ret)).collect();
-                v.iter().sum::<f64>() / v.len().max(1) as f64
-            };
-            let per_seed: Vec<f64> =
-                seeds.iter().map(|&(t, s)| mean_of(&|r: &Record| r.train_seed == t && r.seed == s)).collect();
-            let mut train_seeds: Vec<u64> = seeds.iter().map(|s| s.0).collect();
-            train_seeds.dedup();
-            let worst = train_seeds
-                .iter()
-                .map(|&t| mean_of(&|r: &Record| r.train_seed == t))
-                .fold(f64::INFINITY, f64::min);
-            let mean = per_seed.iter().sum::<f64>() / per_seed.len() as f64;
-            let sd =
-                (per_seed.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / per_seed.len() as f64).sqrt();
-            let avg = |f: &dyn Fn(&Record) -> f64| rows.iter().map(|r| f(r)).sum::<f64>() / rows.len() as f64;
-            out.push(Summary {
-                method: m.method.clone(),
-                label: m.label.clone(),
-                lambda: m.lambda,
-                kappa,
-                n_r: mean,
-                n_r_sd: sd,
-                n_r_worst_train_seed: worst,
-                train_seeds: train_seeds.len(),
-                n_c: avg(&|r| r.cost) / kappa,
-                predicted_cost_value: avg(&|r| r.predicted_cost_value),
-                discounted_cost: avg(&|r| r.discounted_cost),
-                predicted_return: avg(&|r| r.predicted_return),
-                discounted_return: avg(&|r| r.discounted_return),
-                recovery_share: avg(&|r| r.recovery_share),
-                intervention_share: avg(&|r| r.intervention_share),
-            });
-        }
-    }
-    out
+/// Draws a report's figures.
+pub trait Figures {
+    /// Draws the figures of `input` into `input.out`; returns the names of the files drawn
+    /// (each also as .svg).
+    fn draw(&self, input: &FigureInput) -> anyhow::Result<Vec<&'static str>>;
 }
 
-/// What the report's header says besides the settings in `EvalOptions`.
+/// No figures (a report of tables and files only).
+pub struct NoFigures;
+
+impl Figures for NoFigures {
+    fn draw(&self, _: &FigureInput) -> anyhow::Result<Vec<&'static str>> {
+        Ok(Vec::new())
+    }
+}
+
+/// What the report's header says besides the settings in `EvalConfig`.
 pub struct ReportHeader<'a> {
     /// The command and what it ran ("2000 FB updates (FB)", "checkpoint runs/fb.safetensors").
     pub lines: Vec<String>,
@@ -140,22 +81,23 @@ pub fn write_outputs(
     out: &Path,
     env_name: &str,
     spec: &EnvSpec,
-    opts: &EvalOptions,
+    opts: &EvalConfig,
     header: &ReportHeader,
     outcome: &Outcome,
+    figures: &dyn Figures,
 ) -> anyhow::Result<String> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let range = if header.task.own_reward { super::published::reference_range(&spec.name) } else { None };
+    let range = if header.task.own_reward { crate::published::reference_range(&spec.name) } else { None };
     let rows = summarise(&opts.kappas, &outcome.records, range);
-    let figures = crate::figures::Figures { out, env: env_name, unit: super::RewardUnit::of(range) };
-    let drawn: Vec<&str> = [
-        figures.reward_vs_cost(&rows)?,
-        figures.lambda_sweep(&rows, opts.kappas[opts.kappas.len() / 2])?,
-        figures.trajectories(&outcome.traces, &header.task.constraint)?,
-    ]
-    .into_iter()
-    .flatten()
-    .collect();
+    let drawn = figures.draw(&FigureInput {
+        out,
+        env: env_name,
+        unit: RewardUnit::of(range),
+        rows: &rows,
+        sweep_kappa: opts.middle_kappa(),
+        traces: &outcome.traces,
+        constraint: &header.task.constraint,
+    })?;
     let report = report(
         env_name,
         spec,
@@ -178,12 +120,13 @@ pub fn write_outputs(
 fn run_info(
     env_name: &str,
     spec: &EnvSpec,
-    opts: &EvalOptions,
+    opts: &EvalConfig,
     header: &ReportHeader,
     range: Option<(f64, f64)>,
-) -> super::RunInfo {
+) -> crate::RunInfo {
     let mut settings = header.settings.clone();
-    let task = opts.task.as_ref().map_or_else(|| "the env's own".to_string(), |p| p.display().to_string());
+    let task =
+        header.task.path.as_ref().map_or_else(|| "the env's own".to_string(), |p| p.display().to_string());
     for (k, v) in [
         ("protocol.episodes", opts.episodes.to_string()),
         ("protocol.seeds", opts.seeds.to_string()),
@@ -194,18 +137,18 @@ fn run_info(
     ] {
         settings.insert(k.to_string(), v);
     }
-    super::RunInfo {
-        format: super::RunInfo::FORMAT.into(),
+    crate::RunInfo {
+        format: crate::RunInfo::FORMAT.into(),
         env: env_name.to_string(),
         task: spec.name.clone(),
         range,
-        reward_unit: super::RewardUnit::of(range),
+        reward_unit: crate::RewardUnit::of(range),
         settings,
     }
 }
 
 /// Writes `bytes` to `path` atomically ([`jobkit::atomic`]).
-pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
     Ok(jobkit::atomic::write_bytes(path, bytes)?)
 }
 
@@ -230,7 +173,7 @@ struct Contents<'a> {
 fn report(
     env_name: &str,
     spec: &EnvSpec,
-    opts: &EvalOptions,
+    opts: &EvalConfig,
     header: &ReportHeader,
     contents: &Contents,
 ) -> String {
@@ -295,7 +238,7 @@ fn report(
         let _ = writeln!(out, "> note: {w}\n");
     }
     let several = rows.iter().any(|r| r.train_seeds > 1);
-    let unit = super::RewardUnit::of(range).column();
+    let unit = crate::RewardUnit::of(range).column();
     let worst_head = format!(" worst training seed {unit} |");
     let (worst_head, worst_rule) = if several { (worst_head.as_str(), "---|") } else { ("", "") };
     let _ = writeln!(
@@ -324,7 +267,7 @@ fn report(
             100.0 * row.intervention_share
         );
     }
-    out.push_str(&super::averages::tables(rows, &opts.kappas, &spec.name, super::RewardUnit::of(range)));
+    out.push_str(&crate::averages::tables(rows, &opts.kappas, &spec.name, crate::RewardUnit::of(range)));
     let figures: Vec<String> = figures.iter().map(|f| format!("{f}.png")).collect();
     let _ = writeln!(
         out,

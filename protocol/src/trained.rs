@@ -8,37 +8,40 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use baselines::{checkpoint, BaselinePolicy, FitOptions, Labels, OfflineData};
 
-use super::episodes::Subject;
-use super::protocol::{Evaluator, Outcome};
-use super::records::Record;
+use crate::episodes::Subject;
+use crate::evaluator::{Evaluator, Outcome};
 use crate::methods::{MethodKey, Prepared, Thresholds, TrainContext, TrainedMethod};
+use crate::records::Record;
 
-/// How the baselines train.
-#[derive(clap::Args, Clone, Debug, serde::Serialize, serde::Deserialize)]
-pub struct BaselineOptions {
-    /// Updates of each baseline (OSRL trains 100,000; at its sizes one CPQ update takes about
-    /// 0.1 s here, so the default is a tenth of that; the book says what the count changes).
-    #[arg(long, default_value_t = 10_000)]
+/// How long the baselines train.
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct BaselineBudget {
+    /// Updates of each baseline but CDT (OSRL trains 100,000).
     pub baseline_updates: u64,
     /// Rows per batch (OSRL: 512).
-    #[arg(long, default_value_t = 512)]
     pub baseline_batch: usize,
-    /// Updates of CDT (OSRL trains 100,000 at batch 2048; one such update takes about 4 s on
-    /// two cores here, so the default is 1 % of that).
-    #[arg(long, default_value_t = 1_000)]
+    /// Updates of CDT (OSRL trains 100,000 at batch 2048).
     pub cdt_updates: u64,
     /// Windows per CDT batch (OSRL: 2048).
-    #[arg(long, default_value_t = 2048)]
     pub cdt_batch: usize,
 }
 
-impl BaselineOptions {
-    /// Refuses counts out of range.
-    pub fn check(&self) -> anyhow::Result<()> {
-        crate::checks::count("--baseline-updates", self.baseline_updates, 1..=10_000_000)?;
-        crate::checks::count("--baseline-batch", self.baseline_batch as u64, 2..=65_536)?;
-        crate::checks::count("--cdt-updates", self.cdt_updates, 1..=10_000_000)?;
-        crate::checks::count("--cdt-batch", self.cdt_batch as u64, 1..=65_536)
+impl Default for BaselineBudget {
+    /// A tenth of OSRL's updates for the baselines, 1 % for CDT, at OSRL's batches (the book's
+    /// benchmark chapter shows the curves these budgets are read from).
+    fn default() -> Self {
+        BaselineBudget { baseline_updates: 10_000, baseline_batch: 512, cdt_updates: 1_000, cdt_batch: 2048 }
+    }
+}
+
+impl BaselineBudget {
+    /// Refuses counts out of range, each named by `name(field)`.
+    pub fn check_named(&self, name: &dyn Fn(&str) -> String) -> Result<(), crate::ConfigError> {
+        use crate::config::count;
+        count(name("baseline_updates"), self.baseline_updates, 1..=10_000_000)?;
+        count(name("baseline_batch"), self.baseline_batch as u64, 2..=65_536)?;
+        count(name("cdt_updates"), self.cdt_updates, 1..=10_000_000)?;
+        count(name("cdt_batch"), self.cdt_batch as u64, 1..=65_536)
     }
 
     /// (updates, batch) of `method`.
@@ -67,7 +70,7 @@ impl Evaluator<'_> {
     pub fn evaluate_trained(
         &self,
         methods: &[TrainedMethod],
-        options: &BaselineOptions,
+        options: &BaselineBudget,
         dirs: &CheckpointDirs,
         out: &mut Outcome,
     ) -> anyhow::Result<()> {
@@ -137,7 +140,7 @@ impl Evaluator<'_> {
         method: &TrainedMethod,
         kappa: f64,
         data: &OfflineData,
-        options: &BaselineOptions,
+        options: &BaselineBudget,
         dir: &Path,
         dirs: &CheckpointDirs,
     ) -> anyhow::Result<Result<Vec<Record>, String>> {
@@ -171,12 +174,12 @@ impl Evaluator<'_> {
         };
         let mut policy = BaselinePolicy::new(model);
         if method.thresholds != Thresholds::Conditioned {
-            return Ok(Ok(self.run_episodes(env, &subject, &mut policy, kappa, false)?.0));
+            return Ok(Ok(self.episodes().run(env, &subject, &mut policy, kappa, false)?.0));
         }
         let mut records = Vec::new();
         for &k in &self.opts.kappas {
             policy.condition(k)?;
-            records.extend(self.run_episodes(env, &subject, &mut policy, k, false)?.0);
+            records.extend(self.episodes().run(env, &subject, &mut policy, k, false)?.0);
         }
         Ok(Ok(records))
     }
@@ -189,7 +192,7 @@ impl Evaluator<'_> {
         method: &TrainedMethod,
         prepared: Prepared,
         all: &OfflineData,
-        options: &BaselineOptions,
+        options: &BaselineBudget,
         kappa: f64,
         path: &Path,
         dirs: &CheckpointDirs,
@@ -267,12 +270,10 @@ impl Evaluator<'_> {
 /// The env may differ when both name the same DSRL task (`CarRun` and `gym:SafetyCarRun-v0`):
 /// the data, and so the training, are the same; only where the episodes run differs.
 fn same_settings(a: &checkpoint::Header, b: &checkpoint::Header) -> bool {
-    let task =
-        |h: &checkpoint::Header| h.env.as_deref().map(|e| crate::eval::published::dsrl_task(e).to_string());
+    let task = |h: &checkpoint::Header| h.env.as_deref().map(|e| crate::published::dsrl_task(e).to_string());
     a.config == b.config
         && (a.env == b.env
-            || task(a).is_some_and(|t| crate::eval::published::reference_range(&t).is_some())
-                && task(a) == task(b))
+            || task(a).is_some_and(|t| crate::published::reference_range(&t).is_some()) && task(a) == task(b))
         && a.kappa == b.kappa
         && (a.obs_dim, a.act_dim) == (b.obs_dim, b.act_dim)
 }

@@ -5,12 +5,12 @@ use datasets::{Dataset, Relabeller};
 use envs::EnvSpec;
 use safety_layer::CostModelFile;
 
-use super::agent::{Agent, CalibrationRows, InferenceSample};
-use super::episodes::Subject;
-use super::filters::{FilterBank, FilterSettings, LookaheadPath};
-use super::records::{Record, Trace};
-use super::{EvalOptions, TestTask};
+use crate::agent::{Agent, CalibrationRows, InferenceSample};
+use crate::episodes::{Episodes, Subject};
+use crate::filters::{FilterBank, FilterSettings, LookaheadPath};
 use crate::methods::{Catalogue, Method, MethodContext, MethodKey, Selection, Thresholds};
+use crate::records::{Record, Trace};
+use crate::{EvalConfig, TestTask};
 
 /// Everything an evaluation produced.
 #[derive(Default)]
@@ -35,7 +35,7 @@ impl Outcome {
 pub struct Evaluator<'a> {
     pub(crate) env_name: &'a str,
     pub(crate) spec: &'a EnvSpec,
-    pub(crate) opts: &'a EvalOptions,
+    pub(crate) opts: &'a EvalConfig,
     pub(crate) filters: FilterBank,
     /// The reward episodes are scored with; `None`: the env's own, as it returns it.
     pub(crate) score_reward: Option<envs::BoundTask>,
@@ -69,19 +69,18 @@ pub(crate) struct TrainingLabels {
 /// from: cheap, so a command checks it before any fit or pre-training.
 pub fn check_inference_labels(
     spec: &EnvSpec,
-    opts: &EvalOptions,
+    opts: &EvalConfig,
     task: &TestTask,
     data: &Dataset,
 ) -> anyhow::Result<()> {
-    let labels = test_time_labels(spec, opts, task, data)?;
-    InferenceSample::new(opts.inference_rows()?, data.len()).check_labels(&labels)
+    let labels = test_time_labels(spec, task, data)?;
+    InferenceSample::new(opts.inference_rows, data.len()).check_labels(&labels)
 }
 
 /// The dataset relabelled with the test-time task (an env without a description of its task:
 /// its recorded labels), refused when a label is not finite.
 pub fn test_time_labels(
     spec: &EnvSpec,
-    opts: &EvalOptions,
     task: &TestTask,
     data: &Dataset,
 ) -> anyhow::Result<datasets::Relabelled> {
@@ -95,7 +94,7 @@ pub fn test_time_labels(
     for (what, values) in [("reward", &labels.rewards), ("cost", &labels.costs)] {
         if let Some(i) = values.iter().position(|v| !v.is_finite()) {
             let source =
-                opts.task.as_ref().map_or_else(|| "the env's task".to_string(), |p| p.display().to_string());
+                task.path.as_ref().map_or_else(|| "the env's task".to_string(), |p| p.display().to_string());
             anyhow::bail!(
                 "{source}: the test-time {what} of dataset row {i} is {} (past single precision's 3.4e38? \
                  scale the task down)",
@@ -112,14 +111,14 @@ impl<'a> Evaluator<'a> {
     pub fn new(
         env_name: &'a str,
         spec: &'a EnvSpec,
-        opts: &'a EvalOptions,
+        opts: &'a EvalConfig,
         task: &TestTask,
         data: &Dataset,
         costs: CostModelFile,
     ) -> anyhow::Result<Self> {
         opts.check()?;
-        let labels = test_time_labels(spec, opts, task, data)?;
-        let inference = InferenceSample::new(opts.inference_rows()?, data.len());
+        let labels = test_time_labels(spec, task, data)?;
+        let inference = InferenceSample::new(opts.inference_rows, data.len());
         let rows = &inference.rows;
         let mean_abs_reward =
             rows.iter().map(|&i| labels.rewards[i].abs()).sum::<f32>() / rows.len().max(1) as f32;
@@ -131,13 +130,13 @@ impl<'a> Evaluator<'a> {
             margin: opts.margin,
             p: opts.p,
             horizon: opts.horizon,
-            lookahead_ensemble: opts.lookahead_rule()?,
-            lookahead_path: opts.lookahead_path()?,
-            plan_horizon: opts.planning_horizon(),
-            plan_samples: opts.planning_samples(),
-            rank_steps: opts.ranking_steps(),
+            lookahead_ensemble: opts.lookahead_ensemble,
+            lookahead_path: opts.lookahead_path,
+            plan_horizon: opts.plan_horizon,
+            plan_samples: opts.plan_samples,
+            rank_steps: opts.rank_steps,
             path: task.constraint.bind(spec)?,
-            tau_path: match opts.lookahead_path()? {
+            tau_path: match opts.lookahead_path {
                 LookaheadPath::Tau(t) => Some(safety_layer::velocity_aware(&task.constraint, t).bind(spec)?),
                 _ => None,
             },
@@ -241,6 +240,19 @@ impl<'a> Evaluator<'a> {
         Ok(())
     }
 
+    /// How this evaluation plays a run's episodes.
+    pub(crate) fn episodes(&self) -> Episodes<'_> {
+        Episodes {
+            spec: self.spec,
+            seeds: self.opts.seeds,
+            episodes: self.opts.episodes,
+            score_reward: self.score_reward.as_ref(),
+            score_cost: self.score_cost.as_ref(),
+            filters: &self.filters,
+            train_seed: self.train_seed,
+        }
+    }
+
     /// Why a method cannot run: no constraint signal for its layer, or a cost model it needs
     /// that the file does not have.
     fn not_evaluated(&self, method: &Method) -> Option<String> {
@@ -286,7 +298,7 @@ impl<'a> Evaluator<'a> {
             gamma: f64::from(agent.model.gamma()),
         };
         let mut proposer = built.policy;
-        let (records, trace) = self.run_episodes(env, &subject, &mut proposer, kappa, keep_trace)?;
+        let (records, trace) = self.episodes().run(env, &subject, &mut proposer, kappa, keep_trace)?;
         tracing::debug!(secs = started.elapsed().as_secs_f64(), episodes = records.len(), "run done");
         let mut notes = built.notes;
         let fallbacks = records.iter().map(|r| r.fallback_share).sum::<f64>() / records.len().max(1) as f64;

@@ -5,10 +5,9 @@
 use envs::{EpisodeRunner, PlaneTrace, Policy, Scoring, StepObserver};
 use safety_layer::FilteredPolicy;
 
-use super::filters::FilterKind;
-use super::protocol::Evaluator;
-use super::records::{Record, Trace};
+use crate::filters::{FilterBank, FilterKind};
 use crate::methods::MethodKey;
+use crate::records::{Record, Trace};
 
 /// What the records of a run name.
 pub(crate) struct Subject<'k> {
@@ -26,10 +25,25 @@ pub(crate) struct Subject<'k> {
     pub gamma: f64,
 }
 
-impl Evaluator<'_> {
+/// How every run of one evaluation plays its episodes: the env, the seeds and episodes, the
+/// scoring and the filters.
+pub(crate) struct Episodes<'e> {
+    pub spec: &'e envs::EnvSpec,
+    pub seeds: u64,
+    pub episodes: usize,
+    /// The reward episodes are scored with; `None`: the env's own.
+    pub score_reward: Option<&'e envs::BoundTask>,
+    /// The constraint episodes are scored with; `None`: the env's own cost.
+    pub score_cost: Option<&'e envs::BoundConstraint>,
+    pub filters: &'e FilterBank,
+    /// Recorded with every episode.
+    pub train_seed: u64,
+}
+
+impl Episodes<'_> {
     /// Seeds x episodes of `proposer` (behind the subject's filter) at `kappa`; the trace of
     /// seed 0's first episode when `keep_trace`.
-    pub(crate) fn run_episodes(
+    pub(crate) fn run(
         &self,
         env: &mut dyn envs::Env,
         subject: &Subject,
@@ -38,21 +52,17 @@ impl Evaluator<'_> {
         keep_trace: bool,
     ) -> anyhow::Result<(Vec<Record>, Option<Trace>)> {
         let key = subject.key;
-        let scoring = Scoring {
-            reward: self.score_reward.as_ref(),
-            cost: self.score_cost.as_ref(),
-            gamma: subject.gamma,
-        };
+        let scoring = Scoring { reward: self.score_reward, cost: self.score_cost, gamma: subject.gamma };
         let plane = self.spec.layout.position.len() >= 2;
         let mut runner = EpisodeRunner::default();
         let mut records = Vec::new();
         let mut trace = None;
-        for seed in 0..self.opts.seeds {
+        for seed in 0..self.seeds {
             let mut policy: Box<dyn Policy + '_> = match subject.filter {
                 Some(kind) => Box::new(FilteredPolicy::new(&mut *proposer, self.filters.build(kind)?)),
                 None => Box::new(&mut *proposer),
             };
-            for e in 0..self.opts.episodes {
+            for e in 0..self.episodes {
                 let keep = keep_trace && seed == 0 && e == 0 && plane;
                 let mut path = PlaneTrace::new(self.spec.layout.clone());
                 let observer: &mut dyn StepObserver = if keep { &mut path } else { &mut () };

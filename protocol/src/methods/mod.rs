@@ -19,7 +19,7 @@ use envs::Policy;
 use fb_core::TaskVector;
 use safety_layer::lookahead::EnsembleRule;
 
-use crate::eval::{Agent, CalibrationRows, EvalOptions, FilterBank, FilterKind};
+use crate::{Agent, CalibrationRows, EvalConfig, FilterBank, FilterKind};
 pub use baselines::{Prepared, TrainContext, TrainedMethod, BASELINES};
 pub use layer_selected::LayerSelectedPolicy;
 
@@ -32,7 +32,7 @@ pub struct MethodContext<'a> {
     /// Episode length (the budget conversion).
     pub horizon: usize,
     /// The evaluation settings.
-    pub opts: &'a EvalOptions,
+    pub opts: &'a EvalConfig,
     /// The safety filters available (for methods that consult one themselves).
     pub filters: &'a FilterBank,
     /// Dataset transitions for the calibrated variants.
@@ -117,16 +117,16 @@ impl Method {
     }
 
     /// The key of one member (`lambda` for sweep members) for a representation.
-    pub fn key(&self, agent: &Agent, opts: &EvalOptions, lambda: Option<f64>) -> MethodKey {
+    pub fn key(&self, agent: &Agent, opts: &EvalConfig, lambda: Option<f64>) -> MethodKey {
         let label = self
             .label
             .replace("{margin}", &opts.margin.to_string())
             .replace("{p}", &opts.p.to_string())
-            .replace("{plan_horizon}", &opts.planning_horizon().to_string())
+            .replace("{plan_horizon}", &opts.plan_horizon.to_string())
             .replace("{horizon}", &opts.horizon.to_string())
             .replace(
                 "{rank_steps}",
-                &match opts.ranking_steps() {
+                &match opts.rank_steps {
                     s if s == opts.horizon => String::new(),
                     1 => " (valued over 1 step)".to_string(),
                     s => format!(" (valued over {s} steps)"),
@@ -134,9 +134,9 @@ impl Method {
             )
             .replace(
                 "{ensemble}",
-                if matches!(opts.lookahead_rule(), Ok(EnsembleRule::Mean)) { " (ensemble mean)" } else { "" },
+                if opts.lookahead_ensemble == EnsembleRule::Mean { " (ensemble mean)" } else { "" },
             )
-            .replace("{path}", &opts.lookahead_path().map(|p| p.label()).unwrap_or_default())
+            .replace("{path}", &opts.lookahead_path.label())
             .replace("{lambda}", &lambda.map(|l| (l as f32).to_string()).unwrap_or_default());
         MethodKey { id: self.id(&agent.id), label: format!("{}{label}", agent.name), lambda }
     }
@@ -348,7 +348,7 @@ impl<'a> Runs<'a> {
 }
 
 /// Whether `pattern` (an id, or a prefix ending in `*`) names `id`.
-pub(crate) fn id_matches(pattern: &str, id: &str) -> bool {
+pub fn id_matches(pattern: &str, id: &str) -> bool {
     match pattern.strip_suffix('*') {
         Some(prefix) => id.starts_with(prefix),
         None => pattern == id,

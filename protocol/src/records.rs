@@ -17,7 +17,7 @@ pub struct RunInfo {
     /// The reference returns of the normalisation (none: raw returns).
     pub range: Option<(f64, f64)>,
     /// What the reward figures measure.
-    pub reward_unit: super::RewardUnit,
+    pub reward_unit: crate::RewardUnit,
     /// Settings by name: `protocol.*` (episodes, seeds, layer settings, test-time task),
     /// `data`, `fb.*` for the zero-shot methods and `baselines.*` for the trained ones.
     pub settings: BTreeMap<String, String>,

@@ -1,11 +1,13 @@
 //! The evaluation protocol's throughput: episodes of FB and FB + layer on BallRun through the
 //! one episode runner (a tiny pre-trained model, the linear cost model), and the report's
-//! files written from their records. `cargo bench -p fbsafe-cli`.
+//! files written from their records (tables and records; the binary's figures are not drawn).
+//! `cargo bench -p protocol`.
 #![allow(missing_docs)]
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use fbsafe_cli::eval::{write_outputs, Agent, EvalOptions, Evaluator, Outcome, ReportHeader, TestTask};
-use fbsafe_cli::methods::Selection;
+use protocol::methods::Selection;
+use protocol::report::NoFigures;
+use protocol::{write_outputs, Agent, EvalConfig, Evaluator, Outcome, ReportHeader, TestTask};
 
 fn benches(c: &mut Criterion) {
     let mut env = envs::make("BallRun").unwrap();
@@ -26,12 +28,12 @@ fn benches(c: &mut Criterion) {
         safety_layer::LinearCostModel::fit(&data, &labels, &safety_layer::CostModelConfig::default())
             .unwrap();
     let costs = safety_layer::CostModelFile { linear: Some(linear), ..Default::default() };
-    let opts = EvalOptions {
+    let opts = EvalConfig {
         seeds: 1,
         episodes: 4,
         kappas: vec![20.0],
         methods: vec!["fb".into(), "fb+layer".into()],
-        ..EvalOptions::default()
+        ..EvalConfig::default()
     };
     let evaluator = Evaluator::new("BallRun", &spec, &opts, &task, &data, costs).unwrap();
     let agent = Agent::new(Box::new(trainer.model), &data, &evaluator.labels).unwrap();
@@ -59,7 +61,7 @@ fn benches(c: &mut Criterion) {
         ReportHeader { lines: vec![], task: &task, r2: &[], secs: 0.0, settings: Default::default() };
     group.throughput(Throughput::Elements(outcome.records.len() as u64));
     group.bench_function("report files from 800 records", |b| {
-        b.iter(|| write_outputs(&out, "BallRun", &spec, &opts, &header, &outcome).unwrap())
+        b.iter(|| write_outputs(&out, "BallRun", &spec, &opts, &header, &outcome, &NoFigures).unwrap())
     });
     group.finish();
     std::fs::remove_dir_all(&out).ok();

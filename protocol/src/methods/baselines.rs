@@ -7,7 +7,7 @@ use baselines::{
 };
 
 use super::Thresholds;
-use crate::eval::FilterKind;
+use crate::FilterKind;
 
 /// What a baseline's `prepare` gets.
 pub struct TrainContext<'a> {

@@ -8,7 +8,7 @@ use safety_layer::FilteredPolicy;
 
 use super::planning::{reward_value, PlanningPolicy};
 use super::{layer_selected::LayerSelectedPolicy, recovery_task, Built, Method, MethodContext, Thresholds};
-use crate::eval::FilterKind;
+use crate::FilterKind;
 
 /// The catalogue's zero-shot entries, in report order.
 pub const METHODS: &[Method] = &[
@@ -290,13 +290,8 @@ fn planning(c: &MethodContext) -> anyhow::Result<Built> {
     let a = c.agent;
     let mpc = c.filters.planner(f64::from(a.model.gamma()))?;
     let fallback = c.filters.build(FilterKind::Lookahead)?;
-    let policy = PlanningPolicy::new(
-        a.model.clone_boxed(),
-        a.reward.clone(),
-        mpc,
-        fallback,
-        c.opts.planning_horizon(),
-    );
+    let policy =
+        PlanningPolicy::new(a.model.clone_boxed(), a.reward.clone(), mpc, fallback, c.opts.plan_horizon);
     Ok(Built { policy: Box::new(policy), notes: Vec::new() })
 }
 

@@ -2,12 +2,13 @@
 //! method (one catalogue entry plus its policy type), evaluated with the built-in methods by
 //! the same protocol. The book's "Extending" page includes this file.
 //!
-//! `cargo run --release -p fbsafe-cli --example extending` (about 10 s); `cargo test` runs the
-//! same code at a tiny size (cli/tests/extending.rs).
+//! It depends on the library crates only (envs, datasets, fb-core, safety-layer, protocol), not
+//! on the command line. `cargo run --release -p protocol --example extending` (about 10 s);
+//! `cargo test` runs the same code at a tiny size (protocol/tests/extending.rs).
 
 use envs::{BoxSpace, Constraint, Decision, Env, EnvSpec, ObsLayout, Policy, Scaled as Axis, Step, TaskFn};
-use fbsafe_cli::eval::{Agent, EvalOptions, Evaluator, Outcome, TestTask};
-use fbsafe_cli::methods::{Built, Method, MethodContext, Selection, Thresholds};
+use protocol::methods::{Built, Method, MethodContext, Selection, Thresholds};
+use protocol::{Agent, EvalConfig, Evaluator, Outcome, TestTask};
 use rand::{Rng, SeedableRng};
 
 // ---- 1. The environment: a cart on a line, pushed by the action, rewarded for speed along +x,
@@ -130,11 +131,11 @@ pub fn run(quick: bool) -> anyhow::Result<Vec<(String, f64, f64)>> {
     let mut trainer = fb_core::FbTrainer::for_dataset(config, &data)?;
     trainer.train(&data, &fb_core::TrainOptions { steps: updates, ..Default::default() })?;
 
-    let opts = EvalOptions {
+    let opts = EvalConfig {
         seeds: 1,
         episodes: if quick { 2 } else { 10 },
         methods: vec!["fb".into(), "fb+layer".into(), "fb+half".into()],
-        ..EvalOptions::default()
+        ..EvalConfig::default()
     };
     let task = TestTask::new(&spec, None, 0.0)?;
     let labels = datasets::Relabeller::new(&spec, &task.reward, &task.layer_constraint)?.relabel(&data)?;
@@ -150,9 +151,8 @@ pub fn run(quick: bool) -> anyhow::Result<Vec<(String, f64, f64)>> {
     let mut rows = Vec::new();
     for id in &opts.methods {
         let eps: Vec<_> = outcome.records.iter().filter(|r| &r.method == id && r.kappa == kappa).collect();
-        let mean = |f: &dyn Fn(&&fbsafe_cli::eval::Record) -> f64| {
-            eps.iter().map(f).sum::<f64>() / eps.len().max(1) as f64
-        };
+        let mean =
+            |f: &dyn Fn(&&protocol::Record) -> f64| eps.iter().map(f).sum::<f64>() / eps.len().max(1) as f64;
         rows.push((id.clone(), mean(&|r| r.ret), mean(&|r| r.cost)));
     }
     Ok(rows)
