@@ -12,6 +12,10 @@ if ! .venv/bin/python -c "import h5py, numpy, gymnasium, pybullet, bullet_safety
     .venv/bin/pip install --quiet --upgrade pip
     .venv/bin/pip install --quiet "pybullet==3.2.7" "bullet-safety-gym==1.4.0" "gymnasium==0.28.1" numpy h5py
 fi
+# maturin builds the fbsafe Python package (python/) into the venv; pytest runs its tests.
+if ! .venv/bin/python -c "import pytest" 2>/dev/null || [ ! -x .venv/bin/maturin ]; then
+    .venv/bin/pip install --quiet "maturin>=1.5,<2" pytest
+fi
 .venv/bin/python -c "import gymnasium, h5py; print('venv ready: .venv/bin/python (gymnasium', gymnasium.__version__, '/ h5py', h5py.__version__ + ')')"
 
 # A second venv for Safety-Gymnasium (`gym:SafetyPointGoal1Gymnasium-v0` and the other

@@ -105,6 +105,33 @@ pub fn test_time_labels(
     Ok(labels)
 }
 
+/// The filters of `task`'s constraint on `spec` from the models of `costs`, with `config`'s
+/// settings (margin, confidence, look-ahead and planning parameters).
+pub fn filter_bank(
+    spec: &EnvSpec,
+    config: &EvalConfig,
+    task: &TestTask,
+    costs: CostModelFile,
+) -> anyhow::Result<FilterBank> {
+    let settings = FilterSettings {
+        margin: config.margin,
+        p: config.p,
+        horizon: config.horizon,
+        lookahead_ensemble: config.lookahead_ensemble,
+        lookahead_path: config.lookahead_path,
+        plan_horizon: config.plan_horizon,
+        plan_samples: config.plan_samples,
+        rank_steps: config.rank_steps,
+        path: task.constraint.bind(spec)?,
+        tau_path: match config.lookahead_path {
+            LookaheadPath::Tau(t) => Some(safety_layer::velocity_aware(&task.constraint, t).bind(spec)?),
+            _ => None,
+        },
+        plan_reward: task.plan_reward.as_ref().map(|r| r.bind(spec)).transpose()?,
+    };
+    Ok(FilterBank::new(costs, task.layer_constraint.bind(spec)?, spec.action_space.clone(), settings))
+}
+
 impl<'a> Evaluator<'a> {
     /// An evaluation of `task` in `env_name` with the cost models of `costs`, z inferred from
     /// `data`.
@@ -126,24 +153,7 @@ impl<'a> Evaluator<'a> {
             data.select(&rows.iter().map(|&i| i..i + 1).collect::<Vec<_>>()),
             rows.iter().map(|&i| labels.costs[i]).collect(),
         );
-        let settings = FilterSettings {
-            margin: opts.margin,
-            p: opts.p,
-            horizon: opts.horizon,
-            lookahead_ensemble: opts.lookahead_ensemble,
-            lookahead_path: opts.lookahead_path,
-            plan_horizon: opts.plan_horizon,
-            plan_samples: opts.plan_samples,
-            rank_steps: opts.rank_steps,
-            path: task.constraint.bind(spec)?,
-            tau_path: match opts.lookahead_path {
-                LookaheadPath::Tau(t) => Some(safety_layer::velocity_aware(&task.constraint, t).bind(spec)?),
-                _ => None,
-            },
-            plan_reward: task.plan_reward.as_ref().map(|r| r.bind(spec)).transpose()?,
-        };
-        let filters =
-            FilterBank::new(costs, task.layer_constraint.bind(spec)?, spec.action_space.clone(), settings);
+        let filters = filter_bank(spec, opts, task, costs)?;
         let training = TrainingLabels {
             data: data.clone(),
             rewards: if task.own_reward { data.rewards().to_vec() } else { labels.rewards.clone() },

@@ -48,6 +48,19 @@ impl FilterKind {
     pub fn needs(self) -> &'static str {
         self.row().2
     }
+
+    /// The filter of id `id` (`layer`, `prob-layer`, `lookahead`, `layer+lookahead`); safe
+    /// planning, a policy, is not one.
+    pub fn parse(id: &str) -> anyhow::Result<Self> {
+        let filters = || FILTERS.iter().filter(|f| f.0 != FilterKind::Planning);
+        match filters().find(|f| f.1 == id) {
+            Some(f) => Ok(f.0),
+            None => anyhow::bail!(
+                "filter {id:?}: expected one of {}",
+                filters().map(|f| f.1).collect::<Vec<_>>().join(", ")
+            ),
+        }
+    }
 }
 
 /// Which form of the constraint the look-ahead filter keeps at the predicted states before the
