@@ -84,7 +84,8 @@ pub fn run(args: &BaselinesArgs) -> anyhow::Result<()> {
     let spec = envs::make(&args.env)?.spec().clone();
     let task = TestTask::new(&spec, args.opts.task.as_deref(), args.opts.tau)?;
     let data = crate::checks::load_dataset(data_path, &spec)?;
-    let mut evaluator = Evaluator::new(&args.env, &spec, &config, &task, &data, CostModelFile::default())?;
+    let env_source = protocol::EnvSource::registered(&args.env);
+    let mut evaluator = Evaluator::new(&env_source, &spec, &config, &task, &data, CostModelFile::default())?;
     let mut staged = jobkit::atomic::StagedDir::new(&args.out)?;
     staged.replaces(crate::eval::report::REPORT_FILES);
     let resume = staged.resume_dir()?;

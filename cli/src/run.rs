@@ -172,7 +172,8 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         if t == 0 {
             r2 = fitted.r2;
         }
-        let mut evaluator = Evaluator::new(&args.env, &spec, &eval_config, &task, &data, fitted.file)?;
+        let env_source = protocol::EnvSource::registered(&args.env);
+        let mut evaluator = Evaluator::new(&env_source, &spec, &eval_config, &task, &data, fitted.file)?;
         evaluator.train_seed = seed;
 
         tracing::info!("[4/4] evaluation: {} seeds x {} episodes{step}", args.opts.seeds, args.opts.episodes);

@@ -189,7 +189,8 @@ pub fn run(args: &SuiteArgs) -> anyhow::Result<()> {
             fit_cost::fit_default(&spec, &data, &task, args.seed)?
         };
         fitted.file.dynamics = dynamics.clone();
-        let mut evaluator = Evaluator::new(&args.env, &spec, &config, &task, &data, fitted.file)?;
+        let env_source = protocol::EnvSource::registered(&args.env);
+        let mut evaluator = Evaluator::new(&env_source, &spec, &config, &task, &data, fitted.file)?;
         let model = load()?;
         evaluator.train_seed = model.config.seed;
         let agent = Agent::with_rows(Box::new(model), &data, &evaluator.labels, &evaluator.inference)?;

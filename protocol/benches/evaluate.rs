@@ -35,7 +35,8 @@ fn benches(c: &mut Criterion) {
         methods: vec!["fb".into(), "fb+layer".into()],
         ..EvalConfig::default()
     };
-    let evaluator = Evaluator::new("BallRun", &spec, &opts, &task, &data, costs).unwrap();
+    let source = protocol::EnvSource::registered("BallRun");
+    let evaluator = Evaluator::new(&source, &spec, &opts, &task, &data, costs).unwrap();
     let agent = Agent::new(Box::new(trainer.model), &data, &evaluator.labels).unwrap();
 
     let mut group = c.benchmark_group("protocol");

@@ -142,7 +142,10 @@ pub fn run(quick: bool) -> anyhow::Result<Vec<(String, f64, f64)>> {
     let (linear, _) =
         safety_layer::LinearCostModel::fit(&data, &labels, &safety_layer::CostModelConfig::default())?;
     let costs = safety_layer::CostModelFile { linear: Some(linear), ..Default::default() };
-    let mut evaluator = Evaluator::new("Cart", &spec, &opts, &task, &data, costs)?;
+    // The episodes run in the registered env; `EnvSource::new("Cart", || Ok(Box::new(Cart::default())))`
+    // would run them in one that is in no registry.
+    let source = protocol::EnvSource::registered("Cart");
+    let mut evaluator = Evaluator::new(&source, &spec, &opts, &task, &data, costs)?;
     evaluator.catalogue.methods.push(HALF_THROTTLE);
     let agent = Agent::new(Box::new(trainer.model), &data, &evaluator.labels)?;
     let mut outcome = Outcome::default();

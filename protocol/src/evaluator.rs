@@ -10,7 +10,7 @@ use crate::episodes::{Episodes, Subject};
 use crate::filters::{FilterBank, FilterSettings, LookaheadPath};
 use crate::methods::{Catalogue, Method, MethodContext, MethodKey, Selection, Thresholds};
 use crate::records::{Record, Trace};
-use crate::{EvalConfig, TestTask};
+use crate::{EnvSource, EvalConfig, TestTask};
 
 /// Everything an evaluation produced.
 #[derive(Default)]
@@ -33,7 +33,7 @@ impl Outcome {
 
 /// Runs methods on one env with one test-time task and one set of cost models.
 pub struct Evaluator<'a> {
-    pub(crate) env_name: &'a str,
+    pub(crate) env: &'a EnvSource<'a>,
     pub(crate) spec: &'a EnvSpec,
     pub(crate) opts: &'a EvalConfig,
     pub(crate) filters: FilterBank,
@@ -133,10 +133,10 @@ pub fn filter_bank(
 }
 
 impl<'a> Evaluator<'a> {
-    /// An evaluation of `task` in `env_name` with the cost models of `costs`, z inferred from
+    /// An evaluation of `task` in the envs `env` makes, with the cost models of `costs`, z inferred from
     /// `data`.
     pub fn new(
-        env_name: &'a str,
+        env: &'a EnvSource<'a>,
         spec: &'a EnvSpec,
         opts: &'a EvalConfig,
         task: &TestTask,
@@ -161,7 +161,7 @@ impl<'a> Evaluator<'a> {
         };
         Ok(Evaluator {
             training,
-            env_name,
+            env,
             spec,
             opts,
             filters,
@@ -218,7 +218,7 @@ impl<'a> Evaluator<'a> {
             jobkit::parallel::map_heaviest_first(
                 workers,
                 &weights,
-                || envs::make(self.env_name).map_err(anyhow::Error::from),
+                || self.env.make(),
                 |env, i| {
                     let Run { k, m, param } = *runs[i];
                     let keep_trace = k == 0 && param.is_none();

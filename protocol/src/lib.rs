@@ -6,7 +6,8 @@
 //! The `fbsafe` binary is a command line over this crate; a downstream crate evaluates its own
 //! methods with it without the command line's dependencies.
 //!
-//! The pieces: [`config`] (the protocol's settings, typed), [`task`] (the test-time task),
+//! The pieces: [`config`] (the protocol's settings, typed), [`env_source`] (where the episodes
+//! run), [`task`] (the test-time task),
 //! [`agent`] (a representation and its task vectors), [`filters`] (the safety filters a method
 //! can be put behind), [`cost_models`] (the filters' fitted models), [`methods`] (the catalogue:
 //! every method an entry with a stable id, what acts and which filter corrects it),
@@ -18,6 +19,7 @@ pub mod agent;
 pub mod averages;
 pub mod config;
 pub mod cost_models;
+pub mod env_source;
 mod episodes;
 pub mod evaluator;
 pub mod filters;
@@ -32,6 +34,7 @@ pub mod units;
 
 pub use agent::{Agent, CalibrationRows};
 pub use config::{ConfigError, EvalConfig};
+pub use env_source::EnvSource;
 pub use evaluator::{Evaluator, Outcome};
 pub use filters::{FilterBank, FilterKind, FilterSettings, LookaheadPath};
 pub use records::{Record, RunInfo, Trace};

@@ -23,7 +23,7 @@ impl Evaluator<'_> {
             );
             return Ok(());
         };
-        let mut env = match Mirrored::new(envs::make(self.env_name)?) {
+        let mut env = match Mirrored::new(self.env.make()?) {
             Ok(env) => env,
             Err(e) => {
                 out.note(format!("no privileged planner: {e}"));

@@ -98,7 +98,7 @@ impl Evaluator<'_> {
             jobkit::parallel::map_heaviest_first(
                 workers,
                 &weights,
-                || envs::make(self.env_name).map_err(anyhow::Error::from),
+                || self.env.make(),
                 |env, i| {
                     let (k, m) = units[i];
                     let kappa = self.opts.kappas[k];

@@ -299,7 +299,8 @@ pub fn run(args: &EvalArgs, selection: Selection) -> anyhow::Result<()> {
             (fitted.file, fitted.r2)
         }
     };
-    let mut evaluator = Evaluator::new(&args.env, &spec, &config, &task, &data, costs)?;
+    let env_source = protocol::EnvSource::registered(&args.env);
+    let mut evaluator = Evaluator::new(&env_source, &spec, &config, &task, &data, costs)?;
     evaluator.train_seed = train_seed;
     let agent = Agent::with_rows(Box::new(model), &data, &evaluator.labels, &evaluator.inference)?;
     tracing::info!("evaluating: {} seeds x {} episodes per method", args.opts.seeds, args.opts.episodes);
