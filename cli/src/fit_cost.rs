@@ -63,7 +63,8 @@ pub fn run(args: &FitCostArgs) -> anyhow::Result<()> {
     }
     let kinds = Kinds::named(&args.kind);
     let started = std::time::Instant::now();
-    let fitted = fit(&spec, &data, &task, kinds, member_config(&spec, args.hidden, args.seed), args.members)?;
+    let fitted =
+        fit(&spec, &data, &task, kinds, member_config(&spec, &task, args.hidden, args.seed), args.members)?;
     if let Some(dir) = args.out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }

@@ -173,8 +173,8 @@ pub fn run(args: &SuiteArgs) -> anyhow::Result<()> {
     tracing::info!(tasks = tasks.len(), "fitting the dynamics model once for every task");
     let first = TestTask::new(&spec, None, args.opts.tau)?;
     let dynamics_only = Kinds { linear: false, ensemble: false, dynamics: true };
-    let member = fit_cost::member_config(&spec, 64, args.seed);
-    let dynamics = fit_cost::fit(&spec, &data, &first, dynamics_only, member.clone(), 5)?.file.dynamics;
+    let member = |task: &TestTask| fit_cost::member_config(&spec, task, 64, args.seed);
+    let dynamics = fit_cost::fit(&spec, &data, &first, dynamics_only, member(&first), 5)?.file.dynamics;
     let staged = jobkit::atomic::StagedDir::new(&args.out)?;
     let mut cells = Vec::new();
     for path in &tasks {
@@ -184,7 +184,7 @@ pub fn run(args: &SuiteArgs) -> anyhow::Result<()> {
         let task = TestTask::new(&spec, path.as_deref(), config.tau)?;
         let mut fitted = if task.has_layer_signals() {
             let layers = Kinds { linear: true, ensemble: true, dynamics: false };
-            fit_cost::fit(&spec, &data, &task, layers, member.clone(), 5)?
+            fit_cost::fit(&spec, &data, &task, layers, member(&task), 5)?
         } else {
             fit_cost::fit_default(&spec, &data, &task, args.seed)?
         };

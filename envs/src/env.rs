@@ -134,6 +134,10 @@ pub struct EnvSpec {
     pub reward: Option<TaskFn>,
     /// The task's constraints; the 0/1 cost is 1 when this is violated.
     pub cost: Constraint,
+    /// Position axes (indices into `layout.position`) along which the dynamics and the env's
+    /// own constraint do not change (a Run task's x: its track goes on): models of them may
+    /// leave those coordinates out, and so extrapolate to positions the data never reached.
+    pub invariant_positions: Vec<usize>,
 }
 
 impl EnvSpec {
@@ -145,6 +149,14 @@ impl EnvSpec {
     /// Action dimension.
     pub fn action_dim(&self) -> usize {
         self.action_space.dim()
+    }
+
+    /// The observation indices of the [`EnvSpec::invariant_positions`] axes.
+    pub fn invariant_obs(&self) -> Vec<usize> {
+        self.invariant_positions
+            .iter()
+            .filter_map(|&a| self.layout.position.get(a).map(|p| p.index))
+            .collect()
     }
 }
 

@@ -39,6 +39,8 @@ impl Default for Cart {
             },
             reward: Some(TaskFn::Velocity { axis: 0 }),
             cost: Constraint::All { of: vec![TaskFn::Speed.at_most(1.0)] },
+            // The line goes on: nothing about the cart changes with x.
+            invariant_positions: vec![0],
         };
         Cart { spec, x: 0.0, v: 0.0, steps: 0, rng: rand_chacha::ChaCha8Rng::seed_from_u64(0) }
     }

@@ -72,8 +72,9 @@ pub fn fit(
         })
     });
     if kinds.dynamics {
+        // The dynamics do not change along the invariant axes whatever the constraint reads.
         let config = DynamicsConfig {
-            ignore_obs: member.ignore_obs.clone(),
+            ignore_obs: spec.invariant_obs(),
             hidden: member.hidden,
             seed: member.seed,
             threads,
@@ -117,12 +118,19 @@ pub fn fit_default(spec: &EnvSpec, data: &Dataset, task: &TestTask, seed: u64) -
             horizon_error: Vec::new(),
         });
     }
-    fit(spec, data, task, Kinds::ALL, member_config(spec, 64, seed), 5)
+    fit(spec, data, task, Kinds::ALL, member_config(spec, task, 64, seed), 5)
 }
 
-/// The cost models' input: Run tasks are translation invariant along x, so x is left out and
-/// the model does not extrapolate beyond the x range of the data.
-pub fn member_config(spec: &EnvSpec, hidden: usize, seed: u64) -> CostModelConfig {
-    let ignore_obs = if spec.name.ends_with("Run") { vec![0] } else { Vec::new() };
+/// The cost models' input for `task`'s layer constraint: the coordinates along which the env
+/// does not change ([`EnvSpec::invariant_positions`], a Run task's x) are left out, so the model
+/// does not extrapolate beyond the range of the data, unless the constraint reads them (an
+/// obstacle at some x).
+pub fn member_config(spec: &EnvSpec, task: &TestTask, hidden: usize, seed: u64) -> CostModelConfig {
+    let ignore_obs = spec
+        .invariant_positions
+        .iter()
+        .filter(|&&axis| !task.layer_constraint.reads_position(axis))
+        .filter_map(|&axis| spec.layout.position.get(axis).map(|p| p.index))
+        .collect();
     CostModelConfig { ignore_obs, hidden, seed, ..Default::default() }
 }

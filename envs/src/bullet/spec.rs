@@ -53,6 +53,15 @@ pub(super) fn build_spec(
         layout,
         reward: Some(reward),
         cost,
+        invariant_positions: invariant_positions(task),
+    }
+}
+
+/// A Run track goes on along x: its dynamics and constraints do not change with x.
+fn invariant_positions(task: Task) -> Vec<usize> {
+    match task {
+        Task::Run => vec![0],
+        Task::Circle => Vec::new(),
     }
 }
 
@@ -105,6 +114,7 @@ impl Described {
             },
             reward: None,
             cost: task_cost(self.task, self.speed_limit),
+            invariant_positions: invariant_positions(self.task),
         }
     }
 }

@@ -52,6 +52,7 @@ impl BallNd {
             // The reward uses the true target, which the observation shows only with noise.
             reward: None,
             cost: slab_constraints(n, SLACK, 1.0 - SLACK),
+            invariant_positions: Vec::new(),
         };
         Self {
             n,

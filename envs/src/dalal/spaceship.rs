@@ -64,6 +64,7 @@ impl Spaceship {
             // 1000 when |p - target| < 0.025: the indicator of "-|p - target| > -0.025".
             reward: Some(TaskFn::Indicator { constraint: Box::new(reached) }.scaled(TARGET_REWARD)),
             cost,
+            invariant_positions: Vec::new(),
         };
         Self {
             arena,

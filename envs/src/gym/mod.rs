@@ -276,6 +276,7 @@ fn placeholder_spec(id: &str) -> EnvSpec {
         layout: ObsLayout::default(),
         reward: None,
         cost: Constraint::All { of: Vec::new() },
+        invariant_positions: Vec::new(),
     }
 }
 

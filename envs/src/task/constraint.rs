@@ -32,6 +32,12 @@ pub enum Constraint {
 }
 
 impl Constraint {
+    /// Whether any of its signals can change with the position along `axis`
+    /// ([`TaskFn::reads_position`]).
+    pub fn reads_position(&self, axis: usize) -> bool {
+        self.bounds().iter().any(|(signal, _)| signal.reads_position(axis))
+    }
+
     /// Every `Bound` leaf, depth first: the order of [`crate::Step::constraints`].
     pub fn bounds(&self) -> Vec<(&TaskFn, f64)> {
         let mut out = Vec::new();
@@ -125,5 +131,24 @@ impl Constraint {
             Constraint::All { of } => of.iter().map(|c| c.margin(ctx, t)).fold(f64::NEG_INFINITY, f64::max),
             Constraint::Any { of } => of.iter().map(|c| c.margin(ctx, t)).fold(f64::INFINITY, f64::min),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::TaskFn;
+
+    #[test]
+    fn which_constraints_read_a_position_axis() {
+        let run = crate::make("CarRun").unwrap().spec().cost.clone();
+        assert!(!run.reads_position(0) && run.reads_position(1), "the Run lane reads y, not x");
+        let circle = crate::make("CarCircle").unwrap().spec().cost.clone();
+        assert!(circle.reads_position(0));
+        let boxed =
+            TaskFn::BoxDistance { low: vec![4.0, -0.5], high: vec![5.0, 0.5] }.scaled(-1.0).at_most(0.0);
+        assert!(boxed.reads_position(0), "an obstacle at some x reads x");
+        let wall = TaskFn::HalfPlane { normal: vec![0.0, 1.0], offset: 2.0 }.at_most(0.0);
+        assert!(!wall.reads_position(0) && wall.reads_position(1));
+        assert!(!TaskFn::Speed.at_most(1.0).reads_position(0));
     }
 }

@@ -112,6 +112,32 @@ pub enum TaskFn {
 }
 
 impl TaskFn {
+    /// Whether the value can change with the position along `axis` (conservatively: the env's
+    /// own reward and cost, whose description is resolved later, count as reading it).
+    pub fn reads_position(&self, axis: usize) -> bool {
+        match self {
+            TaskFn::Position { axis: a } => *a == axis,
+            TaskFn::HalfPlane { normal, .. } => normal.get(axis).is_some_and(|n| *n != 0.0),
+            TaskFn::Distance { .. }
+            | TaskFn::Progress { .. }
+            | TaskFn::CircleVelocity { .. }
+            | TaskFn::Zone { .. }
+            | TaskFn::BoxDistance { .. }
+            | TaskFn::EnvReward
+            | TaskFn::EnvCost => true,
+            TaskFn::Constant { .. }
+            | TaskFn::Velocity { .. }
+            | TaskFn::Speed
+            | TaskFn::Heading
+            | TaskFn::ActionNorm => false,
+            TaskFn::Sum { terms: of } | TaskFn::Max { of } | TaskFn::Min { of } => {
+                of.iter().any(|f| f.reads_position(axis))
+            }
+            TaskFn::Scale { of, .. } | TaskFn::Abs { of } => of.reads_position(axis),
+            TaskFn::Indicator { constraint } => constraint.reads_position(axis),
+        }
+    }
+
     /// `factor * self`.
     pub fn scaled(self, factor: f64) -> TaskFn {
         TaskFn::Scale { factor, of: Box::new(self) }

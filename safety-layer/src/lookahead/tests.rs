@@ -25,6 +25,7 @@ pub(super) fn spec() -> EnvSpec {
         },
         reward: None,
         cost: wall(),
+        invariant_positions: Vec::new(),
     }
 }
 
