@@ -6,6 +6,9 @@ environment stepped in Rust, and fbsafe's safety filters in front of any policy.
     vec = fbsafe.FbsafeVectorEnv("BallRun", num_envs=64)
     layer = fbsafe.SafetyFilter("costs.safetensors", "BallRun")   # from `fbsafe fit-cost`
     safe = fbsafe.SafetyFilterWrapper(env, layer)
+    model = fbsafe.FbModel("runs/run/fb.safetensors", env="BallRun")   # from `fbsafe train`
+    data = fbsafe.load_dataset("runs/run/data.hdf5")                    # DSRL's layout
+    task = model.infer_z(data["next_observations"], data["rewards"])
 """
 
 import gymnasium
@@ -13,9 +16,11 @@ import gymnasium
 from fbsafe._native import env_names
 from fbsafe.env import FbsafeEnv
 from fbsafe.filters import SafetyFilter, SafetyFilterWrapper
+from fbsafe.models import FbModel, load_dataset, relabel, save_dataset
 from fbsafe.vector import FbsafeVectorEnv
 
-__all__ = ["ENV_IDS", "FbsafeEnv", "FbsafeVectorEnv", "SafetyFilter", "SafetyFilterWrapper", "env_names"]
+__all__ = ["ENV_IDS", "FbModel", "FbsafeEnv", "FbsafeVectorEnv", "SafetyFilter", "SafetyFilterWrapper",
+           "env_names", "load_dataset", "relabel", "save_dataset"]
 
 #: The Gymnasium ids this package registers, one per native env (`fbsafe/BallRun-v0`, ...).
 ENV_IDS = [f"fbsafe/{name}-v0" for name in env_names()]

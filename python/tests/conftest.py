@@ -31,3 +31,19 @@ def ballrun_cost_models(tmp_path_factory):
     run("collect", "--env", "BallRun", "--transitions", "20000", "--out", str(data))
     run("fit-cost", "--env", "BallRun", "--data", str(data), "--kind", "all", "--out", str(costs))
     return costs
+
+
+@pytest.fixture(scope="session")
+def ballrun_run(tmp_path_factory):
+    """A tiny `fbsafe train` of BallRun: (checkpoint, dataset)."""
+    binary = fbsafe_binary()
+    if binary is None:
+        if os.environ.get("CI") == "true":
+            pytest.fail("no fbsafe binary (build it with cargo build -p fbsafe-cli, or set FBSAFE_BIN)")
+        pytest.skip("no fbsafe binary: cargo build -p fbsafe-cli")
+    out = tmp_path_factory.mktemp("train")
+    data, model = out / "data.hdf5", out / "fb.safetensors"
+    run = lambda *args: subprocess.run([binary, *args, "--log-level", "warn"], check=True, capture_output=True)
+    run("collect", "--env", "BallRun", "--transitions", "5000", "--out", str(data))
+    run("train", "--env", "BallRun", "--data", str(data), "--preset", "tiny", "--steps", "20", "--out", str(model))
+    return model, data
