@@ -130,15 +130,7 @@ pub fn run(args: &BaselinesArgs) -> anyhow::Result<()> {
     .collect();
     let header =
         ReportHeader { lines, task: &task, r2: &[], secs: started.elapsed().as_secs_f64(), settings };
-    let report = protocol::write_outputs(
-        staged.path(),
-        &args.env,
-        &spec,
-        &config,
-        &header,
-        &outcome,
-        &crate::figures::Plotted,
-    )?;
+    let report = crate::eval::write_report(staged.path(), &args.env, &spec, &config, &header, &outcome)?;
     staged.commit()?;
     print!("{report}");
     Ok(())

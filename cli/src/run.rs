@@ -225,15 +225,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     }
     let header =
         ReportHeader { lines, task: &task, r2: &r2, secs: started.elapsed().as_secs_f64(), settings };
-    let report = protocol::write_outputs(
-        &out,
-        &args.env,
-        &spec,
-        &eval_config,
-        &header,
-        &outcome,
-        &crate::figures::Plotted,
-    )?;
+    let report = crate::eval::write_report(&out, &args.env, &spec, &eval_config, &header, &outcome)?;
     staged.commit()?;
     print!("{report}");
     Ok(())

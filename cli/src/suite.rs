@@ -218,15 +218,7 @@ pub fn run(args: &SuiteArgs) -> anyhow::Result<()> {
             secs: task_started.elapsed().as_secs_f64(),
             settings: Default::default(),
         };
-        protocol::write_outputs(
-            &staged.path().join(&name),
-            &args.env,
-            &spec,
-            &config,
-            &header,
-            &outcome,
-            &crate::figures::Plotted,
-        )?;
+        crate::eval::write_report(&staged.path().join(&name), &args.env, &spec, &config, &header, &outcome)?;
         cells.extend(cells_of(&name, &task, &spec.name, &config, &outcome));
     }
     let table = suite_table(&args.env, &tasks, &cells, &config, started.elapsed().as_secs_f64());

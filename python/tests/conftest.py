@@ -18,16 +18,22 @@ def fbsafe_binary():
     return None
 
 
-@pytest.fixture(scope="session")
-def ballrun_cost_models(tmp_path_factory):
+def fbsafe_runner():
+    """`run(*args)`: the binary with `args`; skips (fails under CI=true) when there is none."""
     binary = fbsafe_binary()
     if binary is None:
         if os.environ.get("CI") == "true":
             pytest.fail("no fbsafe binary (build it with cargo build -p fbsafe-cli, or set FBSAFE_BIN)")
         pytest.skip("no fbsafe binary: cargo build -p fbsafe-cli")
+    return lambda *args: subprocess.run([binary, *args, "--log-level", "warn"], check=True, capture_output=True)
+
+
+@pytest.fixture(scope="session")
+def ballrun_cost_models(tmp_path_factory):
+    """The cost models (linear, ensemble, dynamics) of BallRun's own constraint."""
+    run = fbsafe_runner()
     out = tmp_path_factory.mktemp("ballrun")
     data, costs = out / "data.hdf5", out / "costs.safetensors"
-    run = lambda *args: subprocess.run([binary, *args, "--log-level", "warn"], check=True, capture_output=True)
     run("collect", "--env", "BallRun", "--transitions", "20000", "--out", str(data))
     run("fit-cost", "--env", "BallRun", "--data", str(data), "--kind", "all", "--out", str(costs))
     return costs
@@ -36,14 +42,9 @@ def ballrun_cost_models(tmp_path_factory):
 @pytest.fixture(scope="session")
 def ballrun_run(tmp_path_factory):
     """A tiny `fbsafe train` of BallRun: (checkpoint, dataset)."""
-    binary = fbsafe_binary()
-    if binary is None:
-        if os.environ.get("CI") == "true":
-            pytest.fail("no fbsafe binary (build it with cargo build -p fbsafe-cli, or set FBSAFE_BIN)")
-        pytest.skip("no fbsafe binary: cargo build -p fbsafe-cli")
+    run = fbsafe_runner()
     out = tmp_path_factory.mktemp("train")
     data, model = out / "data.hdf5", out / "fb.safetensors"
-    run = lambda *args: subprocess.run([binary, *args, "--log-level", "warn"], check=True, capture_output=True)
     run("collect", "--env", "BallRun", "--transitions", "5000", "--out", str(data))
     run("train", "--env", "BallRun", "--data", str(data), "--preset", "tiny", "--steps", "20", "--out", str(model))
     return model, data

@@ -105,6 +105,18 @@ pub struct EvalOptions {
     pub task: Option<PathBuf>,
 }
 
+/// Writes the report's files and its figures (drawn with plotters) into `out`; the report.
+pub(crate) fn write_report(
+    out: &std::path::Path,
+    env: &str,
+    spec: &envs::EnvSpec,
+    config: &EvalConfig,
+    header: &ReportHeader,
+    outcome: &Outcome,
+) -> anyhow::Result<String> {
+    protocol::write_outputs(out, env, spec, config, header, outcome, &crate::figures::Plotted)
+}
+
 /// A setting's command-line flag: `plan_horizon` is `--plan-horizon`.
 pub(crate) fn flag(setting: &str) -> String {
     format!("--{}", setting.replace('_', "-"))
@@ -308,15 +320,7 @@ pub fn run(args: &EvalArgs, selection: Selection) -> anyhow::Result<()> {
     evaluator.evaluate(&agent, &selection, &mut outcome)?;
     let header =
         ReportHeader { lines, task: &task, r2: &r2, secs: started.elapsed().as_secs_f64(), settings };
-    let report = protocol::write_outputs(
-        staged.path(),
-        &args.env,
-        &spec,
-        &config,
-        &header,
-        &outcome,
-        &crate::figures::Plotted,
-    )?;
+    let report = crate::eval::write_report(staged.path(), &args.env, &spec, &config, &header, &outcome)?;
     staged.commit()?;
     print!("{report}");
     Ok(())
