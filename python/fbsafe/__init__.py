@@ -14,13 +14,13 @@ environment stepped in Rust, and fbsafe's safety filters in front of any policy.
 import gymnasium
 
 from fbsafe._native import env_names
-from fbsafe.env import FbsafeEnv
+from fbsafe.env import FbsafeEnv, replay
 from fbsafe.filters import SafetyFilter, SafetyFilterWrapper
 from fbsafe.models import FbModel, load_dataset, relabel, save_dataset
 from fbsafe.vector import FbsafeVectorEnv
 
 __all__ = ["ENV_IDS", "FbModel", "FbsafeEnv", "FbsafeVectorEnv", "SafetyFilter", "SafetyFilterWrapper",
-           "env_names", "load_dataset", "relabel", "save_dataset"]
+           "env_names", "load_dataset", "relabel", "replay", "save_dataset"]
 
 #: The Gymnasium ids this package registers, one per native env (`fbsafe/BallRun-v0`, ...).
 ENV_IDS = [f"fbsafe/{name}-v0" for name in env_names()]

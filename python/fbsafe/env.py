@@ -4,7 +4,16 @@ observations, float32 actions in [-1, 1]) and its cost in `info["cost"]`."""
 import gymnasium
 import numpy as np
 
+from fbsafe import _native
 from fbsafe._native import NativeEnv
+
+
+def replay(name, first_obs, actions):
+    """Open loop: the native `name` (BallRun, BallCircle, CarRun, CarCircle) started from a
+    recorded `first_obs` and stepped with the recorded `actions` (one row per step); returns
+    (next observations, rewards, costs), to set beside the recording's."""
+    first = np.ascontiguousarray(first_obs, dtype=np.float64)
+    return _native.replay(name, first, np.ascontiguousarray(actions, dtype=np.float64))
 
 
 class FbsafeEnv(gymnasium.Env):

@@ -12,6 +12,7 @@ mod data;
 mod env;
 mod fb;
 mod filter;
+mod replay;
 mod vector;
 
 /// A workspace error as Python's `ValueError`, in its own words.
@@ -36,6 +37,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(data::load_dataset, m)?)?;
     m.add_function(wrap_pyfunction!(data::save_dataset, m)?)?;
     m.add_function(wrap_pyfunction!(data::relabel, m)?)?;
+    m.add_function(wrap_pyfunction!(replay::replay, m)?)?;
     m.add_function(wrap_pyfunction!(env_names, m)?)?;
     Ok(())
 }
