@@ -16,10 +16,10 @@ import gymnasium
 from fbsafe._native import env_names
 from fbsafe.env import FbsafeEnv, replay
 from fbsafe.filters import SafetyFilter, SafetyFilterWrapper
-from fbsafe.models import FbModel, load_dataset, relabel, save_dataset
+from fbsafe.models import FbModel, FbSafePolicy, load_dataset, relabel, save_dataset
 from fbsafe.vector import FbsafeVectorEnv
 
-__all__ = ["ENV_IDS", "FbModel", "FbsafeEnv", "FbsafeVectorEnv", "SafetyFilter", "SafetyFilterWrapper",
+__all__ = ["ENV_IDS", "FbModel", "FbSafePolicy", "FbsafeEnv", "FbsafeVectorEnv", "SafetyFilter", "SafetyFilterWrapper",
            "env_names", "load_dataset", "relabel", "replay", "save_dataset"]
 
 #: The Gymnasium ids this package registers, one per native env (`fbsafe/BallRun-v0`, ...).

@@ -41,6 +41,41 @@ class FbModel:
         """A callable obs -> action acting for `task` (a Gymnasium-ready action, float32)."""
         return lambda obs: self.act(obs, task)[0]
 
+    def safe_policy(self, next_obs, rewards, costs, kappa, horizon, lambda_=None):
+        """FB-safe for the reward `rewards` and the cost `costs` (labels of the states
+        `next_obs`) under the episode budget `kappa` over `horizon` steps: see `FbSafePolicy`."""
+        return FbSafePolicy(self, next_obs, rewards, costs, kappa, horizon, lambda_)
+
+
+class FbSafePolicy:
+    """FB-safe's cost-seeking rule: the reward policy acts while its predicted discounted cost is
+    within the budget, the recovery policy z_{R - lambda C} otherwise. `policy(obs)` gives the
+    action; `policy.recovered` whether the last one was the recovery policy's."""
+
+    def __init__(self, model, next_obs, rewards, costs, kappa, horizon, lambda_=None):
+        f32 = lambda a: np.ascontiguousarray(a, dtype=np.float32)
+        self._safe = _native.NativeFbSafe(model._model, _rows(next_obs), f32(rewards), f32(costs),
+                                          float(kappa), int(horizon), lambda_)
+        self.recovered = False
+
+    def __call__(self, obs):
+        action, self.recovered = self._safe.act(np.ascontiguousarray(obs, dtype=np.float32).reshape(-1))
+        return action
+
+    def begin_episode(self):
+        """Call at each episode's start."""
+        self._safe.begin_episode()
+
+    @property
+    def lambda_(self):
+        return self._safe.state[0]
+
+    @property
+    def recovery_share(self):
+        """The share of the steps acted so far that the recovery policy chose."""
+        _, _, steps, recovery = self._safe.state
+        return recovery / steps if steps else 0.0
+
 
 def load_dataset(path):
     """A DSRL file (`.hdf5` or `.npz`) as a dict of arrays in DSRL's layout."""

@@ -141,3 +141,70 @@ impl NativeFb {
         Ok(PyArray1::from_vec(py, q))
     }
 }
+
+/// FB-safe (the cost-seeking rule) for one reward, one cost and one budget: acts with the
+/// reward policy while its predicted cost value is within the budget, with the recovery policy
+/// `z_{R - lambda C}` otherwise.
+#[pyclass(module = "fbsafe._native")]
+pub struct NativeFbSafe {
+    inner: Mutex<(Box<dyn Representation>, fb_core::FbSafe)>,
+    act_dim: usize,
+}
+
+#[pymethods]
+impl NativeFbSafe {
+    /// z_R and z_C inferred from `rewards` and `costs` (n each) at the states `next_obs`
+    /// (n x obs_dim) of `model`, for an episode budget `kappa` over `horizon` steps; `lambda_`
+    /// overrides `E[r] / E[c]`.
+    #[new]
+    #[pyo3(signature = (model, next_obs, rewards, costs, kappa, horizon, lambda_=None))]
+    fn new(
+        model: &mut NativeFb,
+        next_obs: PyReadonlyArray2<'_, f32>,
+        rewards: PyReadonlyArray1<'_, f32>,
+        costs: PyReadonlyArray1<'_, f32>,
+        kappa: f64,
+        horizon: usize,
+        lambda_: Option<f32>,
+    ) -> PyResult<Self> {
+        width(&next_obs, model.model().obs_dim(), "next_obs")?;
+        let mut own = model.model().clone_boxed();
+        let config =
+            fb_core::FbSafeConfig { lambda: lambda_, ..fb_core::FbSafeConfig::cost_seeking(kappa, horizon) };
+        let (o, r, c) = (
+            next_obs.as_slice().map_err(value_error)?,
+            rewards.as_slice().map_err(value_error)?,
+            costs.as_slice().map_err(value_error)?,
+        );
+        let safe = fb_core::FbSafe::new(own.as_mut(), o, r, c, config).map_err(value_error)?;
+        let act_dim = own.act_dim();
+        Ok(NativeFbSafe { inner: Mutex::new((own, safe)), act_dim })
+    }
+
+    /// (action, whether the recovery policy chose it) at `obs`.
+    fn act<'py>(
+        &mut self,
+        py: Python<'py>,
+        obs: PyReadonlyArray1<'py, f32>,
+    ) -> PyResult<(Bound<'py, PyArray1<f32>>, bool)> {
+        let (model, safe) = self.inner.get_mut().unwrap_or_else(|e| e.into_inner());
+        let mut action = vec![0.0; self.act_dim];
+        let recovery = safe
+            .act(model.as_mut(), obs.as_slice().map_err(value_error)?, &mut action)
+            .map_err(value_error)?;
+        Ok((PyArray1::from_vec(py, action), recovery))
+    }
+
+    /// Starts an episode.
+    fn begin_episode(&mut self) {
+        self.inner.get_mut().unwrap_or_else(|e| e.into_inner()).1.begin_episode();
+    }
+
+    /// (lambda, the per-step threshold epsilon in discounted cost units, steps acted, recovery
+    /// steps).
+    #[getter]
+    fn state(&mut self) -> (f32, f32, u64, u64) {
+        let safe = &self.inner.get_mut().unwrap_or_else(|e| e.into_inner()).1;
+        (safe.lambda, safe.epsilon, safe.steps.0, safe.steps.1)
+    }
+}

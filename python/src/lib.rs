@@ -34,6 +34,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<filter::NativeFilter>()?;
     m.add_class::<fb::NativeFb>()?;
     m.add_class::<fb::NativeTask>()?;
+    m.add_class::<fb::NativeFbSafe>()?;
     m.add_function(wrap_pyfunction!(data::load_dataset, m)?)?;
     m.add_function(wrap_pyfunction!(data::save_dataset, m)?)?;
     m.add_function(wrap_pyfunction!(data::relabel, m)?)?;

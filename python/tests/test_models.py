@@ -52,3 +52,21 @@ def test_a_checkpoint_infers_z_acts_and_evaluates_q(ballrun_run):
         model.act(np.zeros((2, 3)), task)
     with pytest.raises(ValueError):
         fbsafe.FbModel(path, env="CarCircle")
+
+
+def test_fb_safe_acts_and_counts_its_recovery_steps(ballrun_run):
+    path, data_path = ballrun_run
+    model = fbsafe.FbModel(path, env="BallRun")
+    data = fbsafe.load_dataset(data_path)
+    policy = model.safe_policy(data["next_observations"], data["rewards"], data["costs"], kappa=10, horizon=100)
+    env = gymnasium.make("fbsafe/BallRun-v0")
+    obs, _ = env.reset(seed=0)
+    policy.begin_episode()
+    for _ in range(20):
+        action = policy(obs)
+        assert action.shape == (2,) and isinstance(policy.recovered, bool)
+        obs, *_ = env.step(action)
+    assert 0.0 <= policy.recovery_share <= 1.0 and policy.lambda_ > 0
+    # A budget below zero is refused with fb-core's words.
+    with pytest.raises(ValueError, match="kappa"):
+        model.safe_policy(data["next_observations"], data["rewards"], data["costs"], kappa=-1, horizon=100)
