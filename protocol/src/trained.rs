@@ -46,9 +46,9 @@ impl BaselineBudget {
 
     /// (updates, batch) of `method`.
     fn sizes(&self, method: &TrainedMethod) -> (u64, usize) {
-        match method.thresholds {
-            Thresholds::Conditioned => (self.cdt_updates, self.cdt_batch),
-            _ => (self.baseline_updates, self.baseline_batch),
+        match method.uses_sequence_budget() {
+            true => (self.cdt_updates, self.cdt_batch),
+            false => (self.baseline_updates, self.baseline_batch),
         }
     }
 }

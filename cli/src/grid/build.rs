@@ -277,7 +277,7 @@ impl TaskJobs<'_> {
     fn baselines(&mut self, m: &TrainedMethod, seed: &str, data_id: &str, data: &str) -> anyhow::Result<()> {
         let (spec, task, s) = (self.spec, self.task, self.s);
         let t = slug(task);
-        let cdt = m.id == "cdt";
+        let cdt = m.uses_sequence_budget();
         let points = s.baselines.points(m.id);
         let kappas: Vec<Option<f64>> = match m.thresholds {
             Thresholds::Free | Thresholds::Conditioned => vec![None],

@@ -116,8 +116,8 @@ pub fn job_secs(plan: &Plan, job: &Job) -> f64 {
         Stage::Baselines => {
             // A baseline job trains one method; its time per update is the catalogue's.
             let id = arg(job, "--methods").unwrap_or_default();
-            let method = crate::methods::BASELINES.iter().find(|m| m.id == id);
-            let (flag, batch) = if id == "cdt" {
+            let method = crate::methods::TrainedMethod::of(id);
+            let (flag, batch) = if method.is_some_and(|m| m.uses_sequence_budget()) {
                 ("--cdt-updates", "--cdt-batch")
             } else {
                 ("--baseline-updates", "--baseline-batch")

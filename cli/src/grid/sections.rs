@@ -142,7 +142,10 @@ impl BaselineTraining {
     /// budget.
     pub fn points(&self, id: &str) -> Vec<u64> {
         let (curve, default) =
-            if id == "cdt" { (&self.cdt_curve, self.cdt_updates) } else { (&self.curve, self.updates) };
+            match crate::methods::TrainedMethod::of(id).is_some_and(|m| m.uses_sequence_budget()) {
+                true => (&self.cdt_curve, self.cdt_updates),
+                false => (&self.curve, self.updates),
+            };
         curve_points(curve, self.budget.get(id).copied().unwrap_or(default))
     }
 

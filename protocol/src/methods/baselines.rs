@@ -68,6 +68,18 @@ pub struct TrainedMethod {
 }
 
 impl TrainedMethod {
+    /// Whether it trains with the budget's sequence sizes (`cdt_updates`, `cdt_batch`: windows
+    /// of episodes, as a return-conditioned transformer does) rather than the transition sizes
+    /// the other baselines use.
+    pub fn uses_sequence_budget(&self) -> bool {
+        self.thresholds == Thresholds::Conditioned
+    }
+
+    /// The baseline of id `id`.
+    pub fn of(id: &str) -> Option<&'static TrainedMethod> {
+        BASELINES.iter().find(|m| m.id == id)
+    }
+
     /// Seconds of one update at `batch`.
     pub fn secs_per_update(&self, batch: f64) -> f64 {
         self.update_secs * batch / self.update_batch as f64
