@@ -83,14 +83,10 @@ impl NativeEnv {
     /// Applies `action` (clipped into the action space): (observation, reward, cost, terminated,
     /// truncated). A wrong length or a non-finite value is a `ValueError`.
     fn step<'py>(&mut self, py: Python<'py>, action: PyReadonlyArray1<'py, f64>) -> PyResult<StepTuple<'py>> {
-        let action = action.as_slice().map_err(value_error)?.to_vec();
-        let mut step = std::mem::take(&mut self.step);
-        let done = self.env().step_into(&action, &mut step);
-        let out =
-            (PyArray1::from_slice(py, &step.obs), step.reward, step.cost, step.terminated, step.truncated);
-        self.step = step;
-        done.map_err(value_error)?;
-        Ok(out)
+        let action = action.as_slice().map_err(value_error)?;
+        let NativeEnv { env, step } = self;
+        env.get_mut().unwrap_or_else(|e| e.into_inner()).step_into(action, step).map_err(value_error)?;
+        Ok((PyArray1::from_slice(py, &step.obs), step.reward, step.cost, step.terminated, step.truncated))
     }
 
     /// The last step's continuous constraint signals `c_i(s')` (one per constraint of the

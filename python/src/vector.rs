@@ -104,7 +104,7 @@ impl NativeVectorEnv {
         if shape != [n, action_dim] {
             return Err(value_error(format!("actions of shape {shape:?}; expected [{n}, {action_dim}]")));
         }
-        let actions = actions.as_slice().map_err(value_error)?.to_vec();
+        let actions = actions.as_slice().map_err(value_error)?;
         // Refused before any copy steps, so an error leaves every copy where it was.
         if let Some(i) = actions.iter().position(|a| !a.is_finite()) {
             return Err(value_error(format!(
