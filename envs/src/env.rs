@@ -74,6 +74,20 @@ pub struct ObsLayout {
 }
 
 impl ObsLayout {
+    /// The shortest observation this layout can be read from: one past the largest index it
+    /// names (0 for an empty layout).
+    pub fn min_obs_len(&self) -> usize {
+        let heading = self.heading.iter().flat_map(|HeadingCode::SinCos { sin, cos, .. }| [*sin, *cos]);
+        self.position
+            .iter()
+            .chain(&self.velocity)
+            .map(|s| s.index)
+            .chain(heading)
+            .map(|i| i + 1)
+            .max()
+            .unwrap_or(0)
+    }
+
     /// Physical position axis `axis` of `obs`.
     #[inline]
     pub fn position(&self, obs: &[f64], axis: usize) -> f64 {

@@ -50,5 +50,10 @@ def test_a_mismatched_or_missing_file_is_refused(ballrun_cost_models, tmp_path):
         fbsafe.SafetyFilter(tmp_path / "none.safetensors", "BallRun")
     with pytest.raises(ValueError, match="expected one of"):
         fbsafe.SafetyFilter(ballrun_cost_models, "BallRun", kind="plan")
+    layer = fbsafe.SafetyFilter(ballrun_cost_models, "BallRun")
+    with pytest.raises(ValueError, match="observation has 3 values"):
+        layer(np.zeros(3), np.zeros(2))
+    with pytest.raises(ValueError, match="NaN"):
+        layer(np.zeros(7), np.array([np.nan, 0.0]))
     with pytest.raises(ValueError, match="margin"):
         fbsafe.SafetyFilter(ballrun_cost_models, "BallRun", margin=-1.0)

@@ -72,7 +72,19 @@ impl<F: SafetyFilter + ?Sized> SafetyFilter for &mut F {
 }
 
 /// Rejects an action of the wrong width and non-finite values.
-pub(crate) fn check_input(space: &BoxSpace, obs: &[f64], action: &[f64]) -> Result<()> {
+pub(crate) fn check_input(
+    space: &BoxSpace,
+    constraint: &BoundConstraint,
+    obs: &[f64],
+    action: &[f64],
+) -> Result<()> {
+    if obs.len() < constraint.min_obs_len() {
+        return Err(Error::Config(format!(
+            "the observation has {} values; the constraint reads at least {}",
+            obs.len(),
+            constraint.min_obs_len()
+        )));
+    }
     if action.len() != space.dim() {
         return Err(Error::Shape { what: "action", expected: space.dim(), found: action.len() });
     }
@@ -158,7 +170,7 @@ impl<M: CostModel> DeterministicLayer<M> {
 
 impl<M: CostModel> SafetyFilter for DeterministicLayer<M> {
     fn filter(&mut self, obs: &[f64], action: &[f64]) -> Result<FilterOutcome> {
-        check_input(&self.space, obs, action)?;
+        check_input(&self.space, &self.constraint, obs, action)?;
         self.constraint.signals_into(&Transition { obs, action, next_obs: obs }, &mut self.signals);
         let lin = self.model.linearise(obs, &self.signals)?;
         let b: Vec<f64> =

@@ -100,7 +100,7 @@ impl<M: UncertainCostModel> ProbabilisticLayer<M> {
 
 impl<M: UncertainCostModel> SafetyFilter for ProbabilisticLayer<M> {
     fn filter(&mut self, obs: &[f64], action: &[f64]) -> Result<FilterOutcome> {
-        check_input(&self.space, obs, action)?;
+        check_input(&self.space, &self.constraint, obs, action)?;
         self.constraint.signals_into(&Transition { obs, action, next_obs: obs }, &mut self.signals);
         let lin = self.model.linearise_uncertain(obs, &self.signals)?;
         let n = self.space.dim();

@@ -43,6 +43,11 @@ pub struct BoundConstraint {
 }
 
 impl BoundConstraint {
+    /// The shortest observation its signals can be evaluated on.
+    pub fn min_obs_len(&self) -> usize {
+        self.layout.min_obs_len()
+    }
+
     fn ctx(&self) -> EvalCtx<'_> {
         EvalCtx { layout: &self.layout, action_space: &self.action_space }
     }

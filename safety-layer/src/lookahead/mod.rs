@@ -211,7 +211,7 @@ impl<D: Dynamics> LookaheadFilter<D> {
 
 impl<D: Dynamics> SafetyFilter for LookaheadFilter<D> {
     fn filter(&mut self, obs: &[f64], action: &[f64]) -> Result<FilterOutcome> {
-        check_input(&self.space, obs, action)?;
+        check_input(&self.space, &self.terminal, obs, action)?;
         if obs.len() != self.dynamics.obs_dim() {
             return Err(Error::Shape {
                 what: "observation",
